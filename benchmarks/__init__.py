@@ -1,0 +1,1 @@
+"""graspjax benchmarks: run as ``python -m benchmarks.<name>``; figures go to benchmarks/results/."""

@@ -1,0 +1,79 @@
+"""Shared benchmark utilities: machine/version metadata, timing with medians, atomic JSON."""
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import pathlib
+import platform
+import statistics
+import time
+
+import jax
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+
+
+def machine_info() -> dict:
+    import mujoco
+    import numpy as np
+
+    cpu = platform.processor() or ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    dev = jax.devices()[0]
+    return {
+        "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "host": platform.node(),
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "jax_backend": jax.default_backend(),
+        "device": getattr(dev, "device_kind", str(dev)),
+        "python": platform.python_version(),
+        "jax": jax.__version__,
+        "jaxlib": jax.lib.__version__ if hasattr(jax.lib, "__version__") else None,
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "x64": bool(jax.config.jax_enable_x64),
+    }
+
+
+def block(x):
+    return jax.tree_util.tree_map(lambda a: a.block_until_ready() if hasattr(a, "block_until_ready") else a, x)
+
+
+def time_jitted(fn, *args, repeats: int = 7, min_time: float = 0.2) -> dict:
+    """Compile time (first call) and the median of ``repeats`` timed runs (seconds per call).
+
+    Each timed sample loops until ``min_time`` has passed, so short calls are measured over
+    many iterations. Returns {"compile_s", "median_s", "samples_s"}.
+    """
+    t0 = time.perf_counter()
+    block(fn(*args))
+    compile_s = time.perf_counter() - t0
+    samples = []
+    for _ in range(repeats):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            block(fn(*args))
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_time:
+                break
+        samples.append(dt / n)
+    return {"compile_s": compile_s, "median_s": statistics.median(samples), "samples_s": samples}
+
+
+def write_json(name: str, payload: dict) -> pathlib.Path:
+    """Write ``benchmarks/results/<name>.json`` atomically (write-then-rename)."""
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    tmp.replace(path)
+    return path

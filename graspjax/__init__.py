@@ -1,0 +1,30 @@
+"""graspjax: JAX-differentiable grasp synthesis for multi-fingered hands (DLR/HIT II).
+
+Data flow, one module per stage: ``hand_model`` (parameters, host-side validation) ->
+``kinematics`` (FK, IK, hand Jacobian) -> ``objects`` (analytic surfaces) -> ``contacts``
+(contact frames, grasp matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
+``mjcf`` (the MuJoCo model of the hand) -> ``cli``.
+"""
+
+from graspjax import contacts, hand_model, kinematics, metrics, mjcf, objects
+from graspjax.contacts import *  # noqa: F403
+from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, make_hand, validate_transform
+from graspjax.kinematics import (
+    CONTACT_MODELS,
+    IKSolution,
+    dh_transform,
+    expand_coupling,
+    finger_inverse_kinematics,
+    fingertip_frames,
+    fingertip_positions,
+    hand_jacobian,
+    inverse_kinematics,
+    link_frames,
+    rotation_xyz_fixed,
+    wrist_transform,
+)
+from graspjax.metrics import *  # noqa: F403
+from graspjax.mjcf import hand_mjcf, write_hand_mjcf
+from graspjax.objects import *  # noqa: F403
+
+__version__ = "0.1.0"

@@ -1,0 +1,3 @@
+"""placeholder: filled in by the metrics work."""
+
+__all__: list[str] = []

@@ -1,0 +1,25 @@
+"""Shared test utilities: central finite differences in float64."""
+import numpy as np
+
+
+def central_fd(f, x, eps=1e-6):
+    """Jacobian of f at x by central differences; f maps an (n,) array to any shape.
+
+    Returns an array of shape f(x).shape + (n,).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    cols = []
+    for i in range(x.size):
+        dx = np.zeros_like(x)
+        dx.reshape(-1)[i] = eps
+        cols.append((np.asarray(f(x + dx)) - np.asarray(f(x - dx))) / (2 * eps))
+    return np.stack(cols, axis=-1)
+
+
+def random_postures(hand, rng, n, margin=0.0):
+    """n joint vectors uniform in the joint box (optionally shrunk by margin rad) and wrists."""
+    lo = np.asarray(hand.q_min) + margin
+    hi = np.asarray(hand.q_max) - margin
+    q = rng.uniform(lo, hi, size=(n, hand.n_q))
+    wrist = np.concatenate([rng.uniform(-0.2, 0.2, (n, 3)), rng.uniform(-np.pi, np.pi, (n, 3))], axis=1)
+    return q, wrist
