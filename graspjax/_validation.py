@@ -42,7 +42,9 @@ def as_array(name: str, x, core_shape: tuple[int | None, ...], *, dtype=None) ->
     if x.ndim < nd or any(c is not None and s != c for s, c in zip(x.shape[x.ndim - nd :], core_shape)):
         want = "(..., " + ", ".join("n" if c is None else str(c) for c in core_shape) + ")"
         raise ValueError(f"{name}: expected shape {want}, got {tuple(x.shape)}")
-    if is_concrete(x) and not bool(jnp.all(jnp.isfinite(x))):
+    # NumPy, not jnp: a concrete array captured by a function being traced would otherwise
+    # become a tracer inside this check.
+    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
         raise ValueError(f"{name}: contains NaN or inf")
     return x
 
