@@ -66,15 +66,19 @@ def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
     return value
 
 
-def vectorize(fn, signature: str, *args):
-    """``jnp.vectorize(fn, signature)(*args)`` with the leading (batch) axes broadcast explicitly.
+def broadcast_batch(*arrays_and_core_ndims):
+    """Broadcast the leading (batch) axes of several ``(array, core_ndim)`` pairs explicitly.
 
-    Broadcasting batch axes of different rank is part of graspjax's API (one wrist for a batch of
-    postures); doing it explicitly keeps the library valid under
-    ``jax_numpy_rank_promotion="raise"``.
+    Broadcasting batch axes of different rank is part of graspjax's API (one wrist or one centre
+    of mass for a batch of grasps); doing it explicitly keeps the library valid under
+    ``jax_numpy_rank_promotion="raise"``, which ``jnp.vectorize`` enforces.
     """
+    batch = np.broadcast_shapes(*(x.shape[: x.ndim - nd] for x, nd in arrays_and_core_ndims))
+    return tuple(jnp.broadcast_to(x, batch + x.shape[x.ndim - nd :]) for x, nd in arrays_and_core_ndims)
+
+
+def vectorize(fn, signature: str, *args):
+    """``jnp.vectorize(fn, signature)(*args)`` with the batch axes broadcast by :func:`broadcast_batch`."""
     ins = signature.split("->")[0]
     core_ndims = [0 if not s.strip("()") else len(s.strip("()").split(",")) for s in ins.replace("),(", ")|(").split("|")]
-    batch = np.broadcast_shapes(*(a.shape[: a.ndim - k] for a, k in zip(args, core_ndims)))
-    args = [jnp.broadcast_to(a, batch + a.shape[a.ndim - k :]) for a, k in zip(args, core_ndims)]
-    return jnp.vectorize(fn, signature=signature)(*args)
+    return jnp.vectorize(fn, signature=signature)(*broadcast_batch(*zip(args, core_ndims)))

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from graspjax._validation import as_array, check_choice, is_concrete
+from graspjax._validation import as_array, broadcast_batch, check_choice, is_concrete
 from graspjax.kinematics import CONTACT_MODELS
 
 __all__ = [
@@ -53,16 +53,6 @@ def skew(r: jax.Array) -> jax.Array:
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
     o = jnp.zeros_like(x)
     return jnp.stack([jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2)
-
-
-def _broadcast_batch(*arrays_and_core_ndims):
-    """Broadcast the leading (batch) axes of several arrays explicitly.
-
-    ``jnp.vectorize`` refuses implicit rank promotion under ``jax_numpy_rank_promotion =
-    "raise"``; this lets e.g. one centre of mass (3,) go with a batch of grasps (B, nc, 3).
-    """
-    batch = np.broadcast_shapes(*(x.shape[: x.ndim - nd] for x, nd in arrays_and_core_ndims))
-    return tuple(jnp.broadcast_to(x, batch + x.shape[x.ndim - nd :]) for x, nd in arrays_and_core_ndims)
 
 
 # --- contact frames ------------------------------------------------------------------------------
@@ -119,7 +109,7 @@ def contact_frames(normals: jax.Array, reference: jax.Array | None = None) -> ja
         reference = jnp.asarray(DEFAULT_FRAME_REFERENCE, dtype=normals.dtype)
     reference = as_array("reference", reference, (3,), dtype=normals.dtype)
     _check_nonzero_rows("reference", reference)
-    return _contact_frames_batched(*_broadcast_batch((normals, 1), (reference, 1)))
+    return _contact_frames_batched(*broadcast_batch((normals, 1), (reference, 1)))
 
 
 # Jitted so that eager (host-side) callers such as the Ferrari-Canny ε compile once.
@@ -200,7 +190,7 @@ def grasp_matrix(
     fn = jnp.vectorize(
         lambda p_, R_, c_: _grasp_matrix_core(p_, R_, c_, contact), signature="(c,3),(c,3,3),(3)->(6,r)"
     )
-    return fn(*_broadcast_batch((points, 2), (R, 3), (com, 1)))
+    return fn(*broadcast_batch((points, 2), (R, 3), (com, 1)))
 
 
 # --- pseudo-inverse and hand-object Jacobian ------------------------------------------------------
@@ -262,4 +252,4 @@ def hand_object_jacobian(G: jax.Array, J: jax.Array) -> jax.Array:
         Q, R = _qr_of_transpose(G_)
         return _solve_upper(R, Q.T @ J_)
 
-    return jnp.vectorize(core, signature="(6,n),(n,q)->(6,q)")(*_broadcast_batch((G, 2), (J, 2)))
+    return jnp.vectorize(core, signature="(6,n),(n,q)->(6,q)")(*broadcast_batch((G, 2), (J, 2)))

@@ -16,8 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from graspjax._validation import as_array, check_choice, check_positive, is_concrete
-from graspjax.contacts import CONTACT_DIMENSIONS, _broadcast_batch, _resolve_frames
+from graspjax._validation import as_array, broadcast_batch, check_choice, check_positive, is_concrete
+from graspjax.contacts import CONTACT_DIMENSIONS, _resolve_frames
 from graspjax.kinematics import CONTACT_MODELS
 
 __all__ = [
@@ -135,7 +135,7 @@ def joint_limit_distance(q: jax.Array, q_min: jax.Array, q_max: jax.Array) -> ja
         x = (q_ - 0.5 * (lo + hi)) / (hi - lo)
         return jnp.sum(x * x)
 
-    return jnp.vectorize(core, signature="(n),(n),(n)->()")(*_broadcast_batch((q, 1), (q_min, 1), (q_max, 1)))
+    return jnp.vectorize(core, signature="(n),(n),(n)->()")(*broadcast_batch((q, 1), (q_min, 1), (q_max, 1)))
 
 
 # --- transmission ratios and task compatibility -----------------------------------------------------
@@ -191,7 +191,7 @@ def transmission_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, jax.Ar
         inv_a2, inv_b2 = _inverse_squared_ratios(H_, eta_)
         return jax.lax.rsqrt(inv_a2), jax.lax.rsqrt(inv_b2)
 
-    return jnp.vectorize(core, signature="(6,n),(k,6)->(k),(k)")(*_broadcast_batch((H, 2), (eta, 2)))
+    return jnp.vectorize(core, signature="(6,n),(k,6)->(k),(k)")(*broadcast_batch((H, 2), (eta, 2)))
 
 
 def _check_group(prefix: str, directions, weights, signs):
@@ -243,7 +243,7 @@ def task_compatibility(
         return jnp.sum(fw_ * a_term) + jnp.sum(vw_ * b_term)
 
     fn = jnp.vectorize(core, signature="(6,n),(l,6),(l),(l),(v,6),(v),(v)->()")
-    args = _broadcast_batch((H, 2), (fd, 2), (fw, 1), (fs, 1), (vd, 2), (vw, 1), (vs, 1))
+    args = broadcast_batch((H, 2), (fd, 2), (fw, 1), (fs, 1), (vd, 2), (vw, 1), (vs, 1))
     return fn(*args)
 
 
@@ -298,9 +298,9 @@ def primitive_wrenches(
     if torque_scale is not None:
         torque_scale = as_array("torque_scale", torque_scale, ())
         check_positive("torque_scale", torque_scale)
-        args = _broadcast_batch((points, 2), (R, 3), (com, 1), (mu, 0), (torque_scale, 0))
+        args = broadcast_batch((points, 2), (R, 3), (com, 1), (mu, 0), (torque_scale, 0))
     else:
-        args = _broadcast_batch((points, 2), (R, 3), (com, 1), (mu, 0))
+        args = broadcast_batch((points, 2), (R, 3), (com, 1), (mu, 0))
     return _primitive_wrenches_batched(*args, k=k)
 
 

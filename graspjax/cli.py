@@ -1,0 +1,311 @@
+"""The ``graspjax`` command line.
+
+    graspjax                       evaluate the built-in grasp and print a table
+    graspjax grasp [FILE.toml]     evaluate a grasp (hand posture, wrist, object) from a file
+    graspjax mjcf --out PATH       write the hand's MJCF (open it in the MuJoCo viewer)
+
+Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from typing import Any
+
+__all__ = ["main", "DEFAULT_GRASP"]
+
+# A grasp of the thesis' cylinder (⌀4 cm x 15 cm, 200 g, axis along y, μ = 0.8) with the point
+# fingertip: fingertips on the surface within the joint limits (found by least squares on the
+# fingertip signed distances from random starts, keeping fingertips off the caps and choosing a
+# large Ferrari-Canny ε). It
+# satisfies the thesis' constraints only -- its links pass into the object (the MuJoCo line of
+# the report says by how much): a reproduction-mode grasp, not a physically possible one.
+DEFAULT_GRASP: dict[str, Any] = {
+    "hand": {"fingertip_radius": 0.0},
+    "object": {"type": "cylinder", "radius": 0.02, "height": 0.15, "position": [0.0, 0.0, 0.0],
+               "orientation": [0.0, 0.0, 0.0], "mass": 0.2},
+    "contact": {"mu": 0.8, "model": "hard", "gravity": [0.0, -9.81, 0.0], "cone_edges": 8},
+    "grasp": {
+        "q": [-0.14726607627720514, 0.5780472293426899, 0.5371766932830822, 0.08117413918105258, 0.7114708962999682,
+              0.5902388144908601, -0.007868518806443549, 0.6577952560730264, 0.5214164425546454, 0.03099834649465372,
+              0.8492023218784992, 0.6870782587957107, -0.20875321938545252, 0.6266977344347382, 0.49475671392382314],
+        "wrist": [0.014140430358818118, -0.05728569610417934, 0.16174669172508468, 3.1237426702994635,
+                  0.1820271989205448, 1.9772513511433614],
+    },
+}
+
+_SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
+    "hand": {"fingertip_radius": (int, float)},
+    "object": {"type": str, "radius": (int, float), "height": (int, float), "half_extents": list, "semi_axes": list,
+               "position": list, "orientation": list, "mass": (int, float)},
+    "contact": {"mu": (int, float), "model": str, "gravity": list, "cone_edges": int},
+    "grasp": {"q": list, "wrist": list},
+}
+_OBJECT_SIZES = {"cylinder": ("radius", "height"), "sphere": ("radius",), "box": ("half_extents",), "ellipsoid": ("semi_axes",)}
+
+
+class UsageError(ValueError):
+    """Bad command-line or file input: reported in one line, exit status 2."""
+
+
+def _merge(source: str, user: dict) -> dict:
+    """Overlay a user's grasp file on the defaults, rejecting unknown tables and keys."""
+    out = json.loads(json.dumps(DEFAULT_GRASP))
+    for table, values in user.items():
+        if table not in _SCHEMA:
+            raise UsageError(f"{source}: unknown table [{table}] (known: {', '.join(_SCHEMA)})")
+        if not isinstance(values, dict):
+            raise UsageError(f"{source}: [{table}] must be a table")
+        for key, value in values.items():
+            if key not in _SCHEMA[table]:
+                raise UsageError(f"{source}: unknown key {table}.{key} (known: {', '.join(_SCHEMA[table])})")
+            if isinstance(value, bool) or not isinstance(value, _SCHEMA[table][key]):
+                raise UsageError(f"{source}: {table}.{key} has the wrong type ({type(value).__name__})")
+            out[table][key] = value
+        if table == "object" and "type" in values:  # sizes of another shape do not carry over
+            for k in ("radius", "height", "half_extents", "semi_axes"):
+                if k not in values:
+                    out["object"].pop(k, None)
+    return out
+
+
+def _load(path: str | None) -> dict:
+    if path is None:
+        return json.loads(json.dumps(DEFAULT_GRASP))
+    try:
+        with open(path, "rb") as fh:
+            user = tomllib.load(fh)
+    except FileNotFoundError:
+        raise UsageError(f"{path}: no such file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"{path}: not valid TOML ({exc})") from None
+    return _merge(path, user)
+
+
+def evaluate(cfg: dict, source: str = "grasp") -> dict:
+    """Place the grasp of ``cfg`` and compute its geometry and metrics (host-side, eager).
+
+    Returns a JSON-serializable report. Raises ``ValueError`` naming the field on bad input.
+    """
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    import graspjax as gj
+
+    def field(fn, name, *args, **kw):
+        try:
+            return fn(*args, **kw)
+        except ValueError as exc:
+            raise UsageError(f"{source}: {name}: {exc}") from None
+
+    hand = field(gj.dlr_hit2, "hand", cfg["hand"]["fingertip_radius"])
+    o = cfg["object"]
+    kind = o["type"]
+    if kind not in _OBJECT_SIZES:
+        raise UsageError(f"{source}: object.type must be one of {', '.join(_OBJECT_SIZES)}, got {kind!r}")
+    missing = [k for k in _OBJECT_SIZES[kind] if k not in o]
+    if missing:
+        raise UsageError(f"{source}: object.{missing[0]} is required for a {kind}")
+    sizes = [o[k] for k in _OBJECT_SIZES[kind]]
+    obj = field(getattr(gj, kind), "object", *sizes, position=o["position"], orientation=o["orientation"], mass=o["mass"])
+    c = cfg["contact"]
+    mu = c["mu"]
+    if not mu > 0:
+        raise UsageError(f"{source}: contact.mu must be > 0, got {mu}")
+    if c["model"] not in gj.CONTACT_MODELS:
+        raise UsageError(f"{source}: contact.model must be one of {', '.join(gj.CONTACT_MODELS)}, got {c['model']!r}")
+    q = field(lambda: np.asarray(gj.kinematics.as_array("q", cfg["grasp"]["q"], (15,))), "grasp")
+    wrist = field(lambda: np.asarray(gj.kinematics.as_array("wrist", cfg["grasp"]["wrist"], (6,))), "grasp")
+    if q.ndim != 1 or wrist.ndim != 1:
+        raise UsageError(f"{source}: grasp.q and grasp.wrist must be flat lists of 15 and 6 numbers")
+    gravity = field(lambda: gj.weight_wrench(obj, c["gravity"]), "contact.gravity")
+
+    p_tip = np.asarray(gj.fingertip_positions(hand, q, wrist))
+    r_tip = float(hand.fingertip_radius)
+    normals = np.asarray(gj.surface_normal(obj, p_tip))  # inward, at the nearest surface point
+    p_contact = p_tip + r_tip * normals
+    distance = np.asarray(gj.signed_distance(obj, p_tip)) - r_tip
+    R = np.asarray(gj.contact_frames(normals))
+    com = np.asarray(obj.position)
+    G = np.asarray(gj.grasp_matrix(p_contact, None, com, c["model"], frames=R))
+    J = np.asarray(gj.hand_jacobian(hand, q, wrist, R, p_contact, contact=c["model"]))
+    H = np.asarray(gj.hand_object_jacobian(G, J))
+    ik = gj.inverse_kinematics(hand, p_tip, wrist)
+    lo, hi = np.asarray(hand.q_min), np.asarray(hand.q_max)
+    in_limits = ((q >= lo - 1e-12) & (q <= hi + 1e-12)).reshape(5, 3).all(axis=1)
+    # Minimum-norm contact forces balancing the weight: f = G†(-w_ext), eq. 4.1 with λ = 0. The
+    # optimal forces (min F over the friction cones) need the GFO solver of the next issue.
+    w_ext = np.asarray(gravity)
+    f0 = np.asarray(gj.grasp_pinv(G)) @ (-w_ext)
+    m = {"hard": 3, "soft": 4, "frictionless": 1}[c["model"]]
+    fb = f0.reshape(5, m)
+    cone_ok = bool(np.all(np.hypot(fb[:, 1], fb[:, 2]) <= mu * fb[:, 0])) if m >= 3 else bool(np.all(fb[:, 0] >= 0))
+    hard = c["model"] == "hard"
+    eps = float(gj.ferrari_canny_epsilon(p_contact, None, com, mu, frames=R, k=c["cone_edges"])) if hard else None
+    report = {
+        "hand": "DLR/HIT II", "fingertip_radius_m": r_tip,
+        "object": {k: (list(map(float, v)) if isinstance(v, list) else v) for k, v in o.items()},
+        "mu": mu, "contact_model": c["model"],
+        "fingers": [
+            {"finger": name, "q_rad": [float(x) for x in q[3 * i : 3 * i + 3]], "tip_world_m": p_tip[i].tolist(),
+             "surface_distance_m": float(distance[i]), "within_limits": bool(in_limits[i])}
+            for i, name in enumerate(hand.finger_names)
+        ],
+        "metrics": {
+            "F_min_norm_force_N": float(gj.force_norm(f0, c["model"])),
+            "min_norm_force_in_cones": cone_ok,
+            "M": float(gj.manipulability(J)),
+            "Q": float(gj.joint_limit_distance(q, hand.q_min, hand.q_max)),
+            "rank_G": int(np.linalg.matrix_rank(G)),
+            "ferrari_canny_epsilon": eps,
+            "force_closure": (eps is not None and eps > 1e-9),
+            "ik_round_trip_rad": float(np.abs(np.asarray(ik.q) - q).max()),
+            "H_force_ratio_min": float(1.0 / np.sqrt(np.linalg.eigvalsh(H @ H.T).max())),
+        },
+        "mujoco": _mujoco_penetration(hand, obj, kind, q, wrist),
+    }
+    return report
+
+
+def _mujoco_penetration(hand, obj, kind, q, wrist) -> dict:
+    """Deepest penetration between hand geoms and the object, and among hand geoms, by C MuJoCo."""
+    import mujoco
+    import numpy as np
+
+    from graspjax import mjcf
+
+    R = np.asarray(obj.rotation)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, R.reshape(9))
+    if kind == "cylinder":
+        # MuJoCo's cylinder axis is its local z; ours is the object's local y.
+        R_object_geom = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # RotX(-90°): geom z -> object y
+        mujoco.mju_mat2Quat(quat, (R @ R_object_geom).reshape(9))
+        size = f"{float(obj.radius)} {0.5 * float(obj.height)}"
+    elif kind == "sphere":
+        size = f"{float(obj.radius)}"
+    elif kind == "box":
+        size = " ".join(map(str, np.asarray(obj.half_extents)))
+    else:
+        size = " ".join(map(str, np.asarray(obj.semi_axes)))
+    pos = " ".join(map(str, np.asarray(obj.position)))
+    geom = f'<geom name="object" type="{kind}" size="{size}" pos="{pos}" quat="{" ".join(map(str, quat))}"/>'
+    model = mujoco.MjModel.from_xml_string(mjcf.hand_mjcf(hand).replace("<worldbody>", "<worldbody>" + geom, 1))
+    data = mujoco.MjData(model)
+    data.qpos[:] = mjcf.qpos_from_q(model, hand, q, wrist)
+    mujoco.mj_forward(model, data)
+    obj_id = model.geom("object").id
+    tips = {model.geom(f"{f}_tip").id for f in hand.finger_names if float(hand.fingertip_radius) > 0}
+    worst_obj, worst_obj_pair, worst_hand, worst_hand_pair = 0.0, None, 0.0, None
+    for con in data.contact[: data.ncon]:
+        g1, g2 = int(con.geom1), int(con.geom2)
+        pair = (model.geom(g1).name, model.geom(g2).name)
+        if obj_id in (g1, g2):
+            other = g2 if g1 == obj_id else g1
+            if other not in tips and con.dist < worst_obj:
+                worst_obj, worst_obj_pair = float(con.dist), pair
+        elif con.dist < worst_hand:
+            worst_hand, worst_hand_pair = float(con.dist), pair
+    return {"deepest_link_object_penetration_m": -worst_obj, "link_object_pair": worst_obj_pair,
+            "deepest_hand_hand_penetration_m": -worst_hand, "hand_hand_pair": worst_hand_pair}
+
+
+def _print_table(rep: dict) -> None:
+    o = rep["object"]
+    sizes = ", ".join(f"{k} {o[k]}" for k in ("radius", "height", "half_extents", "semi_axes") if k in o)
+    print(f"{rep['hand']} grasp of a {o['type']} ({sizes} m, mass {o['mass']} kg), "
+          f"mu {rep['mu']}, {rep['contact_model']}-finger contacts, fingertip radius {rep['fingertip_radius_m']} m")
+    print()
+    print(f"{'finger':8s} {'q0':>8s} {'q1':>8s} {'q2':>8s}   {'tip x':>9s} {'tip y':>9s} {'tip z':>9s}   {'dist to surface':>15s}  limits")
+    for f in rep["fingers"]:
+        qa = f["q_rad"]
+        x, y, z = f["tip_world_m"]
+        print(f"{f['finger']:8s} {qa[0]:8.4f} {qa[1]:8.4f} {qa[2]:8.4f}   {x:9.5f} {y:9.5f} {z:9.5f}   "
+              f"{f['surface_distance_m']:15.3e}  {'ok' if f['within_limits'] else 'VIOLATED'}")
+    print("(angles in rad, positions in m, world frame)")
+    print()
+    m = rep["metrics"]
+    lines = [
+        ("F  at the min-norm force f = G†(-w) (eq. 2.29, 4.1 with λ = 0)", f"{m['F_min_norm_force_N']:.4f} N"),
+        ("   that force inside the friction cones (eq. 2.25)", "yes" if m["min_norm_force_in_cones"] else "no"),
+        ("M  manipulability sqrt(det J Jᵀ) (eq. 2.35)", f"{m['M']:.4e}"),
+        ("Q  joint-limit distance (eq. 2.36)", f"{m['Q']:.4f}"),
+        ("rank G (eq. 2.19)", f"{m['rank_G']}"),
+        ("Ferrari-Canny ε (8-edge cones, torque / max |c - cm|)",
+         "n/a" if m["ferrari_canny_epsilon"] is None else f"{m['ferrari_canny_epsilon']:.4f}"),
+        ("force closure", "yes" if m["force_closure"] else "no"),
+        ("IK(FK(q)) - q, max", f"{m['ik_round_trip_rad']:.1e} rad"),
+    ]
+    mj = rep["mujoco"]
+    lines.append(("MuJoCo: deepest link-object penetration",
+                  f"{1e3 * mj['deepest_link_object_penetration_m']:.1f} mm" + (f" ({'/'.join(mj['link_object_pair'])})" if mj["link_object_pair"] else "")))
+    lines.append(("MuJoCo: deepest penetration between hand parts",
+                  f"{1e3 * mj['deepest_hand_hand_penetration_m']:.1f} mm" + (f" ({'/'.join(mj['hand_hand_pair'])})" if mj["hand_hand_pair"] else "")))
+    width = max(len(a) for a, _ in lines)
+    for a, b in lines:
+        print(f"{a:{width}s}  {b}")
+    if mj["deepest_link_object_penetration_m"] > 1e-4 or mj["deepest_hand_hand_penetration_m"] > 1e-4:
+        print("\nNote: links penetrate -- this grasp satisfies the thesis' constraints only (reproduction mode).")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2
+        self.exit(2, f"graspjax: error: {message}\n")
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="graspjax", description="JAX-differentiable grasp synthesis for the DLR/HIT II hand.")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = ap.add_subparsers(dest="cmd")
+    g = sub.add_parser("grasp", help="evaluate a grasp and print a table (default command)")
+    g.add_argument("file", nargs="?", help="TOML file with [hand], [object], [contact], [grasp] tables; "
+                   "missing entries take the built-in grasp's values")
+    g.add_argument("--json", action="store_true", help="print the report as JSON")
+    g.add_argument("--fingertip-radius", type=float, help="override hand.fingertip_radius [m]")
+    g.add_argument("--mu", type=float, help="override contact.mu")
+    mj = sub.add_parser("mjcf", help="write the hand's MJCF model")
+    mj.add_argument("--out", required=True, help="output path (.xml)")
+    mj.add_argument("--fingertip-radius", type=float, default=0.0)
+    for p in (g, mj):
+        p.error = _Parser.error.__get__(p)  # type: ignore[method-assign]
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.cmd == "mjcf":
+            import graspjax as gj
+
+            if args.fingertip_radius < 0:
+                raise UsageError(f"--fingertip-radius must be >= 0, got {args.fingertip_radius}")
+            path = gj.write_hand_mjcf(args.out, gj.dlr_hit2(args.fingertip_radius, dtype="float32"))
+            print(f"wrote {path}  (view: python -m mujoco.viewer --mjcf={path})")
+            return 0
+        file = getattr(args, "file", None)
+        cfg = _load(file)
+        if getattr(args, "fingertip_radius", None) is not None:
+            cfg["hand"]["fingertip_radius"] = args.fingertip_radius
+        if getattr(args, "mu", None) is not None:
+            cfg["contact"]["mu"] = args.mu
+        rep = evaluate(cfg, source=file or "built-in grasp")
+        if getattr(args, "json", False):
+            print(json.dumps(rep, indent=2))
+        else:
+            _print_table(rep)
+        return 0
+    except (UsageError, ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"graspjax: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

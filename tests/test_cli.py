@@ -1,0 +1,113 @@
+"""The `graspjax` command: the built-in grasp evaluates, bad input exits 2 with one line."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import graspjax
+from graspjax import cli
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "graspjax.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def default_report():
+    return cli.evaluate(cli._load(None), source="built-in grasp")
+
+
+def test_default_grasp_report_is_consistent(default_report, hand):
+    rep = default_report
+    q = np.array(cli.DEFAULT_GRASP["grasp"]["q"])
+    wrist = np.array(cli.DEFAULT_GRASP["grasp"]["wrist"])
+    tips = np.array([f["tip_world_m"] for f in rep["fingers"]])
+    np.testing.assert_allclose(tips, graspjax.fingertip_positions(hand, q, wrist), atol=1e-15)
+    # the built-in grasp puts every fingertip on the cylinder, within the joint limits
+    assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < 1e-9
+    assert all(f["within_limits"] for f in rep["fingers"])
+    m = rep["metrics"]
+    assert m["rank_G"] == 6 and m["force_closure"] and m["ferrari_canny_epsilon"] > 0
+    assert m["M"] > 0 and m["Q"] >= 0 and m["F_min_norm_force_N"] > 0
+    assert m["ik_round_trip_rad"] < 1e-9
+
+
+def test_table_and_json_output(capsys):
+    assert cli.main([]) == 0
+    table = capsys.readouterr().out
+    for needle in ("thumb", "pinky", "eq. 2.29", "eq. 2.35", "eq. 2.36", "Ferrari-Canny", "MuJoCo"):
+        assert needle in table
+    assert cli.main(["grasp", "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["fingers"]) == 5
+
+
+@pytest.mark.parametrize(
+    "content, needle",
+    [
+        ("[object]\nradius = -0.02\n", "radius"),
+        ("[object]\ncolour = 'red'\n", "unknown key object.colour"),
+        ("[wrist]\nx = 1\n", "unknown table [wrist]"),
+        ("[contact]\nmu = 0.0\n", "contact.mu"),
+        ("[grasp]\nq = [0.1, 0.2]\n", "q"),
+        ("[object]\ntype = 'torus'\n", "object.type"),
+        ("[object]\nmass = 'heavy'\n", "object.mass"),
+        ("[object\n", "not valid TOML"),
+        ("[hand]\nfingertip_radius = -1.0\n", "fingertip_radius"),
+        ("[object]\norientation = [0.0, 0.0]\n", "orientation"),
+    ],
+)
+def test_bad_grasp_files_exit_2_with_one_line(tmp_path, capsys, content, needle):
+    path = tmp_path / "g.toml"
+    path.write_text(content)
+    code = cli.main(["grasp", str(path)])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and needle in err and str(path) in err
+
+
+def test_the_installed_entry_point_runs_and_rejects_bad_input(tmp_path):
+    """One real subprocess each way: exit 0 with a table, exit 2 with one line and no traceback."""
+    ok = run_cli("grasp", "--mu", "0.5")
+    assert ok.returncode == 0, ok.stderr
+    assert "mu 0.5" in ok.stdout
+    path = tmp_path / "g.toml"
+    path.write_text("[object]\nradius = -0.02\n")
+    bad = run_cli("grasp", str(path))
+    assert bad.returncode == 2
+    lines = bad.stderr.strip().splitlines()
+    assert len(lines) == 1 and "radius" in lines[0] and "Traceback" not in bad.stderr
+
+
+def test_missing_file_and_bad_flags(tmp_path, capsys):
+    assert cli.main(["grasp", str(tmp_path / "nope.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["grasp", "--mu", "abc"])
+    assert exc.value.code == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert cli.main(["grasp", "--mu", "-1"]) == 2
+    assert "contact.mu" in capsys.readouterr().err
+
+
+def test_mjcf_command_writes_a_loadable_model(tmp_path, capsys):
+    import mujoco
+
+    assert cli.main(["mjcf", "--out", str(tmp_path / "h.xml"), "--fingertip-radius", "0.01"]) == 0
+    m = mujoco.MjModel.from_xml_path(str(tmp_path / "h.xml"))
+    assert m.geom("thumb_tip").size[0] == pytest.approx(0.01)
+    assert cli.main(["mjcf", "--out", str(tmp_path / "h2.xml"), "--fingertip-radius", "-1"]) == 2
+    assert not (tmp_path / "h2.xml").exists()
+
+
+def test_example_configs_place_their_fingertips_on_the_surface():
+    import pathlib
+
+    files = sorted((pathlib.Path(__file__).parents[1] / "configs").glob("*.toml"))
+    assert files
+    for path in files:
+        rep = cli.evaluate(cli._load(str(path)), source=str(path))
+        assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < 1e-9, path
+        assert all(f["within_limits"] for f in rep["fingers"]), path
+        assert rep["metrics"]["rank_G"] == 6
