@@ -6,7 +6,7 @@ Data flow, one module per stage: ``hand_model`` (parameters, host-side validatio
 ``mjcf`` (the MuJoCo model of the hand) -> ``cli``.
 """
 
-from graspjax import contacts, hand_model, kinematics, metrics, mjcf, objects
+from graspjax import cli, contacts, hand_model, kinematics, metrics, mjcf, objects
 from graspjax.contacts import *  # noqa: F403
 from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, make_hand, validate_transform
 from graspjax.kinematics import (

@@ -60,6 +60,16 @@ def check_positive(name: str, x, *, allow_zero: bool = False) -> None:
         raise ValueError(f"{name}: must be {rel}, got {arr[bad].ravel()[:3].tolist()}")
 
 
+def check_rotations(name: str, R, *, atol: float = 1e-6) -> None:
+    """Raise ``ValueError`` naming ``name`` if concrete (..., 3, 3) matrices are not proper rotations."""
+    if not is_concrete(R) or R.size == 0:
+        return
+    R = np.asarray(R)
+    err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
+    if err > atol or np.any(np.linalg.det(R) <= 0):
+        raise ValueError(f"{name}: not proper rotations (max |RᵀR - I| = {err:.3g}, or det <= 0)")
+
+
 def check_choice(name: str, value: str, choices: tuple[str, ...]) -> str:
     if value not in choices:
         raise ValueError(f"{name}: must be one of {choices}, got {value!r}")

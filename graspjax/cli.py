@@ -89,10 +89,8 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
     """Place the grasp of ``cfg`` and compute its geometry and metrics (host-side, eager).
 
     Returns a JSON-serializable report. Raises ``ValueError`` naming the field on bad input.
+    Precision follows JAX's configuration (the command line turns on float64).
     """
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
     import numpy as np
 
     import graspjax as gj
@@ -119,6 +117,8 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
         raise UsageError(f"{source}: contact.mu must be > 0, got {mu}")
     if c["model"] not in gj.CONTACT_MODELS:
         raise UsageError(f"{source}: contact.model must be one of {', '.join(gj.CONTACT_MODELS)}, got {c['model']!r}")
+    if c["cone_edges"] < 3:
+        raise UsageError(f"{source}: contact.cone_edges must be an integer >= 3, got {c['cone_edges']}")
     q = field(lambda: np.asarray(gj.kinematics.as_array("q", cfg["grasp"]["q"], (15,))), "grasp")
     wrist = field(lambda: np.asarray(gj.kinematics.as_array("wrist", cfg["grasp"]["wrist"], (6,))), "grasp")
     if q.ndim != 1 or wrist.ndim != 1:
@@ -163,7 +163,7 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
             "Q": float(gj.joint_limit_distance(q, hand.q_min, hand.q_max)),
             "rank_G": int(np.linalg.matrix_rank(G)),
             "ferrari_canny_epsilon": eps,
-            "force_closure": (eps is not None and eps > 1e-9),
+            "force_closure": None if eps is None else eps > 1e-9,
             "ik_round_trip_rad": float(np.abs(np.asarray(ik.q) - q).max()),
             "H_force_ratio_min": float(1.0 / np.sqrt(np.linalg.eigvalsh(H @ H.T).max())),
         },
@@ -238,7 +238,7 @@ def _print_table(rep: dict) -> None:
         ("rank G (eq. 2.19)", f"{m['rank_G']}"),
         ("Ferrari-Canny ε (8-edge cones, torque / max |c - cm|)",
          "n/a" if m["ferrari_canny_epsilon"] is None else f"{m['ferrari_canny_epsilon']:.4f}"),
-        ("force closure", "yes" if m["force_closure"] else "no"),
+        ("force closure", "n/a" if m["force_closure"] is None else ("yes" if m["force_closure"] else "no")),
         ("IK(FK(q)) - q, max", f"{m['ik_round_trip_rad']:.1e} rad"),
     ]
     mj = rep["mujoco"]
@@ -278,13 +278,16 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # the command line works in float64 throughout
     try:
         if args.cmd == "mjcf":
             import graspjax as gj
 
             if args.fingertip_radius < 0:
                 raise UsageError(f"--fingertip-radius must be >= 0, got {args.fingertip_radius}")
-            path = gj.write_hand_mjcf(args.out, gj.dlr_hit2(args.fingertip_radius, dtype="float32"))
+            path = gj.write_hand_mjcf(args.out, gj.dlr_hit2(args.fingertip_radius))
             print(f"wrote {path}  (view: python -m mujoco.viewer --mjcf={path})")
             return 0
         file = getattr(args, "file", None)
@@ -306,6 +309,3 @@ def main(argv: list[str] | None = None) -> int:
         print(f"graspjax: error: {msg}", file=sys.stderr)
         return 2
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from graspjax._validation import as_array, broadcast_batch, check_choice, is_concrete
+from graspjax._validation import as_array, broadcast_batch, check_choice, check_rotations, is_concrete
 from graspjax.kinematics import CONTACT_MODELS
 
 __all__ = [
@@ -49,7 +49,7 @@ def skew(r: jax.Array) -> jax.Array:
     Returns:
       (..., 3, 3).
     """
-    r = jnp.asarray(r)
+    r = as_array("r", r, (3,))
     x, y, z = r[..., 0], r[..., 1], r[..., 2]
     o = jnp.zeros_like(x)
     return jnp.stack([jnp.stack([o, -z, y], -1), jnp.stack([z, o, -x], -1), jnp.stack([-y, x, o], -1)], -2)
@@ -137,11 +137,7 @@ def _grasp_matrix_core(p_world_contact, R_world_contact, p_world_com, contact):
 
 def _check_frames(frames: jax.Array, nc: int) -> jax.Array:
     frames = as_array("frames", frames, (nc, 3, 3))
-    if is_concrete(frames) and frames.size:
-        R = np.asarray(frames)
-        err = np.abs(np.swapaxes(R, -1, -2) @ R - np.eye(3)).max()
-        if err > 1e-6 or np.any(np.linalg.det(R) <= 0):
-            raise ValueError(f"frames: not proper rotations (max |RᵀR - I| = {err:.3g}, or det <= 0)")
+    check_rotations("frames", frames)
     return frames
 
 
@@ -197,8 +193,14 @@ def grasp_matrix(
 
 
 def _qr_of_transpose(G: jax.Array):
-    """Gᵀ = Q R (reduced): G Gᵀ = Rᵀ R, so (G Gᵀ)⁻¹ needs only triangular solves with R."""
-    return jnp.linalg.qr(jnp.swapaxes(G, -1, -2), mode="reduced")
+    """Gᵀ = Q R (reduced): G Gᵀ = Rᵀ R, so (G Gᵀ)⁻¹ needs only triangular solves with R.
+
+    Also returns whether G has full row rank 6 numerically: min |R_kk| > sqrt(eps) max |R_kk|.
+    """
+    Q, R = jnp.linalg.qr(jnp.swapaxes(G, -1, -2), mode="reduced")
+    d = jnp.abs(jnp.diagonal(R, axis1=-2, axis2=-1))
+    full_rank = jnp.min(d, axis=-1) > jnp.sqrt(jnp.finfo(G.dtype).eps) * jnp.max(d, axis=-1)
+    return Q, R, full_rank
 
 
 def _solve_upper(R: jax.Array, B: jax.Array) -> jax.Array:
@@ -216,8 +218,8 @@ def grasp_pinv(G: jax.Array) -> jax.Array:
     """Right pseudo-inverse G† = Gᵀ (G Gᵀ)⁻¹ (eq. 2.39).
 
     Computed from the QR factorization Gᵀ = Q R as G† = Q R⁻ᵀ (a triangular solve; the
-    condition number of G is not squared). G must have full row rank 6 (otherwise the result
-    is non-finite).
+    condition number of G is not squared). Where G is numerically rank deficient (min |R_kk| <=
+    sqrt(eps) max |R_kk|: no 6-D wrench space, e.g. contacts on a line) the result is NaN.
 
     Args:
       G: (..., 6, n) grasp matrix, n >= 6.
@@ -227,8 +229,8 @@ def grasp_pinv(G: jax.Array) -> jax.Array:
     G = _check_G(G)
 
     def core(G_):
-        Q, R = _qr_of_transpose(G_)
-        return _solve_upper(R, Q.T).T
+        Q, R, full_rank = _qr_of_transpose(G_)
+        return jnp.where(full_rank, _solve_upper(R, Q.T).T, jnp.nan)
 
     return jnp.vectorize(core, signature="(6,n)->(n,6)")(G)
 
@@ -236,7 +238,8 @@ def grasp_pinv(G: jax.Array) -> jax.Array:
 def hand_object_jacobian(G: jax.Array, J: jax.Array) -> jax.Array:
     """Hand-object Jacobian H = (G†)ᵀ J = (G Gᵀ)⁻¹ G J (eqs. 2.39-2.40), ν = H q̇ (eq. 2.41).
 
-    Computed as R⁻¹ Qᵀ J from Gᵀ = Q R (triangular solve, no explicit inverse).
+    Computed as R⁻¹ Qᵀ J from Gᵀ = Q R (triangular solve, no explicit inverse); NaN where G is
+    numerically rank deficient (see :func:`grasp_pinv`).
 
     Args:
       G: (..., 6, n) grasp matrix of full row rank.
@@ -249,7 +252,7 @@ def hand_object_jacobian(G: jax.Array, J: jax.Array) -> jax.Array:
     J = as_array("J", J, (G.shape[-1], None))
 
     def core(G_, J_):
-        Q, R = _qr_of_transpose(G_)
-        return _solve_upper(R, Q.T @ J_)
+        Q, R, full_rank = _qr_of_transpose(G_)
+        return jnp.where(full_rank, _solve_upper(R, Q.T @ J_), jnp.nan)
 
     return jnp.vectorize(core, signature="(6,n),(n,q)->(6,q)")(*broadcast_batch((G, 2), (J, 2)))

@@ -291,6 +291,16 @@ def make_hand(
     if np.any(qmin.reshape(nf, 3)[:, 2] <= 0) or np.any(qmax.reshape(nf, 3)[:, 2] >= np.pi):
         raise ValueError("q_min/q_max: the coupled flexion q2 must lie in (0, pi) for the closed-form IK")
 
+    # The IK takes the larger root of the quadratic in c = cos q2 (A.26); it is the only one in
+    # range while |chain(q2)| grows with c, i.e. for q2 < arccos(-l2 (l1 + l3) / (4 l1 l3)).
+    l1, l2, l3 = a[:, 2], a[:, 3], d[:, 4]
+    q2_branch = np.arccos(np.clip(-l2 * (l1 + l3) / (4 * l1 * l3), -1.0, 1.0))
+    if np.any(qmax.reshape(nf, 3)[:, 2] >= q2_branch):
+        raise ValueError(
+            f"q_max: the coupled flexion limit must stay below {np.rad2deg(q2_branch.min()):.1f}° for these link "
+            "lengths, where the closed-form IK's root stops being unique"
+        )
+
     r_tip = _as_float_array("fingertip_radius", fingertip_radius, ())
     if r_tip < 0:
         raise ValueError(f"fingertip_radius: must be >= 0 m, got {float(r_tip)}")

@@ -16,7 +16,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from graspjax._validation import as_array, check_choice, vectorize
+from graspjax._validation import as_array, check_choice, check_rotations, vectorize
 from graspjax.hand_model import HandModel
 
 __all__ = [
@@ -68,6 +68,7 @@ def rotation_xyz_fixed(angles: jax.Array) -> jax.Array:
     Returns:
       (..., 3, 3) rotation matrices.
     """
+    angles = as_array("angles", angles, (3,))
     return _mm(_mm(_rot_z(angles[..., 2]), _rot_y(angles[..., 1])), _rot_x(angles[..., 0]))
 
 
@@ -287,17 +288,24 @@ def _finger_ik_core(p_base, l1, l2, l3):
     return jnp.stack([q0, q1, q2], -1), in_range
 
 
-def finger_inverse_kinematics(hand: HandModel, p_base_tip: jax.Array, *, limit_tol: float = 1e-9) -> IKSolution:
+def _default_limit_tol(dtype) -> float:
+    """1e-9 rad in float64; in float32 IK∘FK errs by ~1e-6 rad, so allow 1e-4 rad (0.006°)."""
+    return 1e-9 if jnp.finfo(dtype).eps < 1e-10 else 1e-4
+
+
+def finger_inverse_kinematics(hand: HandModel, p_base_tip: jax.Array, *, limit_tol: float | None = None) -> IKSolution:
     """Per-finger closed-form inverse kinematics in the finger base frames (Appendix A.2).
 
     Args:
       hand: the hand model.
       p_base_tip: (..., nf, 3) target tip points E_i, each in its own base frame {b_i} [m].
-      limit_tol: tolerance [rad] on the joint limits for ``within_limits``.
+      limit_tol: tolerance [rad] on the joint limits for ``within_limits`` (default 1e-9 in
+        float64, 1e-4 in float32).
     Returns:
       :class:`IKSolution` (its ``q`` stacks the fingers in the order of ``q``).
     """
     p = as_array("p_base_tip", p_base_tip, (hand.n_fingers, 3))
+    limit_tol = _default_limit_tol(p.dtype) if limit_tol is None else limit_tol
     l1, l2, l3 = hand.dh_a[:, 2], hand.dh_a[:, 3], hand.dh_d[:, 4]
 
     def core(p_):
@@ -321,7 +329,7 @@ def inverse_kinematics(
     p_world_tip: jax.Array,
     wrist: jax.Array,
     *,
-    limit_tol: float = 1e-9,
+    limit_tol: float | None = None,
 ) -> IKSolution:
     """Joint angles placing every fingertip E_i at a world point, for a given wrist pose.
 
@@ -333,7 +341,8 @@ def inverse_kinematics(
       hand: the hand model.
       p_world_tip: (..., nf, 3) targets [m].
       wrist: (..., 6) wrist pose.
-      limit_tol: tolerance [rad] on the joint limits for ``within_limits``.
+      limit_tol: tolerance [rad] on the joint limits for ``within_limits`` (default 1e-9 in
+        float64, 1e-4 in float32).
     Returns:
       :class:`IKSolution`; ``q`` is finite even where a target is unreachable.
     """
@@ -407,6 +416,7 @@ def hand_jacobian(
     q = _check_q(hand, q)
     wrist = as_array("wrist", wrist, (6,))
     R = as_array("R_world_contact", R_world_contact, (hand.n_fingers, 3, 3))
+    check_rotations("R_world_contact", R)
     if p_world_contact is None:
 
         def core(q_, w_, R_):

@@ -164,8 +164,10 @@ def _inverse_squared_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, ja
     eta_hat = eta / jnp.linalg.norm(eta, axis=-1, keepdims=True)  # (k, 6)
     force = H.T @ eta_hat.T  # (nq, k)
     R = jnp.linalg.qr(H.T, mode="r")  # (6, 6)
+    d = jnp.abs(jnp.diagonal(R))
+    full_rank = jnp.min(d) > jnp.sqrt(jnp.finfo(H.dtype).eps) * jnp.max(d)  # else NaN: no 6-D ellipsoid
     velocity = jax.scipy.linalg.solve_triangular(R.T, eta_hat.T, lower=True)  # (6, k)
-    return jnp.sum(force * force, axis=0), jnp.sum(velocity * velocity, axis=0)
+    return jnp.sum(force * force, axis=0), jnp.where(full_rank, jnp.sum(velocity * velocity, axis=0), jnp.nan)
 
 
 def transmission_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -1,5 +1,6 @@
 """The `graspjax` command: the built-in grasp evaluates, bad input exits 2 with one line."""
 import json
+import pathlib
 import subprocess
 import sys
 
@@ -11,7 +12,10 @@ from graspjax import cli
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "graspjax.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+    """The installed console script when there is one (pip install), else ``python -m graspjax``."""
+    script = pathlib.Path(sys.executable).with_name("graspjax")
+    cmd = [str(script)] if script.exists() else [sys.executable, "-m", "graspjax"]
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +60,7 @@ def test_table_and_json_output(capsys):
         ("[object\n", "not valid TOML"),
         ("[hand]\nfingertip_radius = -1.0\n", "fingertip_radius"),
         ("[object]\norientation = [0.0, 0.0]\n", "orientation"),
+        ("[contact]\ncone_edges = 2\n", "contact.cone_edges"),
     ],
 )
 def test_bad_grasp_files_exit_2_with_one_line(tmp_path, capsys, content, needle):
@@ -99,6 +104,9 @@ def test_mjcf_command_writes_a_loadable_model(tmp_path, capsys):
     assert m.geom("thumb_tip").size[0] == pytest.approx(0.01)
     assert cli.main(["mjcf", "--out", str(tmp_path / "h2.xml"), "--fingertip-radius", "-1"]) == 2
     assert not (tmp_path / "h2.xml").exists()
+    # the command writes exactly the model the library generates (full float64 precision)
+    assert cli.main(["mjcf", "--out", str(tmp_path / "h3.xml")]) == 0
+    assert (tmp_path / "h3.xml").read_text() == graspjax.hand_mjcf(graspjax.dlr_hit2())
 
 
 def test_example_configs_place_their_fingertips_on_the_surface():

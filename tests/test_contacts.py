@@ -226,7 +226,30 @@ def test_bad_input_raises_naming_the_field(rng):
     with pytest.raises(ValueError, match="frames"):
         graspjax.grasp_matrix(points, None, com, frames=random_rotations(rng, 4))
     G = graspjax.grasp_matrix(points, normals, com)
-    with pytest.raises(ValueError, match="G"):
+    with pytest.raises(ValueError, match=r"^G:"):
         graspjax.grasp_pinv(G[:, :5])
-    with pytest.raises(ValueError, match="J"):
+    with pytest.raises(ValueError, match=r"^J:"):
         graspjax.hand_object_jacobian(G, np.ones((12, 15)))
+
+
+def test_pinv_and_grasp_matrix_derivatives_match_finite_differences(rng):
+    """d G†/d points and d G/d com against central differences (float64), forward and reverse."""
+    phi = rng.uniform(-np.pi, np.pi, 5)
+    h = rng.uniform(-0.05, 0.05, 5)
+    points = np.stack([0.02 * np.cos(phi), h, -0.02 * np.sin(phi)], -1)
+    normals = -np.stack([np.cos(phi), np.zeros(5), -np.sin(phi)], -1)
+    com = np.array([0.001, -0.002, 0.003])
+    pinv = lambda x: graspjax.grasp_pinv(graspjax.grasp_matrix(x.reshape(5, 3), normals, com)).reshape(-1)  # noqa: E731
+    np.testing.assert_allclose(jax.jacfwd(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(jax.jacrev(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=1e-6, atol=1e-6)
+    of_com = lambda c: graspjax.grasp_matrix(points, normals, c).reshape(-1)  # noqa: E731
+    np.testing.assert_allclose(jax.jacfwd(of_com)(com), central_fd(of_com, com), atol=1e-9)
+
+
+def test_rank_deficient_grasp_gives_nan_not_garbage():
+    points = np.tile([[0.02, 0.0, 0.0]], (5, 1))  # five contacts at one point: rank G = 3
+    normals = np.tile([[-1.0, 0.0, 0.0]], (5, 1))
+    G = graspjax.grasp_matrix(points, normals, np.zeros(3))
+    assert np.linalg.matrix_rank(np.asarray(G)) == 3
+    assert bool(jnp.all(jnp.isnan(graspjax.grasp_pinv(G))))
+    assert bool(jnp.all(jnp.isnan(graspjax.hand_object_jacobian(G, np.eye(15)))))

@@ -128,3 +128,32 @@ def test_dtype_float32(hand):
     p64 = graspjax.fingertip_positions(hand, q, np.zeros(6))
     assert p32.dtype == jnp.float32
     np.testing.assert_allclose(p32, p64, atol=1e-6)
+
+
+# SPEC §3 typed in literally (rotation rows, translations in cm; ring entry (1, 2) = +0.087156),
+# independent of the module's own tables.
+_SPEC_ROWS = {
+    "thumb": ([[0.429051, -0.571047, -0.699872], [0.187173, 0.814200, -0.549586], [0.883675, 0.104803, 0.456218]],
+              [6.2569057, 4.4544548, 8.0044647]),
+    "index": ([[0, -0.087156, 0.996195], [0, -0.996195, -0.087156], [1, 0, 0]], [-0.2529881, 3.6800135, 10.8743545]),
+    "middle": ([[0, 0, 1], [0, -1, 0], [1, 0, 0]], [-0.37, 1, 11.9043545]),
+    "ring": ([[0, 0.087156, 0.996195], [0, -0.996195, 0.087156], [1, 0, 0]], [-0.2529881, -1.6800135, 11.4043545]),
+    "pinky": ([[0, 0.173648, 0.984808], [0, -0.984808, 0.173648], [1, 0, 0]], [0.0971571, -4.3396306, 9.5043545]),
+}
+
+
+def test_base_transforms_match_the_spec_table_literally(hand):
+    T = np.asarray(hand.T_wrist_base)
+    for i, name in enumerate(hand.finger_names):
+        rows, t_cm = _SPEC_ROWS[name]
+        np.testing.assert_allclose(T[i, :3, :3], rows, atol=2e-6)
+        np.testing.assert_allclose(T[i, :3, 3], np.asarray(t_cm) / 100.0, atol=1e-15)
+    np.testing.assert_allclose(hand.q_min, np.deg2rad(np.tile([-15.0, 5.0, 5.0], 5)), atol=1e-15)
+    np.testing.assert_allclose(hand.q_max, np.deg2rad(np.tile([15.0, 85.0, 65.0], 5)), atol=1e-15)
+
+
+def test_flexion_limit_beyond_the_unique_ik_branch_is_rejected():
+    # |chain(q2)| stops growing with cos q2 at arccos(-l2 (l1 + l3) / (4 l1 l3)) = 111.3° for the DLR links
+    with pytest.raises(ValueError, match="q_max: the coupled flexion limit"):
+        graspjax.make_hand(**_kwargs(q_max=np.deg2rad([15.0, 85.0, 115.0])))
+    graspjax.make_hand(**_kwargs(q_max=np.deg2rad([15.0, 85.0, 110.0])))  # still fine

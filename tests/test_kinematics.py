@@ -197,3 +197,30 @@ def test_wrist_transform_is_xyz_fixed_angles():
 def test_bad_input_raises_value_error_naming_the_field(hand, call, field):
     with pytest.raises(ValueError, match=field):
         call(hand)
+
+
+def test_link_frame_orientations_match_finite_differences(hand, rng):
+    """d(link frames)/dq by autodiff equals central finite differences (rotations included)."""
+    q, wrist = random_postures(hand, rng, 1)
+    f = lambda qq: np.asarray(frames_fn(hand, qq, wrist[0]))[..., :3, :].reshape(-1)  # noqa: E731
+    J_ad = np.asarray(jax.jacfwd(lambda qq: graspjax.link_frames(hand, qq, wrist[0])[..., :3, :].reshape(-1))(q[0]))
+    np.testing.assert_allclose(J_ad, central_fd(f, q[0]), atol=1e-8)
+
+
+def test_float32_ik_at_the_limits(rng):
+    h32 = graspjax.dlr_hit2(dtype=jnp.float32)
+    lo, hi = np.asarray(h32.q_min[:3]), np.asarray(h32.q_max[:3])
+    q = np.tile(np.array(list(itertools.product(*zip(lo, hi)))), 5).astype(np.float32)
+    wrist = jnp.asarray([0.1, -0.05, 0.3, 0.2, -0.4, 1.0], jnp.float32)
+    sol = graspjax.inverse_kinematics(h32, graspjax.fingertip_positions(h32, q, wrist), wrist)
+    assert sol.q.dtype == jnp.float32
+    assert bool(jnp.all(sol.within_limits))
+    np.testing.assert_allclose(sol.q, q, atol=1e-4)
+
+
+def test_hand_jacobian_rejects_frames_that_are_not_rotations(hand):
+    with pytest.raises(ValueError, match="R_world_contact: not proper rotations"):
+        graspjax.hand_jacobian(hand, hand.q_mid, np.zeros(6), 3 * np.broadcast_to(np.eye(3), (5, 3, 3)))
+    with pytest.raises(ValueError, match="angles"):
+        graspjax.rotation_xyz_fixed([0.1, 0.2])
+    np.testing.assert_allclose(graspjax.rotation_xyz_fixed([0.0, 0.0, 0.0]), np.eye(3))

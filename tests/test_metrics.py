@@ -375,17 +375,17 @@ def test_bad_input_raises_naming_the_field(hand, rng):
     for mu in (0.0, -0.3):
         with pytest.raises(ValueError, match="mu"):
             graspjax.ferrari_canny_epsilon(points, normals, com, mu)
-    with pytest.raises(ValueError, match="k"):
+    with pytest.raises(ValueError, match=r"^k:"):
         graspjax.is_force_closure(points, normals, com, 0.8, k=2)
     with pytest.raises(ValueError, match="torque_scale"):
         graspjax.primitive_wrenches(points, normals, com, 0.8, torque_scale=0.0)
     with pytest.raises(ValueError, match="normals"):
         graspjax.ferrari_canny_epsilon(points, normals[:, :2], com, 0.8)
-    with pytest.raises(ValueError, match="f"):
+    with pytest.raises(ValueError, match=r"^f:"):
         graspjax.force_norm(np.ones(7))
     with pytest.raises(ValueError, match="contact"):
         graspjax.force_norm(np.ones(6), "slippery")
-    with pytest.raises(ValueError, match="J"):
+    with pytest.raises(ValueError, match=r"^J:"):
         graspjax.manipulability(np.ones(15))
     with pytest.raises(ValueError, match="q_max"):
         graspjax.joint_limit_distance(hand.q_mid, hand.q_max, hand.q_min)
@@ -394,7 +394,7 @@ def test_bad_input_raises_naming_the_field(hand, rng):
     H = rng.normal(size=(6, 15))
     bad_H = H.copy()
     bad_H[0, 0] = np.nan
-    with pytest.raises(ValueError, match="H"):
+    with pytest.raises(ValueError, match=r"^H:"):
         graspjax.transmission_ratios(bad_H, FORCE_DIRS)
     with pytest.raises(ValueError, match="eta"):
         graspjax.transmission_ratios(H, np.zeros((1, 6)))

@@ -14,5 +14,8 @@ def test_readme_python_example_runs():
         exec(compile(block, "README.md", "exec"), ns)  # noqa: S102
     # the example's values are real: a 15 x 15 Jacobian, finite metrics and gradient
     assert ns["J"].shape == (15, 15) and ns["G"].shape == (6, 15)
-    assert np.isfinite(float(ns["M"])) and np.all(np.isfinite(ns["dM_dq"]))
+    assert np.linalg.matrix_rank(np.asarray(ns["G"])) == 6 and ns["eps"] > 0
+    assert float(ns["M"]) > 0 and np.all(np.isfinite(ns["dM_dq"]))
     assert bool(np.all(ns["sol"].within_limits))
+    np.testing.assert_allclose(ns["p"], ns["p_tip"], atol=1e-12)  # the fingertips are on the surface
+    np.testing.assert_allclose(ns["sol"].q, ns["q"], atol=1e-9)
