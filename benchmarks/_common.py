@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import datetime
+import importlib.metadata
 import json
 import os
 import pathlib
@@ -36,7 +37,7 @@ def machine_info() -> dict:
         "device": getattr(dev, "device_kind", str(dev)),
         "python": platform.python_version(),
         "jax": jax.__version__,
-        "jaxlib": jax.lib.__version__ if hasattr(jax.lib, "__version__") else None,
+        "jaxlib": importlib.metadata.version("jaxlib"),
         "numpy": np.__version__,
         "mujoco": mujoco.__version__,
         "x64": bool(jax.config.jax_enable_x64),
@@ -69,10 +70,11 @@ def time_jitted(fn, *args, repeats: int = 7, min_time: float = 0.2) -> dict:
     return {"compile_s": compile_s, "median_s": statistics.median(samples), "samples_s": samples}
 
 
-def write_json(name: str, payload: dict) -> pathlib.Path:
-    """Write ``benchmarks/results/<name>.json`` atomically (write-then-rename)."""
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.json"
+def write_json(name: str, payload: dict, folder=None) -> pathlib.Path:
+    """Write ``<folder>/<name>.json`` (default benchmarks/results/) atomically (write-then-rename)."""
+    folder = RESULTS if folder is None else pathlib.Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.json"
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
     tmp.replace(path)

@@ -1,7 +1,8 @@
 """Throughput of the jitted kinematics and grasp-evaluation pipeline vs MuJoCo C.
 
 Measures, for batches of postures: forward kinematics, closed-form IK, the hand Jacobian
-(eq. 2.12) and a whole grasp evaluation (FK, contact frames, G, J, M, Q, H) under ``jit``,
+(eq. 2.12) and a whole grasp evaluation (FK, normals, contact frames, G, J, H, M, Q and F of
+the minimum-norm force) under ``jit``,
 with compile time reported separately; the baseline is MuJoCo C's ``mj_kinematics`` (+
 ``mj_jacSite`` for the Jacobian) on the generated MJCF, one posture at a time on one core, in
 the same run. Writes ``benchmarks/results/kinematics_<backend>.json``.
@@ -48,6 +49,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--float32", action="store_true", help="float32 instead of float64")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--baseline-postures", type=int, default=2000)
+    ap.add_argument("--out", default=None, help="folder for the JSON (default benchmarks/results)")
     args = ap.parse_args(argv)
     if not args.float32:
         jax.config.update("jax_enable_x64", True)
@@ -71,7 +73,18 @@ def main(argv=None) -> dict:
         p = gj.fingertip_positions(hand, q, w)
         R = jnp.broadcast_to(jnp.eye(3, dtype=dtype), (B, 5, 3, 3))
         # a fresh jit per case and batch, so that the first call measures the compile time
+        def evaluate(q, w, obj=gj.cylinder(0.02, 0.15, dtype=dtype)):
+            """Whole grasp evaluation: tips, normals, frames, G, J, H, M, Q, F of f = G†(-w)."""
+            p_tip = gj.fingertip_positions(hand, q, w)
+            R_c = gj.contact_frames(gj.surface_normal(obj, p_tip))
+            G = gj.grasp_matrix(p_tip, None, obj.position, frames=R_c)
+            J = gj.hand_jacobian(hand, q, w, R_c, p_tip)
+            H = gj.hand_object_jacobian(G, J)
+            f0 = jnp.einsum("...ij,j->...i", gj.grasp_pinv(G), -gj.weight_wrench(obj))
+            return gj.force_norm(f0), gj.manipulability(J), gj.joint_limit_distance(q, hand.q_min, hand.q_max), H
+
         cases = {
+            "grasp_evaluation": (jax.jit(evaluate), (q, w)),
             "fingertip_positions": (jax.jit(lambda q, w: gj.fingertip_positions(hand, q, w)), (q, w)),
             "link_frames": (jax.jit(lambda q, w: gj.link_frames(hand, q, w)), (q, w)),
             "inverse_kinematics": (jax.jit(lambda p, w: gj.inverse_kinematics(hand, p, w)), (p, w)),
@@ -91,7 +104,7 @@ def main(argv=None) -> dict:
     for r in rows:
         r["speedup_vs_mujoco_c"] = (ref[r["op"]] / (r["median_s"] / r["batch"])) if r["op"] in ref else None
     payload = {"benchmark": "kinematics", "dtype": str(jnp.dtype(dtype)), "machine": machine_info(), "mujoco_c_baseline": base, "rows": rows}
-    path = write_json(f"kinematics_{jax.default_backend()}_{jnp.dtype(dtype).name}", payload)
+    path = write_json(f"kinematics_{jax.default_backend()}_{jnp.dtype(dtype).name}", payload, args.out)
     print(f"{'op':22s} {'batch':>6s} {'compile s':>9s} {'median s':>10s} {'us/item':>9s} {'items/s':>11s} {'x MuJoCo C':>10s}")
     for r in rows:
         sp = f"{r['speedup_vs_mujoco_c']:.1f}" if r["speedup_vs_mujoco_c"] else "-"
