@@ -6,8 +6,12 @@ Data flow, one module per stage: ``hand_model`` (parameters, host-side validatio
 ``mjcf`` (the MuJoCo model of the hand) -> ``cli``.
 """
 
-from graspjax import cli, contacts, hand_model, kinematics, metrics, mjcf, objects
-from graspjax.contacts import *  # noqa: F403
+from graspjax import _xla_flags
+
+_xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see the module
+
+from graspjax import cli, contacts, hand_model, kinematics, metrics, mjcf, objects  # noqa: E402
+from graspjax.contacts import *  # noqa: F403, E402
 from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, make_hand, validate_transform
 from graspjax.kinematics import (
     CONTACT_MODELS,

@@ -1,0 +1,52 @@
+"""Regression test for the jaxlib LAPACK deadlock that graspjax/_xla_flags.py works around."""
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+PROGRAM = textwrap.dedent(
+    """
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import graspjax as gj, jax.numpy as jnp, numpy as np
+    hand, obj = gj.dlr_hit2(), gj.cylinder(0.02, 0.15)
+    rng = np.random.default_rng(0)
+    q = jnp.asarray(rng.uniform(np.asarray(hand.q_min), np.asarray(hand.q_max), (256, 15)))
+    w = jnp.asarray(np.concatenate([rng.uniform(-0.1, 0.1, (256, 3)), rng.uniform(-3, 3, (256, 3))], 1))
+
+    @jax.jit
+    def evaluate(q, w):  # a determinant and QR factorizations in one program: hung without the flag
+        p = gj.fingertip_positions(hand, q, w)
+        R = gj.contact_frames(gj.surface_normal(obj, p))
+        G = gj.grasp_matrix(p, None, obj.position, frames=R)
+        J = gj.hand_jacobian(hand, q, w, R, p)
+        return gj.manipulability(J), gj.hand_object_jacobian(G, J)
+
+    for _ in range(40):
+        jax.block_until_ready(evaluate(q, w))
+    print("done")
+    """
+)
+
+
+def test_jitted_linear_algebra_does_not_deadlock():
+    env = {**os.environ, "XLA_FLAGS": ""}  # graspjax itself must set the flag
+    out = subprocess.run([sys.executable, "-c", PROGRAM], capture_output=True, text=True, timeout=240, env=env)
+    assert out.returncode == 0 and "done" in out.stdout, out.stderr[-2000:]
+
+
+def test_importing_after_backend_start_warns():
+    program = "import jax; jax.devices(); import warnings; warnings.simplefilter('error'); import graspjax"
+    out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "XLA_FLAGS": ""})
+    assert out.returncode != 0 and "could not set" in out.stderr
+
+
+@pytest.mark.parametrize("user_flags", ["--xla_cpu_enable_concurrency_optimized_scheduler=true"])
+def test_a_user_choice_is_kept(user_flags):
+    program = "import os, graspjax; print(os.environ['XLA_FLAGS'])"
+    out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=120,
+                         env={**os.environ, "XLA_FLAGS": user_flags})
+    assert out.stdout.strip() == user_flags
