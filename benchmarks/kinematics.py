@@ -5,7 +5,9 @@ Measures, for batches of postures: forward kinematics, closed-form IK, the hand 
 the minimum-norm force) under ``jit``,
 with compile time reported separately; the baseline is MuJoCo C's ``mj_kinematics`` (+
 ``mj_jacSite`` for the Jacobian) on the generated MJCF, one posture at a time on one core, in
-the same run. Writes ``benchmarks/results/kinematics_<backend>.json``.
+the same run (a Python loop over postures: it includes the per-call overhead of MuJoCo's Python
+bindings, a few µs, which a C caller would not pay). Writes
+``benchmarks/results/kinematics_<backend>_<dtype>.json``.
 
     python -m benchmarks.kinematics                 # default batches 1 ... 65536
     python -m benchmarks.kinematics --batches 1,1024 --float32
@@ -13,6 +15,7 @@ the same run. Writes ``benchmarks/results/kinematics_<backend>.json``.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import jax
@@ -91,6 +94,7 @@ def main(argv=None) -> dict:
             "hand_jacobian": (jax.jit(lambda q, w, R: gj.hand_jacobian(hand, q, w, R)), (q, w, R)),
         }
         for name, (fn, fargs) in cases.items():
+            print(f"  {name} batch {B} ...", file=sys.stderr, flush=True)
             t = time_jitted(fn, *fargs, repeats=args.repeats)
             rows.append({"op": name, "batch": B, **t, "per_item_us": 1e6 * t["median_s"] / B, "items_per_s": B / t["median_s"]})
     qb, wb = sample(args.baseline_postures)

@@ -63,7 +63,12 @@ def _check_nonzero_rows(name: str, x: jax.Array) -> None:
         raise ValueError(f"{name}: contains a zero vector (a direction is needed)")
 
 
-def _contact_frame_core(normal: jax.Array, reference: jax.Array) -> jax.Array:
+def _fallback_axis(reference: jax.Array) -> jax.Array:
+    """The world axis least aligned with the reference (first on ties; world x for world y)."""
+    return jax.nn.one_hot(jnp.argmin(jnp.abs(reference), axis=-1), 3, dtype=reference.dtype)
+
+
+def _contact_frame_core(normal: jax.Array, reference: jax.Array, fallback: jax.Array) -> jax.Array:
     n_hat = normal / jnp.linalg.norm(normal)
     r_hat = reference / jnp.linalg.norm(reference)
     # ô ∝ n̂ × r and t̂ = ô × n̂ is the normalized projection of r onto the tangent plane
@@ -72,7 +77,6 @@ def _contact_frame_core(normal: jax.Array, reference: jax.Array) -> jax.Array:
     o_raw = jnp.cross(n_hat, r_hat)
     # Fallback near n̂ ∥ r: the world axis least aligned with r (first on ties; world x for the
     # default y). It depends on r only, so it is at least 54.7° away from n̂ there.
-    fallback = jax.nn.one_hot(jnp.argmin(jnp.abs(r_hat)), 3, dtype=normal.dtype)
     o_fallback = jnp.cross(n_hat, fallback)
     tol = jnp.sqrt(jnp.finfo(normal.dtype).eps)
     use_reference = jnp.sum(o_raw * o_raw) > tol * tol
@@ -109,11 +113,13 @@ def contact_frames(normals: jax.Array, reference: jax.Array | None = None) -> ja
         reference = jnp.asarray(DEFAULT_FRAME_REFERENCE, dtype=normals.dtype)
     reference = as_array("reference", reference, (3,), dtype=normals.dtype)
     _check_nonzero_rows("reference", reference)
-    return _contact_frames_batched(*broadcast_batch((normals, 1), (reference, 1)))
+    # the fallback axis is computed before broadcasting: per reference, not per contact (a
+    # broadcast constant reference made XLA constant-fold a batch-sized argmin, 15 s to compile)
+    return _contact_frames_batched(*broadcast_batch((normals, 1), (reference, 1), (_fallback_axis(reference), 1)))
 
 
 # Jitted so that eager (host-side) callers such as the Ferrari-Canny ε compile once.
-_contact_frames_batched = jax.jit(jnp.vectorize(_contact_frame_core, signature="(3),(3)->(3,3)"))
+_contact_frames_batched = jax.jit(jnp.vectorize(_contact_frame_core, signature="(3),(3),(3)->(3,3)"))
 
 
 # --- grasp matrix ----------------------------------------------------------------------------------
