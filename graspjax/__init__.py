@@ -10,8 +10,9 @@ from graspjax import _xla_flags
 
 _xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see the module
 
-from graspjax import cli, contacts, hand_model, kinematics, metrics, mjcf, objects  # noqa: E402
+from graspjax import cli, contacts, force_optimization, hand_model, kinematics, metrics, mjcf, objects  # noqa: E402
 from graspjax.contacts import *  # noqa: F403, E402
+from graspjax.force_optimization import GFOResult, GFOStatus, solve_gfo  # noqa: E402
 from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, make_hand, validate_transform
 from graspjax.kinematics import (
     CONTACT_MODELS,

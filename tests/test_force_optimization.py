@@ -1,0 +1,113 @@
+"""solve_gfo against the conic reference (Clarabel through cvxpy), statuses, lane isolation."""
+import cvxpy as cp
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import graspjax
+from graspjax import GFOStatus
+
+solve = jax.jit(graspjax.solve_gfo)
+OBJ = graspjax.cylinder(0.02, 0.15, mass=0.2)
+W_EXT = np.asarray(graspjax.weight_wrench(OBJ))
+
+
+def cylinder_grasp(rng, nc):
+    coords = np.stack([rng.uniform(-0.06, 0.06, nc), rng.uniform(-np.pi, np.pi, nc)], -1)
+    p, R = graspjax.surface_frame(OBJ, coords)
+    return np.asarray(graspjax.grasp_matrix(p, None, OBJ.position, frames=R))
+
+
+def reference(G, w, mu):
+    """min ||fn|| s.t. G f = -w, ||(ft, fo)|| <= mu fn, by Clarabel."""
+    nc = G.shape[1] // 3
+    f = cp.Variable(3 * nc)
+    cons = [G @ f == -w] + [cp.SOC(mu * f[3 * i], f[3 * i + 1 : 3 * i + 3]) for i in range(nc)]
+    prob = cp.Problem(cp.Minimize(cp.norm(f[0::3])), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    return prob.status, prob.value, f.value
+
+
+@pytest.fixture(scope="module")
+def grasps():
+    rng = np.random.default_rng(7)
+    return {nc: [cylinder_grasp(rng, nc) for _ in range(6)] for nc in (3, 5, 6)}
+
+
+def test_optimum_matches_clarabel_or_both_say_infeasible(grasps):
+    n_optimal = n_infeasible = 0
+    for nc, Gs in grasps.items():
+        res = solve(np.stack(Gs), W_EXT, 0.8)
+        for k, G in enumerate(Gs):
+            status, F_ref, f_ref = reference(G, W_EXT, 0.8)
+            if status.startswith("optimal"):
+                n_optimal += 1
+                assert int(res.status[k]) == GFOStatus.CONVERGED
+                assert abs(float(res.F[k]) - F_ref) <= 1e-8 * F_ref
+                f = np.asarray(res.f[k])
+                np.testing.assert_allclose(G @ f, -W_EXT, atol=1e-9)  # equilibrium, eq. 2.27
+                fb = f.reshape(nc, 3)
+                assert np.all(np.hypot(fb[:, 1], fb[:, 2]) <= 0.8 * fb[:, 0] + 1e-9)  # cones, eq. 2.25
+                np.testing.assert_allclose(float(res.F[k]), np.linalg.norm(fb[:, 0]), rtol=1e-12)
+            else:
+                assert status == "infeasible"
+                n_infeasible += 1
+                assert int(res.status[k]) == GFOStatus.INFEASIBLE
+                assert bool(jnp.all(jnp.isnan(res.f[k])))  # never a plausible force
+    assert n_optimal >= 5 and n_infeasible >= 1  # both branches exercised
+
+
+def test_float32_matches_the_reference(grasps):
+    G = np.stack(grasps[6])
+    res64 = solve(G, W_EXT, 0.8)
+    res32 = graspjax.solve_gfo(jnp.asarray(G, jnp.float32), jnp.asarray(W_EXT, jnp.float32), jnp.float32(0.8))
+    ok = np.asarray(res64.status) == GFOStatus.CONVERGED
+    assert ok.any()
+    assert res32.f.dtype == jnp.float32
+    assert np.all(np.asarray(res32.status)[ok] == GFOStatus.CONVERGED)
+    np.testing.assert_allclose(np.asarray(res32.F)[ok], np.asarray(res64.F)[ok], rtol=1e-5)
+
+
+def test_one_sided_grasp_is_infeasible_and_a_nan_lane_leaves_the_others_bit_identical(grasps):
+    # all normals in a half-space (contacts within ±0.5 rad on one side) and little friction
+    rng = np.random.default_rng(3)
+    one_sided = []
+    for _ in range(4):
+        coords = np.stack([rng.uniform(-0.06, 0.06, 5), rng.uniform(-0.5, 0.5, 5)], -1)
+        p, R = graspjax.surface_frame(OBJ, coords)
+        one_sided.append(np.asarray(graspjax.grasp_matrix(p, None, OBJ.position, frames=R)))
+    res = solve(np.stack(one_sided), W_EXT, 0.1)
+    for k, Gk in enumerate(one_sided):
+        assert reference(Gk, W_EXT, 0.1)[0] == "infeasible"
+        assert int(res.status[k]) == GFOStatus.INFEASIBLE and bool(jnp.all(jnp.isnan(res.f[k])))
+    G = np.stack(grasps[5])
+    clean = solve(G, W_EXT, 0.8)
+    G_bad = G.copy()
+    G_bad[2, 0, 0] = np.nan
+    dirty = solve(G_bad, W_EXT, 0.8)
+    assert int(dirty.status[2]) == GFOStatus.NUMERICAL_FAILURE
+    keep = np.arange(len(G)) != 2
+    for a, b in zip(clean, dirty):
+        np.testing.assert_array_equal(np.asarray(a)[keep], np.asarray(b)[keep])
+
+
+def test_jit_vmap_and_loop_agree(grasps):
+    G = np.stack(grasps[5][:3])
+    batched = solve(G, W_EXT, 0.8)
+    looped = [graspjax.solve_gfo(G[k], W_EXT, 0.8) for k in range(3)]
+    vmapped = jax.vmap(solve, in_axes=(0, None, None))(G, W_EXT, 0.8)
+    for k in range(3):
+        np.testing.assert_allclose(np.asarray(batched.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)
+        np.testing.assert_allclose(np.asarray(vmapped.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)
+        assert int(batched.status[k]) == int(looped[k].status)
+
+
+def test_bad_input_names_the_field():
+    G = np.zeros((6, 15))
+    with pytest.raises(ValueError, match="^mu:"):
+        graspjax.solve_gfo(G, W_EXT, 0.0)
+    with pytest.raises(ValueError, match="^G:"):
+        graspjax.solve_gfo(np.zeros((6, 14)), W_EXT, 0.8)
+    with pytest.raises(ValueError, match="^w_ext:"):
+        graspjax.solve_gfo(G, np.zeros(5), 0.8)
