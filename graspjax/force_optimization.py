@@ -354,4 +354,4 @@ def solve_gfo(G, w_ext, mu, *, max_iterations: int = 50, tol: float | None = Non
         lambda G_, w_, mu_: _solve_one(G_, w_, mu_, max_iterations, tol),
         signature="(6,n),(6),()->(n),(),(6),(c,3),(),(),(),(),()",
     )
-    return core(*broadcast_batch((G, 2), (w_ext, 1), (mu, 0)))
+    return GFOResult(*core(*broadcast_batch((G, 2), (w_ext, 1), (mu, 0))))
