@@ -225,7 +225,6 @@ def _solve_one(G, w, mu, max_iterations: int, tol):
         W = scale_blocks(W_a, W_b)
         W_inv = scale_blocks(Wi_a, Wi_b)
         lam = cones.join(lam_a, lam_b)
-        W_inv2 = W_inv @ W_inv
         # Scaled quasi-definite KKT system in (dx, dy, dz̃ = W dz), solved densely with LU:
         # [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc. Unlike the normal equations
         # (cond up to 1e18 near the optimum) it stays well conditioned.
