@@ -1,4 +1,4 @@
-"""Grasp-force optimization (GFO) with exact Coulomb cones (thesis eqs. 2.25-2.29, 4.1).
+"""Grasp-force optimization (GFO) with exact Coulomb cones, differentiable (thesis eqs. 2.25-2.29, 4.1).
 
 For fixed contacts, find the contact forces of least normal-force norm that hold the object:
 
@@ -8,20 +8,27 @@ For fixed contacts, find the contact forces of least normal-force norm that hold
 
 It is solved exactly as the second-order-cone program
 
-    min t  s.t.  [G 0] x = -w,   (t, fn) ∈ Q^{nc+1},   (μ fn_i, ft_i, fo_i) ∈ Q³,
+    min t  s.t.  [G 0] x = -w,   s = -Gc x ∈ K = Q^{nc+1} × (Q³)^nc,
 
-x = (f, t), by a primal-dual interior-point method on the homogeneous self-dual embedding
-(Mehrotra predictor-corrector with Nesterov-Todd scaling, as ECOS and Clarabel do), written for
-one problem with fixed shapes and mapped over any leading axes. The embedding certifies
-infeasibility (no force-closure force exists) instead of returning a plausible force.
+x = (f, t), (t, fn) ∈ Q^{nc+1} and (μ fn_i, ft_i, fo_i) ∈ Q³, by the homogeneous self-dual
+interior-point method of :mod:`graspjax._socp`, mapped over any leading axes.
 
-The Newton systems are solved in the scaled quasi-definite form [[δI, Aᵀ, Mᵀ], [A, -δI, 0],
-[M, 0, -I]] with M = W⁻¹ Gc by dense LU plus iterative refinement: the normal equations
-(Gcᵀ W⁻² Gc, condition up to 1e18 near the optimum) stalled at ~1e-9.
+**Derivatives** (``jax.grad`` / ``jax.vjp`` / ``jax.jvp`` with respect to G, w_ext and μ) come from
+the implicit function theorem on the optimality conditions, not from unrolling the iterations:
 
-Status: first part of the GFO issue -- the solver, its statuses and the Clarabel comparison.
-Implicit differentiation, the ch. 7 sensitivities, SGI and the benchmark are still to come;
-``jax.grad`` through :func:`solve_gfo` is not supported yet.
+    c + Aᵀy + Gcᵀz = 0,   A x = b,   Gc x + s = 0,   s ∘ z = 0,
+
+linearized at the final (interior, nearly central) iterate, where the complementarity row
+becomes ds + W² dz = 0 with W the Nesterov-Todd scaling. In the scaled variables dz̃ = W dz this is
+the quasi-definite system [[0, Aᵀ, Mᵀ], [A, 0, 0], [M, 0, -I]], M = W⁻¹Gc, factored once in the
+forward pass (its LU is reused by every JVP/VJP, so a VJP costs a few triangular solves).
+At a strictly complementary, regular optimum this is the exact derivative up to O(gap).
+
+Degenerate optima -- a cone whose force and dual are both (nearly) at the apex or one at the apex
+and the other on the boundary (a contact weakly active), or a (nearly) singular KKT matrix
+(e.g. a rank-deficient grasp matrix) -- are reported as ``GFOStatus.DEGENERATE``: the forces are
+the converged optimum, and the derivative is that of the δ-regularized KKT system (finite, a
+generalized derivative; the true one does not exist there).
 """
 
 from __future__ import annotations
@@ -31,10 +38,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from graspjax import _socp
 from graspjax._validation import as_array, broadcast_batch, check_positive
 
 __all__ = ["GFOResult", "GFOStatus", "solve_gfo"]
-_REFINEMENT_STEPS = 3
+_POLISH_STEPS = 2
+_RCOND_DEGENERATE = 1e3  # KKT "singular" below this many machine epsilons (equilibrated 1-norm)
 
 
 class GFOStatus:
@@ -44,6 +53,12 @@ class GFOStatus:
     INFEASIBLE = 1  # certificate: no forces in the cones balance w_ext
     MAX_ITERATIONS = 2
     NUMERICAL_FAILURE = 3  # NaN/inf in the data or the iterates
+    DEGENERATE = 4  # converged, but not strictly complementary or KKT matrix (nearly) singular
+
+    @staticmethod
+    def solved(status):
+        """True where the forces are an optimum (CONVERGED or DEGENERATE)."""
+        return (status == GFOStatus.CONVERGED) | (status == GFOStatus.DEGENERATE)
 
 
 class GFOResult(NamedTuple):
@@ -52,11 +67,15 @@ class GFOResult(NamedTuple):
     Attributes:
       f: (..., 3 nc) optimal contact forces (fn, ft, fo) per contact, contact frames [N].
       F: (...,) optimal F = sqrt(Σ fn²) [N].
-      eq_multipliers: (..., 6) multipliers y of G f = -w_ext (for the objective F).
-      cone_duals: (..., nc, 3) dual vectors z_i ∈ Q³ of the friction cones.
+      eq_multipliers: (..., 6) multipliers y of G f = -w_ext, y = ∂F*/∂w_ext.
+      cone_duals: (..., nc, 3) dual vectors z_i ∈ Q³ of the friction cones (μ fn_i, ft_i, fo_i).
       iterations: (...,) interior-point iterations used.
       primal_residual, dual_residual, gap: (...,) final relative residuals and duality gap.
+      complementarity_margin: (...,) min over cones of λ_min(ŝ_i + ẑ_i), s and z normalized by
+        their largest entry: 0 means not strictly complementary.
+      kkt_rcond: (...,) estimate of the reciprocal 1-norm condition number of the KKT matrix.
       status: (...,) int32, a :class:`GFOStatus` code.
+    Unsolved problems (status not CONVERGED/DEGENERATE) have NaN forces, F and multipliers.
     """
 
     f: jax.Array
@@ -67,279 +86,238 @@ class GFOResult(NamedTuple):
     primal_residual: jax.Array
     dual_residual: jax.Array
     gap: jax.Array
+    complementarity_margin: jax.Array
+    kkt_rcond: jax.Array
     status: jax.Array
 
 
-# --- second-order-cone algebra, for a group of k cones of equal dimension d: arrays (k, d) ------
+def _arrow(cones, u):
+    """Dense block-diagonal arrow matrix Arw(u) = [[u0, u1ᵀ], [u1, u0 I]] per cone, (m, m)."""
+    m, nc = cones.m, cones.nc
+    out = jnp.zeros((m, m), u.dtype)
+    for start, d in [(0, nc + 1)] + [(nc + 1 + 3 * i, 3) for i in range(nc)]:  # static, small
+        blk = u[start : start + d]
+        arw = blk[0] * jnp.eye(d, dtype=u.dtype)
+        arw = arw.at[0, 1:].set(blk[1:]).at[1:, 0].set(blk[1:])
+        out = out.at[start : start + d, start : start + d].set(arw)
+    return out
 
 
-def _jdot(u, v):
-    return u[:, 0] * v[:, 0] - jnp.sum(u[:, 1:] * v[:, 1:], axis=1)
+def _cone_row_scale(cones, s, z):
+    """Per-cone row scaling 1/(‖s_i‖ + ‖z_i‖) of the complementarity rows, (m,)."""
+    tiny = jnp.finfo(s.dtype).tiny
+    sa, sb = cones.split(s)
+    za, zb = cones.split(z)
+    da = 1.0 / jnp.maximum(jnp.linalg.norm(sa, axis=1) + jnp.linalg.norm(za, axis=1), tiny)
+    db = 1.0 / jnp.maximum(jnp.linalg.norm(sb, axis=1) + jnp.linalg.norm(zb, axis=1), tiny)
+    return cones.join(jnp.broadcast_to(da[:, None], sa.shape), jnp.broadcast_to(db[:, None], sb.shape))
 
 
-def _jordan(u, v):
-    """u ∘ v = (uᵀv, u0 v1 + v0 u1)."""
+def _kkt_matrix(G, mu, s, z, cones, D=None):
+    """Linearized KKT matrix at (s, z) and the scaled Arw(z) that maps r3 into its right-hand side.
+
+    Rows: dual feasibility Aᵀdy + Gcᵀdz, primal feasibility A dx, and the complementarity
+    D (Arw(z) ds + Arw(s) dz) = 0 with ds = r3 - Gc dx, D a per-cone row scaling.
+    """
+    dtype = G.dtype
+    nc = cones.nc
+    n, p, m = 3 * nc + 1, 6, cones.m
+    A = jnp.concatenate([G, jnp.zeros((p, 1), dtype)], axis=1)
+    Gc = _socp.cone_matrix(nc, mu, dtype)
+    D = (_cone_row_scale(cones, s, z) if D is None else D)[:, None]
+    Lz = D * _arrow(cones, z)
+    Ls = D * _arrow(cones, s)
+    K = jnp.zeros((n + p + m, n + p + m), dtype)
+    K = K.at[:n, n : n + p].set(A.T).at[:n, n + p :].set(Gc.T)
+    K = K.at[n : n + p, :n].set(A).at[n + p :, :n].set(-Lz @ Gc)
+    K = K.at[n + p :, n + p :].set(Ls)
+    return K, Lz
+
+
+def _equilibrate(K, sweeps: int = 4):
+    """Ruiz scaling: r, c with diag(r) K diag(c) of unit max-norm rows and columns."""
+    tiny = jnp.finfo(K.dtype).tiny
+    r = jnp.ones(K.shape[0], K.dtype)
+    c = jnp.ones(K.shape[1], K.dtype)
+    for _ in range(sweeps):
+        Ks = r[:, None] * K * c[None, :]
+        r = r / jnp.sqrt(jnp.maximum(jnp.max(jnp.abs(Ks), axis=1), tiny))
+        Ks = r[:, None] * K * c[None, :]
+        c = c / jnp.sqrt(jnp.maximum(jnp.max(jnp.abs(Ks), axis=0), tiny))
+    return r, c
+
+
+def _rcond_estimate(K, lu):
+    """1-norm reciprocal condition estimate of K from its LU (one Hager/Higham step)."""
+    N = K.shape[0]
+    e = jnp.where(jnp.arange(N) % 2 == 0, 1.0, -1.0).astype(K.dtype) / N
+    x = jax.scipy.linalg.lu_solve(lu, e)
+    xi = jnp.sign(x)
+    v = jax.scipy.linalg.lu_solve(lu, xi, trans=1)
+    j = jnp.argmax(jnp.abs(v))
+    x2 = jax.scipy.linalg.lu_solve(lu, jnp.zeros(N, K.dtype).at[j].set(1.0))
+    inv_norm = jnp.maximum(jnp.sum(jnp.abs(x)) / jnp.sum(jnp.abs(e)), jnp.sum(jnp.abs(x2)))
+    K_norm = jnp.max(jnp.sum(jnp.abs(K), axis=0))
+    return 1.0 / (K_norm * inv_norm)
+
+
+def _complementarity_margin(s, z, cones):
+    """min_i λ_min(s_i/‖s‖∞ + z_i/‖z‖∞) over the friction cones (and the (t, fn) cone)."""
+    tiny = jnp.finfo(s.dtype).tiny
+    s_hat = s / jnp.maximum(jnp.max(jnp.abs(s)), tiny)
+    z_hat = z / jnp.maximum(jnp.max(jnp.abs(z)), tiny)
+    a, b = cones.split(s_hat + z_hat)
+    lam_a = a[:, 0] - jnp.linalg.norm(a[:, 1:], axis=1)
+    lam_b = b[:, 0] - jnp.linalg.norm(b[:, 1:], axis=1)
+    return jnp.minimum(jnp.min(lam_a), jnp.min(lam_b))
+
+
+def _polish(G, w, mu, x, y, z, cones, steps: int):
+    """Newton steps on the exact optimality conditions from the interior-point solution.
+
+    R(x, y, z) = (c + Aᵀy + Gcᵀz, A x - b, D (s ∘ z)) with s = -Gc x; the Jacobian is the KKT
+    matrix of :func:`_kkt_matrix`. From the IPM's nearly optimal point a strictly complementary,
+    regular solution converges quadratically onto the cone boundaries, so the derivative below is
+    taken at the optimum itself rather than at an interior point. A step is kept only where it
+    lowers ‖R‖ and stays finite (degenerate lanes keep the IPM's point).
+    """
+    dtype = G.dtype
+    nc = cones.nc
+    n = 3 * nc + 1
+    A = jnp.concatenate([G, jnp.zeros((6, 1), dtype)], axis=1)
+    Gc = _socp.cone_matrix(nc, mu, dtype)
+    c = jnp.zeros(n, dtype).at[n - 1].set(1.0)
+    D = _cone_row_scale(cones, -Gc @ x, z)
+
+    def residual(x, y, z):
+        s = -Gc @ x
+        return jnp.concatenate([c + A.T @ y + Gc.T @ z, A @ x + w, D * cones.map2(_jordan_all, s, z)])
+
+    r = residual(x, y, z)
+    for _ in range(steps):  # static, small
+        K, _ = _kkt_matrix(G, mu, -Gc @ x, z, cones, D=D)
+        d = jnp.linalg.solve(K, -r)
+        x1, y1, z1 = x + d[:n], y + d[n : n + 6], z + d[n + 6 :]
+        r1 = residual(x1, y1, z1)
+        better = jnp.all(jnp.isfinite(r1)) & (jnp.linalg.norm(r1) < jnp.linalg.norm(r))
+        x, y, z, r = (jnp.where(better, new, old) for new, old in ((x1, x), (y1, y), (z1, z), (r1, r)))
+    return x, y, z, -Gc @ x
+
+
+def _jordan_all(u, v):
+    """u ∘ v for a group of cones, (k, d)."""
     return jnp.concatenate([jnp.sum(u * v, axis=1, keepdims=True), u[:, :1] * v[:, 1:] + v[:, :1] * u[:, 1:]], axis=1)
 
 
-def _jordan_solve(lam, d):
-    """x with lam ∘ x = d."""
-    det = _jdot(lam, lam)
-    x0 = (lam[:, 0] * d[:, 0] - jnp.sum(lam[:, 1:] * d[:, 1:], axis=1)) / det
-    x1 = (d[:, 1:] - x0[:, None] * lam[:, 1:]) / lam[:, :1]
-    return jnp.concatenate([x0[:, None], x1], axis=1)
+@jax.custom_jvp
+def _attach_derivatives(G, w, mu, x, y, z, s, factor, Lz, refine):
+    """Identity on the solution (x, y, z, s); its JVP is the implicit derivative (module docstring).
+
+    ``factor`` = (lu, piv, Ke, r, c): the LU of the equilibrated KKT matrix Ke = diag(r) K diag(c).
+    """
+    del G, w, mu, factor, Lz, refine
+    return x, y, z, s
 
 
-def _nt_scaling(s, z):
-    """Nesterov-Todd scaling of each cone: matrices W (k, d, d) with W z = W⁻¹ s = λ, and λ."""
-    k, d = s.shape
-    s_norm = jnp.sqrt(_jdot(s, s))
-    z_norm = jnp.sqrt(_jdot(z, z))
-    s_bar = s / s_norm[:, None]
-    z_bar = z / z_norm[:, None]
-    gamma = jnp.sqrt(0.5 * (1.0 + jnp.sum(s_bar * z_bar, axis=1)))
-    J = jnp.concatenate([jnp.ones((1,), s.dtype), -jnp.ones((d - 1,), s.dtype)])
-    w_bar = (s_bar + z_bar * J[None, :]) / (2.0 * gamma[:, None])  # w̄ᵀ J w̄ = 1
-    eta = jnp.sqrt(s_norm / z_norm)
-
-    def hyperbolic(wb):  # M(w̄) = [[w̄0, w̄1ᵀ], [w̄1, I + w̄1 w̄1ᵀ / (1 + w̄0)]]
-        w0, w1 = wb[:, :1], wb[:, 1:]
-        top = jnp.concatenate([w0, w1], axis=1)[:, None, :]
-        eye = jnp.broadcast_to(jnp.eye(d - 1, dtype=s.dtype), (k, d - 1, d - 1))
-        bottom = jnp.concatenate([w1[:, :, None], eye + w1[:, :, None] * w1[:, None, :] / (1.0 + w0[:, :, None])], axis=2)
-        return jnp.concatenate([top, bottom], axis=1)
-
-    W = eta[:, None, None] * hyperbolic(w_bar)
-    W_inv = hyperbolic(w_bar * J[None, :]) / eta[:, None, None]
-    lam = jnp.sum(W * z[:, None, :], axis=2)
-    return W, W_inv, lam
-
-
-def _max_step(x, dx):
-    """Largest α >= 0 with x + α dx in the cones (x interior); +inf if unbounded. (k,)"""
-    sq = jnp.sqrt(_jdot(x, x))
-    x_bar = x / sq[:, None]
-    rho0 = (x_bar[:, 0] * dx[:, 0] - jnp.sum(x_bar[:, 1:] * dx[:, 1:], axis=1)) / sq
-    rho1 = dx[:, 1:] / sq[:, None] - ((rho0 + dx[:, 0] / sq) / (x_bar[:, 0] + 1.0))[:, None] * x_bar[:, 1:]
-    denom = jnp.linalg.norm(rho1, axis=1) - rho0
-    return jnp.where(denom > 0, 1.0 / jnp.where(denom > 0, denom, 1.0), jnp.inf)
-
-
-# --- the conic program --------------------------------------------------------------------------
-
-
-class _Cones(NamedTuple):
-    nc: int
-
-    @property
-    def m(self):
-        return (self.nc + 1) + 3 * self.nc
-
-    def split(self, v):
-        return v[: self.nc + 1][None, :], v[self.nc + 1 :].reshape(self.nc, 3)
-
-    def join(self, a, b):
-        return jnp.concatenate([a.reshape(-1), b.reshape(-1)])
-
-    def map2(self, fn, u, v):
-        ua, ub = self.split(u)
-        va, vb = self.split(v)
-        return self.join(fn(ua, va), fn(ub, vb))
-
-    def identity(self, dtype):
-        e = jnp.zeros(self.m, dtype)
-        return e.at[0].set(1.0).at[self.nc + 1 + 3 * jnp.arange(self.nc)].set(1.0)
-
-
-def _cone_matrix(nc: int, mu, dtype):
-    """Gc with s = -Gc x: rows (t, fn_1..fn_nc) then (μ fn_i, ft_i, fo_i); x = (f (3nc), t)."""
-    n = 3 * nc + 1
-    rows0 = jnp.zeros((nc + 1, n), dtype).at[0, n - 1].set(-1.0)
-    rows0 = rows0.at[1 + jnp.arange(nc), 3 * jnp.arange(nc)].set(-1.0)
-    rows = jnp.zeros((3 * nc, n), dtype)
-    idx = jnp.arange(nc)
-    rows = rows.at[3 * idx, 3 * idx].set(-mu)
-    rows = rows.at[3 * idx + 1, 3 * idx + 1].set(-1.0)
-    rows = rows.at[3 * idx + 2, 3 * idx + 2].set(-1.0)
-    return jnp.concatenate([rows0, rows], axis=0)
+@_attach_derivatives.defjvp
+def _attach_derivatives_jvp(primals, tangents):
+    G, w, mu, x, y, z, s, (lu, piv, Ke, r_eq, c_eq), Lz, refine = primals
+    dG, dw, dmu = tangents[:3]
+    dtype = G.dtype
+    nc = G.shape[1] // 3
+    n, p = 3 * nc + 1, 6
+    cones = _socp.Cones(nc)
+    f = x[: 3 * nc]
+    # r1 = -(dAᵀy + dGcᵀz), r2 = db - dA x, r3 = -dGc x  (dGc = ∂Gc/∂μ dμ: -dμ at rows (μ fn_i))
+    z_b = cones.split(z)[1]
+    fn = f[0::3]
+    zeros_nc = jnp.zeros((nc,), dtype)
+    per_contact = jnp.stack([dmu * z_b[:, 0], zeros_nc, zeros_nc], axis=1).reshape(-1)  # -(dGcᵀz)_f
+    r1 = jnp.concatenate([per_contact - dG.T @ y, jnp.zeros((1,), dtype)])
+    r2 = -dw - dG @ f
+    r3 = jnp.concatenate([jnp.zeros((nc + 1,), dtype), jnp.stack([dmu * fn, zeros_nc, zeros_nc], axis=1).reshape(-1)])
+    rhs = r_eq * jnp.concatenate([r1, r2, -Lz @ r3])  # K sol = rhs  <=>  Ke (sol / c) = r rhs
+    u = jax.scipy.linalg.lu_solve((lu, piv), rhs)
+    for _ in range(2):  # refinement toward the unregularized matrix (off for degenerate lanes)
+        u = u + refine * jax.scipy.linalg.lu_solve((lu, piv), rhs - Ke @ u)
+    sol = c_eq * u
+    dx, dy, dz = sol[:n], sol[n : n + p], sol[n + p :]
+    ds = r3 - _socp.cone_matrix(nc, mu, dtype) @ dx
+    return (x, y, z, s), (dx, dy, dz, ds)
 
 
 def _solve_one(G, w, mu, max_iterations: int, tol):
     dtype = G.dtype
     nc = G.shape[1] // 3
-    n, p = 3 * nc + 1, 6
-    cones = _Cones(nc)
-    m = cones.m
-    w_scale = jnp.maximum(jnp.linalg.norm(w), jnp.finfo(dtype).tiny)
-    b = -w / w_scale
-    A = jnp.concatenate([G, jnp.zeros((p, 1), dtype)], axis=1)
-    Gc = _cone_matrix(nc, mu, dtype)
-    h = jnp.zeros(m, dtype)
-    c = jnp.zeros(n, dtype).at[n - 1].set(1.0)
-    e = cones.identity(dtype)
-    degree = nc + 1
+    n = 3 * nc + 1
+    cones = _socp.Cones(nc)
     eps = jnp.finfo(dtype).eps
-    reg = 1e3 * eps  # static regularization of the two Cholesky factorizations
+    G0, w0, mu0 = (jax.lax.stop_gradient(v) for v in (G, w, mu))
+    raw = _socp.solve_socp(G0, w0, mu0, max_iterations, tol)
+    converged = raw.status == _socp.IPMStatus.CONVERGED
+    # a harmless stand-in problem for lanes that did not converge, so that no NaN/inf reaches
+    # their (masked) derivative computations
+    e = cones.identity(dtype)
+    G_k = jnp.where(converged, G0, jnp.eye(6, 3 * nc, dtype=dtype))
+    mu_k = jnp.where(converged, mu0, 1.0)
+    w_k = jnp.where(converged, w0, 0.0)
+    x_k = jnp.where(converged, raw.x, jnp.zeros_like(raw.x))
+    y_k = jnp.where(converged, raw.y, 0.0)
+    z_k = jnp.where(converged, raw.z, e)
+    x_k, y_k, z_k, s_k = _polish(G_k, w_k, mu_k, x_k, y_k, z_k, cones, _POLISH_STEPS)
+    s_k = jnp.where(converged, s_k, e)
+    K, Lz = _kkt_matrix(G_k, mu_k, s_k, z_k, cones)
+    # equilibrate once: Ke = diag(r) K diag(c) has unit rows and columns, so its condition number
+    # measures the KKT point's regularity rather than the units (N vs N·m, the cone scales)
+    r_eq, c_eq = _equilibrate(K)
+    Ke = r_eq[:, None] * K * c_eq[None, :]
+    reg_diag = jnp.concatenate([jnp.ones(n, dtype), -jnp.ones(6, dtype), jnp.ones(cones.m, dtype)])
+    lu_small = jax.scipy.linalg.lu_factor(Ke + (1e2 * eps) * jnp.diag(reg_diag))
+    rcond = _rcond_estimate(Ke, lu_small)
+    margin = _complementarity_margin(s_k, z_k, cones)
+    degenerate = (margin < jnp.sqrt(tol)) | (rcond < _RCOND_DEGENERATE * eps) | ~jnp.isfinite(rcond)
+    # degenerate lanes: a larger quasi-definite regularization and no refinement -> finite derivative
+    lu_big = jax.scipy.linalg.lu_factor(Ke + jnp.sqrt(eps) * jnp.diag(reg_diag))
+    lu, piv = (jnp.where(degenerate, big, small) for big, small in zip(lu_big, lu_small))
+    refine = jnp.where(degenerate, 0.0, 1.0).astype(dtype)
+    lu, piv, Ke, Lz, r_eq, c_eq = (jax.lax.stop_gradient(v) for v in (lu, piv, Ke, Lz, r_eq, c_eq))
+    x, y, z, s = _attach_derivatives(G, w, mu, x_k, y_k, z_k, s_k, (lu, piv, Ke, r_eq, c_eq), Lz, refine)
+    status = jnp.where(converged & degenerate, GFOStatus.DEGENERATE, raw.status).astype(jnp.int32)
+    solved = converged
 
-    def scale_blocks(W_a, W_b):
-        """Dense block-diagonal (m, m) from the two cone groups' (k, d, d) blocks."""
-        out = jnp.zeros((m, m), dtype)
-        out = out.at[: nc + 1, : nc + 1].set(W_a[0])
-        for i in range(nc):  # nc is static and small
-            j = nc + 1 + 3 * i
-            out = out.at[j : j + 3, j : j + 3].set(W_b[i])
-        return out
+    def masked(v):
+        return jnp.where(solved, v, jnp.nan)
 
-    def residuals(state):
-        x, y, z, s, tau, kappa = state[:6]
-        r_x = -(A.T @ y + Gc.T @ z + c * tau)
-        r_y = A @ x - b * tau
-        r_z = s + Gc @ x - h * tau
-        r_t = kappa + c @ x + b @ y + h @ z
-        return r_x, r_y, r_z, r_t
-
-    def metrics(state):
-        x, y, z, s, tau, kappa = state[:6]
-        xt, yt, zt, st = x / tau, y / tau, z / tau, s / tau
-        pres = jnp.maximum(jnp.linalg.norm(A @ xt - b) / (1.0 + jnp.linalg.norm(b)), jnp.linalg.norm(Gc @ xt + st - h))
-        dres = jnp.linalg.norm(A.T @ yt + Gc.T @ zt + c) / (1.0 + jnp.linalg.norm(c))
-        pcost = c @ xt
-        dcost = -(b @ yt + h @ zt)
-        gap = st @ zt
-        rel_gap = jnp.abs(pcost - dcost) / jnp.maximum(1.0, jnp.abs(pcost))
-        converged = (pres < tol) & (dres < tol) & ((gap < tol) | (rel_gap < tol))
-        # primal infeasibility certificate: Aᵀy + Gcᵀz = 0, z ∈ K, bᵀy + hᵀz < 0
-        certificate = b @ y + h @ z
-        infeasible = (certificate < 0) & (
-            jnp.linalg.norm(A.T @ y + Gc.T @ z) / jnp.maximum(-certificate, jnp.finfo(dtype).tiny) < tol
-        )
-        return converged, infeasible, pres, dres, gap
-
-    def body(state):
-        x, y, z, s, tau, kappa, it, status = state
-        r_x, r_y, r_z, r_t = residuals(state)
-        mu_gap = (s @ z + tau * kappa) / (degree + 1)
-
-        W_a, Wi_a, lam_a = _nt_scaling(*(cones.split(s)[0], cones.split(z)[0]))
-        W_b, Wi_b, lam_b = _nt_scaling(*(cones.split(s)[1], cones.split(z)[1]))
-        W = scale_blocks(W_a, W_b)
-        W_inv = scale_blocks(Wi_a, Wi_b)
-        lam = cones.join(lam_a, lam_b)
-        # Scaled quasi-definite KKT system in (dx, dy, dz̃ = W dz), solved densely with LU:
-        # [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc. Unlike the normal equations
-        # (cond up to 1e18 near the optimum) it stays well conditioned.
-        Mw = W_inv @ Gc
-        N = n + p + m
-        K = jnp.zeros((N, N), dtype)
-        K = K.at[:n, n : n + p].set(A.T).at[:n, n + p :].set(Mw.T)
-        K = K.at[n : n + p, :n].set(A).at[n + p :, :n].set(Mw)
-        K = K.at[n + p :, n + p :].set(-jnp.eye(m, dtype=dtype))
-        K_true = K
-        K = K.at[:n, :n].add(reg * jnp.eye(n, dtype=dtype)).at[n : n + p, n : n + p].add(-reg * jnp.eye(p, dtype=dtype))
-        lu = jax.scipy.linalg.lu_factor(K)
-
-        def kkt(r1, r2, r3):
-            """K [dx; dy; dz] = [r1; r2; r3], K = [[0, Aᵀ, Gcᵀ], [A, 0, 0], [Gc, 0, -W²]]."""
-            rhs = jnp.concatenate([r1, r2, W_inv @ r3])
-            sol = jax.scipy.linalg.lu_solve(lu, rhs)
-            for _ in range(_REFINEMENT_STEPS):
-                sol = sol + jax.scipy.linalg.lu_solve(lu, rhs - K_true @ sol)
-            dx, dy, dzt = sol[:n], sol[n : n + p], sol[n + p :]
-            return dx, dy, W_inv @ dzt
-
-        x1, y1, z1 = kkt(-c, b, h)
-        denom = c @ x1 + b @ y1 + h @ z1 - kappa / tau
-
-        def direction(sigma, d_s, d_k):
-            x2, y2, z2 = kkt((1 - sigma) * r_x, -(1 - sigma) * r_y, -(1 - sigma) * r_z - W @ cones.map2(_jordan_solve, lam, d_s))
-            dtau = (-(1 - sigma) * r_t - d_k / tau - (c @ x2 + b @ y2 + h @ z2)) / denom
-            dx, dy, dz = x2 + dtau * x1, y2 + dtau * y1, z2 + dtau * z1
-            # Δs from the linearized primal residual (eq. (c)): keeps s + Gc x = h τ consistent
-            # (the equivalent W(λ \ d_s) - W²Δz loses digits near the optimum).
-            ds = -(1 - sigma) * r_z - Gc @ dx + h * dtau
-            dkappa = (d_k - kappa * dtau) / tau
-            return dx, dy, dz, ds, dtau, dkappa
-
-        def step_length(ds, dz, dtau, dkappa):
-            steps = [
-                cones.map2(lambda u, v: _max_step(u, v)[:, None] * jnp.ones_like(u), s, ds),
-                cones.map2(lambda u, v: _max_step(u, v)[:, None] * jnp.ones_like(u), z, dz),
-            ]
-            a = jnp.minimum(jnp.min(steps[0]), jnp.min(steps[1]))
-            a = jnp.minimum(a, jnp.where(dtau < 0, -tau / jnp.where(dtau < 0, dtau, -1.0), jnp.inf))
-            a = jnp.minimum(a, jnp.where(dkappa < 0, -kappa / jnp.where(dkappa < 0, dkappa, -1.0), jnp.inf))
-            return a
-
-        # predictor (affine scaling)
-        d_s_aff = -_jordan_all(cones, lam, lam)
-        aff = direction(0.0, d_s_aff, -tau * kappa)
-        alpha_aff = jnp.minimum(1.0, step_length(aff[3], aff[2], aff[4], aff[5]))
-        sigma = (1.0 - alpha_aff) ** 3
-        # corrector (Mehrotra second-order term in the scaled space)
-        ds_scaled = W_inv @ aff[3]
-        dz_scaled = W @ aff[2]
-        d_s = -_jordan_all(cones, lam, lam) + sigma * mu_gap * e - _jordan_all(cones, ds_scaled, dz_scaled)
-        d_k = -tau * kappa + sigma * mu_gap - aff[4] * aff[5]
-        dx, dy, dz, ds, dtau, dkappa = direction(sigma, d_s, d_k)
-        alpha = jnp.minimum(1.0, 0.99 * step_length(ds, dz, dtau, dkappa))
-        new = (x + alpha * dx, y + alpha * dy, z + alpha * dz, s + alpha * ds, tau + alpha * dtau, kappa + alpha * dkappa)
-        converged, infeasible, *_ = metrics(new)
-        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(v)) for v in new]))
-        status = jnp.where(
-            ~finite,
-            GFOStatus.NUMERICAL_FAILURE,
-            jnp.where(converged, GFOStatus.CONVERGED, jnp.where(infeasible, GFOStatus.INFEASIBLE, GFOStatus.MAX_ITERATIONS)),
-        ).astype(jnp.int32)
-        new = tuple(jnp.where(finite, v_new, v_old) for v_new, v_old in zip(new, (x, y, z, s, tau, kappa)))
-        return (*new, it + 1, status)
-
-    def cond(state):
-        it, status = state[6], state[7]
-        return (it < max_iterations) & (status == GFOStatus.MAX_ITERATIONS)
-
-    data_ok = jnp.all(jnp.isfinite(G)) & jnp.all(jnp.isfinite(w)) & jnp.isfinite(mu)
-    state0 = (
-        jnp.zeros(n, dtype), jnp.zeros(p, dtype), e, e, jnp.ones((), dtype), jnp.ones((), dtype),
-        jnp.zeros((), jnp.int32),
-        jnp.where(data_ok, GFOStatus.MAX_ITERATIONS, GFOStatus.NUMERICAL_FAILURE).astype(jnp.int32),
-    )
-    x, y, z, s, tau, kappa, it, status = jax.lax.while_loop(cond, body, state0)
-    _, _, pres, dres, gap = metrics((x, y, z, s, tau, kappa))
-    solved = status == GFOStatus.CONVERGED
-    f = jnp.where(solved, x[: 3 * nc] / tau * w_scale, jnp.nan)
-    fn = f[0::3]
-    F = jnp.sqrt(jnp.sum(fn * fn))
-    y_out = jnp.where(solved, y / tau, jnp.nan)
-    z_out = jnp.where(solved, z / tau, jnp.nan)
+    f = masked(x[: 3 * nc])
     return GFOResult(
         f=f,
-        F=F,
-        eq_multipliers=y_out,
-        cone_duals=cones.split(z_out)[1],
-        iterations=it,
-        primal_residual=pres,
-        dual_residual=dres,
-        gap=gap,
+        F=masked(x[n - 1]),
+        eq_multipliers=masked(y),
+        cone_duals=cones.split(masked(z))[1],
+        iterations=raw.iterations,
+        primal_residual=raw.primal_residual,
+        dual_residual=raw.dual_residual,
+        gap=raw.gap,
+        complementarity_margin=jnp.where(solved, margin, jnp.nan),
+        kkt_rcond=jnp.where(solved, rcond, jnp.nan),
         status=status,
     )
 
 
-def _jordan_all(cones: _Cones, u, v):
-    return cones.map2(_jordan, u, v)
-
-
 def solve_gfo(G, w_ext, mu, *, max_iterations: int = 50, tol: float | None = None) -> GFOResult:
-    """Optimal grasp forces for fixed contacts, exact Coulomb cones (eqs. 2.25-2.29).
+    """Optimal grasp forces for fixed contacts, exact Coulomb cones (eqs. 2.25-2.29); differentiable.
 
     Args:
-      G: (..., 6, 3 nc) hard-finger grasp matrix (:func:`graspjax.grasp_matrix`).
+      G: (..., 6, 3 nc) hard-finger grasp matrix (:func:`graspjax.grasp_matrix`), nc >= 2.
       w_ext: (..., 6) external wrench (:func:`graspjax.weight_wrench`); equilibrium G f = -w_ext.
       mu: (...,) friction coefficient, > 0.
       max_iterations: interior-point iteration budget (static).
-      tol: relative tolerance on residuals and gap (default 1e-10 in float64, 1e-6 in float32).
+      tol: relative tolerance on residuals and gap (default 1e-10 in float64, 2e-6 in float32).
     Returns:
-      :class:`GFOResult`. Where ``status`` is not CONVERGED the forces and multipliers are NaN:
-      an infeasible problem is never returned as a plausible force.
+      :class:`GFOResult`. Where ``status`` is not CONVERGED or DEGENERATE the forces and
+      multipliers are NaN -- an infeasible problem is never returned as a plausible force -- and
+      their derivatives are zero. ``jax.grad``/``jvp``/``vjp`` of ``f``, ``F``, ``eq_multipliers``
+      and ``cone_duals`` with respect to G, w_ext and mu are implicit (module docstring).
     """
     G = as_array("G", G, (6, None))
     if G.shape[-1] % 3 or G.shape[-1] < 6:
@@ -351,6 +329,6 @@ def solve_gfo(G, w_ext, mu, *, max_iterations: int = 50, tol: float | None = Non
         tol = 1e-10 if G.dtype == jnp.float64 else 2e-6
     core = jnp.vectorize(
         lambda G_, w_, mu_: _solve_one(G_, w_, mu_, max_iterations, tol),
-        signature="(6,n),(6),()->(n),(),(6),(c,3),(),(),(),(),()",
+        signature="(6,n),(6),()->(n),(),(6),(c,3),(),(),(),(),(),(),()",
     )
     return GFOResult(*core(*broadcast_batch((G, 2), (w_ext, 1), (mu, 0))))

@@ -25,7 +25,7 @@ def reference(G, w, mu):
     f = cp.Variable(3 * nc)
     cons = [G @ f == -w] + [cp.SOC(mu * f[3 * i], f[3 * i + 1 : 3 * i + 3]) for i in range(nc)]
     prob = cp.Problem(cp.Minimize(cp.norm(f[0::3])), cons)
-    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13, max_iter=400)
     return prob.status, prob.value, f.value
 
 
@@ -44,6 +44,8 @@ def test_optimum_matches_clarabel_or_both_say_infeasible(grasps):
             if status.startswith("optimal"):
                 n_optimal += 1
                 assert int(res.status[k]) == GFOStatus.CONVERGED
+                # f*: Clarabel's own forces are accurate to ~1e-6 here; exactness is certified below
+                np.testing.assert_allclose(np.asarray(res.f[k]), f_ref, rtol=0, atol=2e-5 * np.abs(f_ref).max())
                 assert abs(float(res.F[k]) - F_ref) <= 1e-8 * F_ref
                 f = np.asarray(res.f[k])
                 np.testing.assert_allclose(G @ f, -W_EXT, atol=1e-9)  # equilibrium, eq. 2.27
@@ -58,6 +60,32 @@ def test_optimum_matches_clarabel_or_both_say_infeasible(grasps):
     assert n_optimal >= 5 and n_infeasible >= 1  # both branches exercised
 
 
+def test_returned_forces_and_multipliers_certify_optimality(grasps):
+    """Primal feasibility, dual feasibility of (y, z) and a zero duality gap, checked in numpy.
+
+    Dual of min t: z_0 = (1, v) ∈ Q^{nc+1} with v_i = (G_iᵀy)_n - μ z_i0, friction duals
+    z_i = ((G_iᵀy)_n ... ) ∈ Q³ with z_i1 = (G_iᵀy)_t, z_i2 = (G_iᵀy)_o; dual value w_extᵀy.
+    """
+    mu = 0.8
+    for nc, Gs in grasps.items():
+        res = solve(np.stack(Gs), W_EXT, mu)
+        for k, G in enumerate(Gs):
+            if not GFOStatus.solved(int(res.status[k])):
+                continue
+            f = np.asarray(res.f[k]).reshape(nc, 3)
+            y = np.asarray(res.eq_multipliers[k])
+            z = np.asarray(res.cone_duals[k])
+            Gty = (G.T @ y).reshape(nc, 3)
+            np.testing.assert_allclose(G @ f.reshape(-1), -W_EXT, atol=1e-12)
+            assert np.all(np.hypot(f[:, 1], f[:, 2]) <= mu * f[:, 0] + 1e-12)
+            np.testing.assert_allclose(z[:, 1:], Gty[:, 1:], atol=1e-10)
+            assert np.all(z[:, 0] >= np.hypot(z[:, 1], z[:, 2]) - 1e-10)
+            v = Gty[:, 0] - mu * z[:, 0]
+            assert np.linalg.norm(v) <= 1.0 + 1e-10
+            F = np.linalg.norm(f[:, 0])
+            assert abs(F - W_EXT @ y) <= 1e-10 * F  # zero gap: f is optimal, y = ∂F*/∂w_ext
+
+
 def test_float32_matches_the_reference(grasps):
     G = np.stack(grasps[6])
     res64 = solve(G, W_EXT, 0.8)
@@ -65,7 +93,8 @@ def test_float32_matches_the_reference(grasps):
     ok = np.asarray(res64.status) == GFOStatus.CONVERGED
     assert ok.any()
     assert res32.f.dtype == jnp.float32
-    assert np.all(np.asarray(res32.status)[ok] == GFOStatus.CONVERGED)
+    # DEGENERATE in float32 = regular in float64 but ill-conditioned at float32 precision
+    assert np.all(GFOStatus.solved(np.asarray(res32.status))[ok])
     np.testing.assert_allclose(np.asarray(res32.F)[ok], np.asarray(res64.F)[ok], rtol=1e-5)
 
 
