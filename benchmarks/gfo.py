@@ -89,7 +89,16 @@ def main(argv=None) -> dict:
         print(f"  solve_gfo batch {B} ...", file=sys.stderr, flush=True)
         t = time_jitted(fn, G, repeats=args.repeats)
         out = fn(G)
-        rows.append({"batch": B, **t, "solves_per_s": B / t["median_s"], "speedup_vs_clarabel": ref_s / (t["median_s"] / B),
+        # reverse mode: F*'s gradient with respect to G (one VJP through the implicit KKT system);
+        # timed as solve + VJP, reported as the VJP's extra cost relative to one solve
+        def total_force(G):
+            res = gj.solve_gfo(G, jnp.asarray(w, dtype), jnp.asarray(0.8, dtype))
+            return jnp.sum(jnp.where(gj.GFOStatus.solved(res.status), res.F, 0.0))
+
+        vjp_fn = jax.jit(jax.grad(total_force))
+        tv = time_jitted(vjp_fn, G, repeats=args.repeats)
+        rows.append({"batch": B, **t, "solve_plus_vjp_median_s": tv["median_s"],
+                     "vjp_cost_in_solves": (tv["median_s"] - t["median_s"]) / t["median_s"], "solves_per_s": B / t["median_s"], "speedup_vs_clarabel": ref_s / (t["median_s"] / B),
                      "converged": int(np.sum(np.asarray(out.status) == 0)), "infeasible": int(np.sum(np.asarray(out.status) == 1)),
                      "max_iterations": int(np.max(np.asarray(out.iterations)))})
     payload = {"benchmark": "gfo", "dtype": str(jnp.dtype(dtype)), "machine": machine_info(),
@@ -99,9 +108,9 @@ def main(argv=None) -> dict:
     path = write_json(f"gfo_{jax.default_backend()}_{jnp.dtype(dtype).name}", payload, args.out)
     print(f"Clarabel (Python API, one core): {1e6 * ref_s:.0f} us/problem = {1 / ref_s:.0f} solves/s; "
           f"max relative F difference to graspjax {agreement:.1e} on {int(both.sum())} problems")
-    print(f"{'batch':>6s} {'compile s':>9s} {'median s':>10s} {'solves/s':>10s} {'x Clarabel':>10s} {'conv':>6s} {'infeas':>6s} {'max it':>6s}")
+    print(f"{'batch':>6s} {'compile s':>9s} {'median s':>10s} {'solves/s':>10s} {'x Clarabel':>10s} {'VJP/solve':>9s} {'conv':>6s} {'infeas':>6s} {'max it':>6s}")
     for r in rows:
-        print(f"{r['batch']:6d} {r['compile_s']:9.2f} {r['median_s']:10.3g} {r['solves_per_s']:10.3g} {r['speedup_vs_clarabel']:10.2f} "
+        print(f"{r['batch']:6d} {r['compile_s']:9.2f} {r['median_s']:10.3g} {r['solves_per_s']:10.3g} {r['speedup_vs_clarabel']:10.2f} {r['vjp_cost_in_solves']:9.2f} "
               f"{r['converged']:6d} {r['infeasible']:6d} {r['max_iterations']:6d}")
     print(f"wrote {path}")
     return payload

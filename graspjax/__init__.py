@@ -3,16 +3,39 @@
 Data flow, one module per stage: ``hand_model`` (parameters, host-side validation) ->
 ``kinematics`` (FK, IK, hand Jacobian) -> ``objects`` (analytic surfaces) -> ``contacts``
 (contact frames, grasp matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
-``mjcf`` (the MuJoCo model of the hand) -> ``cli``.
+``force_optimization`` (exact-cone GFO, implicit derivatives) and ``synergies`` (ch. 5 force
+model) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the MuJoCo model of the
+hand) -> ``cli``.
 """
 
 from graspjax import _xla_flags
 
 _xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see the module
 
-from graspjax import cli, contacts, force_optimization, hand_model, kinematics, metrics, mjcf, objects  # noqa: E402
+from graspjax import (  # noqa: E402
+    cli,
+    contacts,
+    force_optimization,
+    grasp_improvement,
+    hand_model,
+    kinematics,
+    metrics,
+    mjcf,
+    objects,
+    synergies,
+)
 from graspjax.contacts import *  # noqa: F403, E402
 from graspjax.force_optimization import GFOResult, GFOStatus, solve_gfo  # noqa: E402
+from graspjax.grasp_improvement import (  # noqa: E402
+    GraspState,
+    SensitivityStatus,
+    Sensitivities,
+    SGIResult,
+    grasp_state,
+    improve,
+    kkt_sensitivities,
+    sgi_objective,
+)
 from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, make_hand, validate_transform
 from graspjax.kinematics import (
     CONTACT_MODELS,
@@ -31,5 +54,6 @@ from graspjax.kinematics import (
 from graspjax.metrics import *  # noqa: F403
 from graspjax.mjcf import hand_mjcf, write_hand_mjcf
 from graspjax.objects import *  # noqa: F403
+from graspjax.synergies import *  # noqa: F403
 
 __version__ = "0.1.0"

@@ -135,15 +135,21 @@ def _kkt_matrix(G, mu, s, z, cones, D=None):
 
 
 def _equilibrate(K, sweeps: int = 4):
-    """Ruiz scaling: r, c with diag(r) K diag(c) of unit max-norm rows and columns."""
-    tiny = jnp.finfo(K.dtype).tiny
+    """Ruiz scaling: r, c with diag(r) K diag(c) of unit max-norm rows and columns.
+
+    Rows/columns that are numerically zero (below √eps of the largest entry, e.g. a moment row
+    that no contact can produce) are left unscaled rather than blown up.
+    """
+    floor = jnp.sqrt(jnp.finfo(K.dtype).eps) * jnp.max(jnp.abs(K))
     r = jnp.ones(K.shape[0], K.dtype)
     c = jnp.ones(K.shape[1], K.dtype)
+
+    def factor(norms):
+        return jnp.where(norms > floor, 1.0 / jnp.sqrt(jnp.where(norms > floor, norms, 1.0)), 1.0)
+
     for _ in range(sweeps):
-        Ks = r[:, None] * K * c[None, :]
-        r = r / jnp.sqrt(jnp.maximum(jnp.max(jnp.abs(Ks), axis=1), tiny))
-        Ks = r[:, None] * K * c[None, :]
-        c = c / jnp.sqrt(jnp.maximum(jnp.max(jnp.abs(Ks), axis=0), tiny))
+        r = r * factor(jnp.max(jnp.abs(r[:, None] * K * c[None, :]), axis=1))
+        c = c * factor(jnp.max(jnp.abs(r[:, None] * K * c[None, :]), axis=0))
     return r, c
 
 
@@ -210,18 +216,19 @@ def _jordan_all(u, v):
 
 
 @jax.custom_jvp
-def _attach_derivatives(G, w, mu, x, y, z, s, factor, Lz, refine):
+def _attach_derivatives(G, w, mu, x, y, z, s, factor, Lz, damped):
     """Identity on the solution (x, y, z, s); its JVP is the implicit derivative (module docstring).
 
-    ``factor`` = (lu, piv, Ke, r, c): the LU of the equilibrated KKT matrix Ke = diag(r) K diag(c).
+    ``factor`` = (LU of Ke, LU of Keᵀ Ke + eps I, Ke, r, c) for the equilibrated KKT matrix
+    Ke = diag(r) K diag(c); ``damped`` (1.0 on degenerate lanes) selects the damped solve.
     """
-    del G, w, mu, factor, Lz, refine
+    del G, w, mu, factor, Lz, damped
     return x, y, z, s
 
 
 @_attach_derivatives.defjvp
 def _attach_derivatives_jvp(primals, tangents):
-    G, w, mu, x, y, z, s, (lu, piv, Ke, r_eq, c_eq), Lz, refine = primals
+    G, w, mu, x, y, z, s, (lu_small, lu_dls, Ke, r_eq, c_eq), Lz, damped = primals
     dG, dw, dmu = tangents[:3]
     dtype = G.dtype
     nc = G.shape[1] // 3
@@ -237,9 +244,10 @@ def _attach_derivatives_jvp(primals, tangents):
     r2 = -dw - dG @ f
     r3 = jnp.concatenate([jnp.zeros((nc + 1,), dtype), jnp.stack([dmu * fn, zeros_nc, zeros_nc], axis=1).reshape(-1)])
     rhs = r_eq * jnp.concatenate([r1, r2, -Lz @ r3])  # K sol = rhs  <=>  Ke (sol / c) = r rhs
-    u = jax.scipy.linalg.lu_solve((lu, piv), rhs)
-    for _ in range(2):  # refinement toward the unregularized matrix (off for degenerate lanes)
-        u = u + refine * jax.scipy.linalg.lu_solve((lu, piv), rhs - Ke @ u)
+    u = jax.scipy.linalg.lu_solve(lu_small, rhs)
+    for _ in range(2):  # refinement toward the unregularized matrix
+        u = u + jax.scipy.linalg.lu_solve(lu_small, rhs - Ke @ u)
+    u = jnp.where(damped > 0, jax.scipy.linalg.lu_solve(lu_dls, Ke.T @ rhs), u)
     sol = c_eq * u
     dx, dy, dz = sol[:n], sol[n : n + p], sol[n + p :]
     ds = r3 - _socp.cone_matrix(nc, mu, dtype) @ dx
@@ -276,12 +284,12 @@ def _solve_one(G, w, mu, max_iterations: int, tol):
     rcond = _rcond_estimate(Ke, lu_small)
     margin = _complementarity_margin(s_k, z_k, cones)
     degenerate = (margin < jnp.sqrt(tol)) | (rcond < _RCOND_DEGENERATE * eps) | ~jnp.isfinite(rcond)
-    # degenerate lanes: a larger quasi-definite regularization and no refinement -> finite derivative
-    lu_big = jax.scipy.linalg.lu_factor(Ke + jnp.sqrt(eps) * jnp.diag(reg_diag))
-    lu, piv = (jnp.where(degenerate, big, small) for big, small in zip(lu_big, lu_small))
-    refine = jnp.where(degenerate, 0.0, 1.0).astype(dtype)
-    lu, piv, Ke, Lz, r_eq, c_eq = (jax.lax.stop_gradient(v) for v in (lu, piv, Ke, Lz, r_eq, c_eq))
-    x, y, z, s = _attach_derivatives(G, w, mu, x_k, y_k, z_k, s_k, (lu, piv, Ke, r_eq, c_eq), Lz, refine)
+    # degenerate lanes: damped least squares (Keᵀ Ke + δ² I)⁻¹ Keᵀ, δ = √eps -- a finite,
+    # min-norm-like generalized derivative where the exact one does not exist
+    lu_dls = jax.scipy.linalg.lu_factor(Ke.T @ Ke + eps * jnp.eye(Ke.shape[0], dtype=dtype))
+    damped = degenerate.astype(dtype)
+    lu_small, lu_dls, Ke, Lz, r_eq, c_eq = (jax.lax.stop_gradient(v) for v in (lu_small, lu_dls, Ke, Lz, r_eq, c_eq))
+    x, y, z, s = _attach_derivatives(G, w, mu, x_k, y_k, z_k, s_k, (lu_small, lu_dls, Ke, r_eq, c_eq), Lz, damped)
     status = jnp.where(converged & degenerate, GFOStatus.DEGENERATE, raw.status).astype(jnp.int32)
     solved = converged
 

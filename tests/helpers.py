@@ -23,3 +23,21 @@ def random_postures(hand, rng, n, margin=0.0):
     q = rng.uniform(lo, hi, size=(n, hand.n_q))
     wrist = np.concatenate([rng.uniform(-0.2, 0.2, (n, 3)), rng.uniform(-np.pi, np.pi, (n, 3))], axis=1)
     return q, wrist
+
+
+# --- shared compiled GFO functions (one compilation per shape for the whole test session) ------
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import graspjax  # noqa: E402
+
+
+def _gfo_flat(G, w, mu):
+    """(F, f) of solve_gfo as one vector, for Jacobians."""
+    r = graspjax.solve_gfo(G, w, mu)
+    return jnp.concatenate([r.F[..., None], r.f], axis=-1)
+
+
+gfo_solve = jax.jit(graspjax.solve_gfo)
+gfo_jacfwd = jax.jit(jax.jacfwd(_gfo_flat, argnums=(0, 1, 2)))
+gfo_jacrev = jax.jit(jax.jacrev(_gfo_flat, argnums=(0, 1, 2)))
