@@ -2,7 +2,7 @@
 
 Runs :func:`graspjax.improve` from the initial grasps in ``configs/sgi_*.toml`` with the
 thesis' sign-step rule (Alg. 2) and with the projected-gradient line search, and writes the
-iterations and the final F, M_ref/M and Q to ``benchmarks/results/sgi_ch7.json`` and the
+iterations and the initial and final F, M_ref/M and Q to ``benchmarks/results/sgi_ch7.json`` and the
 per-iteration components (the analogue of the thesis' Figs. 7.3 and 7.5) to ``sgi_ch7.png``.
 Thesis-constraint grasps (links may penetrate the object): a reproduction, labelled so.
 
@@ -22,13 +22,17 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def load(name: str):
+    """Object, p0 = (surface coordinates of the fingertips, wrist) and μ from a grasp file."""
+    import numpy as np
+
     import graspjax as gj
 
     cfg = tomllib.loads((ROOT / "configs" / name).read_text())
     o = cfg["object"]
-    mass = o["weight_N"] / 9.81
-    obj = gj.cylinder(o["radius"], o["height"], mass=mass) if o["type"] == "cylinder" else gj.sphere(o["radius"], mass=mass)
-    return obj, cfg["grasp"]["p"], cfg["contact"]["mu"]
+    obj = gj.cylinder(o["radius"], o["height"], mass=o["mass"]) if o["type"] == "cylinder" else gj.sphere(o["radius"], mass=o["mass"])
+    q, wrist = np.array(cfg["grasp"]["q"]), np.array(cfg["grasp"]["wrist"])
+    coords = np.asarray(gj.surface_coordinates(obj, gj.fingertip_positions(gj.dlr_hit2(), q, wrist)))
+    return obj, np.concatenate([coords[:, 0], coords[:, 1], wrist]), cfg["contact"]["mu"]
 
 
 def main(argv=None) -> dict:

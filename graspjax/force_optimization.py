@@ -13,22 +13,26 @@ It is solved exactly as the second-order-cone program
 x = (f, t), (t, fn) ∈ Q^{nc+1} and (μ fn_i, ft_i, fo_i) ∈ Q³, by the homogeneous self-dual
 interior-point method of :mod:`graspjax._socp`, mapped over any leading axes.
 
+**Polishing.** Two Newton steps on the exact optimality conditions
+
+    c + Aᵀy + Gcᵀz = 0,   A x = b,   Gc x + s = 0,   s ∘ z = 0
+
+from the interior-point solution land a strictly complementary, regular optimum on the cone
+boundaries to machine precision (the IPM's own point is interior, with forces accurate to ~1e-6).
+
 **Derivatives** (``jax.grad`` / ``jax.vjp`` / ``jax.jvp`` with respect to G, w_ext and μ) come from
-the implicit function theorem on the optimality conditions, not from unrolling the iterations:
-
-    c + Aᵀy + Gcᵀz = 0,   A x = b,   Gc x + s = 0,   s ∘ z = 0,
-
-linearized at the final (interior, nearly central) iterate, where the complementarity row
-becomes ds + W² dz = 0 with W the Nesterov-Todd scaling. In the scaled variables dz̃ = W dz this is
-the quasi-definite system [[0, Aᵀ, Mᵀ], [A, 0, 0], [M, 0, -I]], M = W⁻¹Gc, factored once in the
-forward pass (its LU is reused by every JVP/VJP, so a VJP costs a few triangular solves).
-At a strictly complementary, regular optimum this is the exact derivative up to O(gap).
+the implicit function theorem on the same conditions, not from unrolling the iterations: the
+linearization [[0, Aᵀ, Gcᵀ], [A, 0, 0], [-Arw(z) Gc, 0, Arw(s)]] (d x, d y, d z) = r(dG, dw, dμ)
+at the polished optimum, row-scaled per cone, Ruiz-equilibrated and LU-factored once in the
+forward pass; every JVP/VJP reuses the factorization (a few triangular solves). Linearizing at
+the interior iterate with the Nesterov-Todd form instead was 15% off finite differences.
 
 Degenerate optima -- a cone whose force and dual are both (nearly) at the apex or one at the apex
 and the other on the boundary (a contact weakly active), or a (nearly) singular KKT matrix
 (e.g. a rank-deficient grasp matrix) -- are reported as ``GFOStatus.DEGENERATE``: the forces are
-the converged optimum, and the derivative is that of the δ-regularized KKT system (finite, a
-generalized derivative; the true one does not exist there).
+the converged optimum, and the derivative is a damped least-squares one, (KeᵀKe + eps I)⁻¹Keᵀ:
+finite, a generalized derivative where the true one does not exist. An unloaded contact
+(fn = 0) whose dual is strictly inside its cone is regular: its force stays zero nearby.
 """
 
 from __future__ import annotations
