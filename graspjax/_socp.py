@@ -59,7 +59,7 @@ def _jdot(u, v):
     return u[:, 0] * v[:, 0] - jnp.sum(u[:, 1:] * v[:, 1:], axis=1)
 
 
-def _jordan(u, v):
+def jordan_product(u, v):
     """u ∘ v = (uᵀv, u0 v1 + v0 u1)."""
     return jnp.concatenate([jnp.sum(u * v, axis=1, keepdims=True), u[:, :1] * v[:, 1:] + v[:, :1] * u[:, 1:]], axis=1)
 
@@ -312,4 +312,4 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
 
 
 def _jordan_all(cones: Cones, u, v):
-    return cones.map2(_jordan, u, v)
+    return cones.map2(jordan_product, u, v)

@@ -201,7 +201,7 @@ def _polish(G, w, mu, x, y, z, cones, steps: int):
 
     def residual(x, y, z):
         s = -Gc @ x
-        return jnp.concatenate([c + A.T @ y + Gc.T @ z, A @ x + w, D * cones.map2(_jordan_all, s, z)])
+        return jnp.concatenate([c + A.T @ y + Gc.T @ z, A @ x + w, D * cones.map2(_socp.jordan_product, s, z)])
 
     r = residual(x, y, z)
     for _ in range(steps):  # static, small
@@ -212,11 +212,6 @@ def _polish(G, w, mu, x, y, z, cones, steps: int):
         better = jnp.all(jnp.isfinite(r1)) & (jnp.linalg.norm(r1) < jnp.linalg.norm(r))
         x, y, z, r = (jnp.where(better, new, old) for new, old in ((x1, x), (y1, y), (z1, z), (r1, r)))
     return x, y, z, -Gc @ x
-
-
-def _jordan_all(u, v):
-    """u ∘ v for a group of cones, (k, d)."""
-    return jnp.concatenate([jnp.sum(u * v, axis=1, keepdims=True), u[:, :1] * v[:, 1:] + v[:, :1] * u[:, 1:]], axis=1)
 
 
 @jax.custom_jvp
