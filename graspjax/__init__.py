@@ -5,7 +5,8 @@ Data flow, one module per stage: ``hand_model`` (parameters, host-side validatio
 (contact frames, grasp matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
 ``force_optimization`` (exact-cone GFO, implicit derivatives) and ``synergies`` (ch. 5 force
 model) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the MuJoCo model of the
-hand) -> ``cli``.
+hand, grasp scenes) -> ``outputs`` (atomic result files, convergence and 3D grasp plots) ->
+``cli``.
 """
 
 from graspjax import _xla_flags
@@ -22,6 +23,7 @@ from graspjax import (  # noqa: E402
     metrics,
     mjcf,
     objects,
+    outputs,
     synergies,
 )
 from graspjax.contacts import *  # noqa: F403, E402
@@ -52,7 +54,7 @@ from graspjax.kinematics import (
     wrist_transform,
 )
 from graspjax.metrics import *  # noqa: F403
-from graspjax.mjcf import hand_mjcf, write_hand_mjcf
+from graspjax.mjcf import hand_mjcf, scene_mjcf, write_hand_mjcf, write_scene_mjcf
 from graspjax.objects import *  # noqa: F403
 from graspjax.synergies import *  # noqa: F403
 

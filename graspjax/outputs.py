@@ -1,0 +1,564 @@
+"""The files a grasp sweep writes: atomic writers, convergence plots and 3D grasp views.
+
+Host-side (NumPy, matplotlib, MuJoCo), never traced. Three groups:
+
+* **Atomic writers** -- :func:`write_json_atomic`, :func:`savez_atomic`,
+  :func:`write_text_atomic`, :func:`savefig_atomic`. Each serializes into a temporary file in
+  the target's directory, flushes and fsyncs it, then renames it over the target with
+  ``os.replace`` (atomic on POSIX when both are on one file system) and fsyncs the directory.
+  A reader sees the old file or the new one, never a half-written one; an exception while
+  serializing leaves the old file untouched and no temporary behind. The JSON writer converts
+  NumPy/JAX arrays and scalars and writes non-finite floats (NaN, ±inf) as ``null``, so the
+  output is strict JSON.
+* **Convergence plot** -- :func:`plot_convergence`, the objective z and its components against
+  the iterations (thesis Figs. 4.5-4.6) with the maximum constraint violation on a log scale,
+  for one run or a batch of restarts (median, 10-90 % band and the best restart).
+* **Grasp view** -- :func:`plot_grasp_3d`, the object, the initial and the final hand, the
+  contact points and forces in 3D (thesis Fig. 4.3).
+
+The MJCF scene of a grasp (:func:`graspjax.scene_mjcf`) lives in :mod:`graspjax.mjcf`.
+matplotlib is imported on first use; the figures are ``matplotlib.figure.Figure`` objects drawn
+by the Agg canvas (no pyplot, no global backend state). SI units: m, N, rad.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import io
+import json
+import math
+import os
+import pathlib
+import stat
+import tempfile
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+
+import numpy as np
+
+from graspjax.hand_model import HandModel
+from graspjax.kinematics import FRAME_BASE, FRAME_J2, FRAME_J3, FRAME_TIP, link_frames, wrist_transform
+from graspjax.objects import Box, Cylinder, Ellipsoid, Sphere
+
+__all__ = [
+    "to_jsonable",
+    "write_json_atomic",
+    "savez_atomic",
+    "write_text_atomic",
+    "savefig_atomic",
+    "plot_convergence",
+    "plot_grasp_3d",
+]
+
+# --- atomic writers -------------------------------------------------------------------------
+
+
+@functools.cache
+def _default_file_mode() -> int:
+    """0o666 minus the process umask: the mode ``open(path, "w")`` would give a new file.
+
+    (``tempfile.mkstemp`` creates 0o600 files; the result must not stay private.) The umask can
+    only be read by setting it, so this is done once.
+    """
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def _fsync_directory(directory: pathlib.Path) -> None:
+    if not hasattr(os, "O_DIRECTORY"):  # pragma: no cover - not POSIX
+        return
+    fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_atomic(path, write: Callable[[io.BufferedWriter], None]) -> pathlib.Path:
+    """Call ``write(f)`` on a temporary file beside ``path``, fsync it and rename it onto ``path``.
+
+    The temporary is ``.<name>.<random>.tmp`` in the same directory (``os.replace`` is atomic
+    only within one file system). An existing target keeps its permission bits; a new one gets
+    the usual 0o666 & ~umask. On any exception the temporary is removed and the target is left
+    as it was.
+    """
+    path = pathlib.Path(path)
+    directory = path.parent if str(path.parent) else pathlib.Path(".")
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except FileNotFoundError:
+        mode = _default_file_mode()
+    fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fchmod(f.fileno(), mode)
+            os.fsync(f.fileno())
+        os.replace(tmp_name, path)
+    except BaseException:
+        try:
+            os.unlink(tmp_name)
+        except FileNotFoundError:
+            pass
+        raise
+    _fsync_directory(directory)
+    return path
+
+
+def write_text_atomic(path, text: str, *, encoding: str = "utf-8") -> pathlib.Path:
+    """Write ``text`` to ``path`` atomically (see the module docstring). Returns the path."""
+    if not isinstance(text, str):
+        raise TypeError(f"text: expected str, got {type(text).__name__}")
+    data = text.encode(encoding)
+    return _write_atomic(path, lambda f: f.write(data))
+
+
+def to_jsonable(obj, _where: str = "obj"):
+    """``obj`` as plain Python JSON values: dict, list, str, int, float, bool, None.
+
+    Converts NumPy and JAX arrays (nested lists) and scalars, tuples and lists, NamedTuples and
+    dataclass instances (dicts of their fields), ``pathlib`` paths (str) and dict keys that are
+    numbers (str, as ``json`` does). Non-finite floats (NaN, ±inf) become ``None`` (JSON null).
+
+    Raises:
+      TypeError naming where in ``obj`` the value sits (e.g. ``obj['runs'][3]``) for anything
+      else: complex numbers, sets, arbitrary objects.
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, int):
+        return int(obj)  # also IntEnum members (status codes) -> their value
+    if isinstance(obj, float):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.generic):
+        if np.iscomplexobj(obj):
+            raise TypeError(f"{_where}: cannot write a complex number ({obj!r}) as JSON")
+        return to_jsonable(obj.item(), _where)
+    if isinstance(obj, pathlib.PurePath):
+        return str(obj)
+    if isinstance(obj, Mapping):
+        out = {}
+        for key, value in obj.items():
+            if isinstance(key, np.generic):
+                key = key.item()
+            if isinstance(key, (bool, int, float)) or key is None:
+                key = json.dumps(key)  # what json.dumps does with such keys (True -> "true")
+            elif not isinstance(key, str):
+                raise TypeError(f"{_where}: dict key {key!r} ({type(key).__name__}) is not a string or number")
+            out[key] = to_jsonable(value, f"{_where}[{key!r}]")
+        return out
+    if isinstance(obj, tuple) and hasattr(obj, "_asdict"):  # NamedTuple (e.g. GFOResult)
+        return to_jsonable(obj._asdict(), _where)
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return to_jsonable({f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}, _where)
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v, f"{_where}[{i}]") for i, v in enumerate(obj)]
+    if isinstance(obj, np.ndarray) or hasattr(obj, "__array__"):
+        arr = np.asarray(obj)
+        if np.iscomplexobj(arr):
+            raise TypeError(f"{_where}: cannot write a complex array as JSON")
+        if arr.dtype.kind not in "biufUSO":
+            raise TypeError(f"{_where}: cannot write an array of dtype {arr.dtype} as JSON")
+        return to_jsonable(arr.tolist(), _where)
+    raise TypeError(f"{_where}: cannot write a {type(obj).__name__} as JSON")
+
+
+def write_json_atomic(path, obj, *, indent: int | None = 2, sort_keys: bool = False) -> pathlib.Path:
+    """Write ``obj`` as strict JSON to ``path`` atomically; NaN/inf are written as null.
+
+    ``obj`` is converted with :func:`to_jsonable` and encoded completely before the target is
+    touched, so a value that cannot be encoded raises ``TypeError`` and leaves any existing file
+    as it was. Returns the path.
+    """
+    text = json.dumps(to_jsonable(obj), indent=indent, sort_keys=sort_keys, allow_nan=False, ensure_ascii=False)
+    return write_text_atomic(path, text + "\n")
+
+
+def savez_atomic(path, **arrays) -> pathlib.Path:
+    """``numpy.savez`` to exactly ``path`` (no ".npz" appended), atomically.
+
+    Every value is converted with ``np.asarray`` first (JAX arrays included). Object arrays
+    are refused (``ValueError`` naming the key): they would be pickled and need
+    ``allow_pickle=True`` to load. Read back with ``np.load(path)``. Returns the path.
+    """
+    converted = {}
+    for key, value in arrays.items():
+        arr = np.asarray(value)
+        if arr.dtype == object:
+            raise ValueError(f"{key}: object arrays are not written (they would need pickle); convert to a numeric array")
+        converted[key] = arr
+    return _write_atomic(path, lambda f: np.savez(f, **converted))
+
+
+def savefig_atomic(fig, path, **savefig_kwargs) -> pathlib.Path:
+    """``fig.savefig`` to ``path`` atomically; the format is the path's suffix (default PNG).
+
+    Extra keywords go to ``Figure.savefig`` (e.g. ``dpi``). Returns the path.
+    """
+    path = pathlib.Path(path)
+    savefig_kwargs.setdefault("format", path.suffix[1:].lower() or "png")
+    return _write_atomic(path, lambda f: fig.savefig(f, **savefig_kwargs))
+
+
+# --- convergence plot (thesis Figs. 4.5-4.6) ------------------------------------------------
+
+_SERIES_LABELS = {"objective": "z (objective)", "F": "F [N]", "inv_M": "1/M", "C": "C", "Q": "Q"}
+_VIOLATION_FLOOR = 1e-16  # values <= this (exact feasibility) are drawn at it on the log axis
+_BAND = (10.0, 90.0)  # percentiles of the restart band
+
+
+def _new_figure(figsize):
+    from matplotlib.figure import Figure  # Agg canvas on savefig; no pyplot state
+
+    return Figure(figsize=figsize, layout="constrained")
+
+
+def _history_series(history: Mapping, key: str) -> np.ndarray | None:
+    """history[key] as float64 (iterations,) or (restarts, iterations); None to skip it."""
+    if key not in history or history[key] is None:
+        return None
+    arr = np.asarray(history[key], dtype=np.float64)
+    if arr.ndim not in (1, 2):
+        raise ValueError(f"history[{key!r}]: expected shape (iterations,) or (restarts, iterations), got {arr.shape}")
+    if arr.size == 0 or np.all((arr == 0) | ~np.isfinite(arr)):
+        return None
+    return arr
+
+
+def _last_finite(arr2d: np.ndarray) -> np.ndarray:
+    """Last finite value of every row (runs that stopped early may be NaN-padded); NaN if none."""
+    finite = np.isfinite(arr2d)
+    idx = arr2d.shape[1] - 1 - np.argmax(finite[:, ::-1], axis=1)
+    out = arr2d[np.arange(arr2d.shape[0]), idx]
+    return np.where(finite.any(axis=1), out, np.nan)
+
+
+def _best_restart(objective, violation, feasibility_tol: float) -> int:
+    """Lowest final objective among restarts ending feasible; else the lowest final violation."""
+    if violation is not None:
+        v_end = _last_finite(violation)
+        feasible = v_end <= feasibility_tol
+        if objective is not None and feasible.any():
+            z_end = np.where(feasible, _last_finite(objective), np.inf)
+            return int(np.nanargmin(np.where(np.isnan(z_end), np.inf, z_end)))
+        return int(np.nanargmin(np.where(np.isnan(v_end), np.inf, v_end)))
+    z_end = _last_finite(objective)
+    return int(np.nanargmin(np.where(np.isnan(z_end), np.inf, z_end)))
+
+
+def _draw_series(ax, arr, label, color, best, floor=None):
+    """One curve (1-D) or median + 10-90 % band + best restart (2-D)."""
+    clip = (lambda a: np.maximum(a, floor)) if floor is not None else (lambda a: a)
+    if arr.ndim == 1:
+        ax.plot(np.arange(arr.shape[0]), clip(arr), color=color, lw=1.6, label=label)
+        return
+    x = np.arange(arr.shape[1])
+    with warnings.catch_warnings():  # iterations where every restart is NaN (padding)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        med = np.nanmedian(arr, axis=0)
+        lo, hi = np.nanpercentile(arr, _BAND, axis=0)
+    ax.fill_between(x, clip(lo), clip(hi), color=color, alpha=0.18, lw=0)
+    ax.plot(x, clip(med), color=color, lw=1.6, label=label)
+    ax.plot(x, clip(arr[best]), color=color, lw=1.0, ls="--")
+
+
+def plot_convergence(
+    path,
+    history: Mapping,
+    *,
+    title: str = "",
+    components: Sequence[str] = ("F", "inv_M", "C"),
+    best: int | None = None,
+    feasibility_tol: float = 1e-6,
+    yscale: str = "linear",
+    dpi: int = 120,
+) -> pathlib.Path:
+    """Objective, its components and the constraint violation against the iterations (PNG).
+
+    The thesis' Figs. 4.5-4.6 plot z and its components F and 1/M over the fmincon iterations.
+    Top panel: ``history["objective"]`` and every component in ``components`` (on a linear
+    axis, ``yscale`` to change it); bottom panel: ``history["violation"]``, the maximum
+    constraint violation, on a log axis (exact zeros drawn at 1e-16), with ``feasibility_tol``
+    as a dotted line. Keys that are absent, ``None``, all zero or all non-finite are skipped.
+
+    Each entry is either 1-D (iterations,) -- one run, drawn as a line -- or 2-D (restarts,
+    iterations): then the median over restarts (solid), the 10-90 % band (shaded) and the best
+    restart (dashed) are drawn. NaN entries (restarts that stopped early and were padded) are
+    ignored. Entries may have different lengths.
+
+    Args:
+      path: the PNG to write (atomically).
+      history: mapping of names to arrays, see above.
+      title: figure title.
+      components: the component keys to draw besides "objective".
+      best: index of the restart to draw dashed (2-D histories); default: the lowest final
+        objective among restarts whose final violation is <= ``feasibility_tol``, or the lowest
+        final violation if none is feasible.
+      feasibility_tol: the violation tolerance of the solver.
+      yscale: matplotlib scale of the top panel ("linear", "log", "symlog").
+      dpi: resolution.
+    Returns:
+      The path written.
+    Raises:
+      ValueError: nothing to draw, an entry that is not 1-D/2-D, or 2-D entries with different
+        numbers of restarts.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    keys = ["objective", *[c for c in components if c != "objective"]]
+    series = {k: a for k in keys if (a := _history_series(history, k)) is not None}
+    violation = _history_series(history, "violation")
+    if not series and violation is None:
+        raise ValueError(f"history: nothing to draw (no non-zero entry among {keys + ['violation']})")
+    batched = [a for a in [*series.values(), violation] if a is not None and a.ndim == 2]
+    n_restarts = {a.shape[0] for a in batched}
+    if len(n_restarts) > 1:
+        raise ValueError(f"history: 2-D entries have different numbers of restarts {sorted(n_restarts)}")
+    if batched:
+        n = n_restarts.pop()
+        if best is None:
+            z2 = series.get("objective")
+            z2 = z2 if z2 is not None and z2.ndim == 2 else None
+            v2 = violation if violation is not None and violation.ndim == 2 else None
+            best = _best_restart(z2, v2, feasibility_tol) if (z2 is not None or v2 is not None) else 0
+        if not 0 <= best < n:
+            raise ValueError(f"best: restart index {best} outside [0, {n})")
+
+    panels = int(bool(series)) + int(violation is not None)
+    fig = _new_figure((7.0, 5.2 if panels == 2 else 3.6))
+    axes = fig.subplots(panels, 1, sharex=True, squeeze=False, height_ratios=[2, 1][:panels] if panels == 2 else None)[:, 0]
+    colors = {"objective": "black", "F": "tab:blue", "inv_M": "tab:orange", "C": "tab:green", "Q": "tab:purple"}
+    palette = iter(["tab:red", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray"])
+    top = axes[0] if series else None
+    for k, arr in series.items():
+        color = colors.get(k) or next(palette, "tab:gray")
+        _draw_series(top, arr, _SERIES_LABELS.get(k, k), color, best)
+    extra = []
+    if batched:
+        extra = [Line2D([], [], color="0.3", lw=1.6, label=f"median of {n} restarts"),
+                 Patch(color="0.3", alpha=0.18, label=f"{_BAND[0]:g}-{_BAND[1]:g} % of restarts"),
+                 Line2D([], [], color="0.3", lw=1.0, ls="--", label=f"best restart (#{best})")]
+    if top is not None:
+        top.set_yscale(yscale)
+        top.set_ylabel("objective and components")
+        top.grid(True, alpha=0.3)
+        handles, _ = top.get_legend_handles_labels()
+        top.legend(handles=handles + extra, fontsize=8, loc="upper right")
+    if violation is not None:
+        ax = axes[-1]
+        label = "max violation" + (f" (0 drawn at {_VIOLATION_FLOOR:g})" if np.any(violation <= _VIOLATION_FLOOR) else "")
+        _draw_series(ax, violation, label, "tab:red", best, floor=_VIOLATION_FLOOR)
+        ax.axhline(feasibility_tol, color="0.4", ls=":", lw=1.0, label=f"tolerance {feasibility_tol:g}")
+        ax.set_yscale("log")
+        ax.set_ylabel("max constraint\nviolation")
+        ax.grid(True, which="major", alpha=0.3)
+        handles, _ = ax.get_legend_handles_labels()
+        ax.legend(handles=handles + (extra if top is None else []), fontsize=8, loc="upper right")
+    axes[-1].set_xlabel("iteration")
+    if title:
+        fig.suptitle(title)
+    return savefig_atomic(fig, path, dpi=dpi)
+
+
+# --- 3D grasp view (thesis Fig. 4.3) --------------------------------------------------------
+
+_FINGER_COLORS = ("tab:red", "tab:orange", "tab:green", "tab:blue", "tab:purple")
+# the 12 edges of a box whose corners are indexed by bits (x, y, z) = (k & 1, k & 2, k & 4)
+_BOX_EDGES = tuple((a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1)
+_BOX_SIGNS = np.array([[1 if k & 1 else -1, 1 if k & 2 else -1, 1 if k & 4 else -1] for k in range(8)], dtype=np.float64)
+
+
+def _hand_points(hand: HandModel, q, wrist) -> dict[str, np.ndarray]:
+    """World points of the drawn hand [m]: per finger the chain base (= joints 0, 1), joint 2,
+    joint 3, tip E (nf, 4, 3) from the DH frames of :func:`graspjax.link_frames`; the mount
+    segments (nf, 2, 3); the palm box corners (8, 3)."""
+    q = np.asarray(q, dtype=np.float64)
+    wrist = np.asarray(wrist, dtype=np.float64)
+    T_world_frames = np.asarray(link_frames(hand, q, wrist))  # (nf, 6, 4, 4)
+    chain = T_world_frames[..., :3, 3][:, [FRAME_BASE, FRAME_J2, FRAME_J3, FRAME_TIP]]  # (nf, 4, 3)
+    T_world_wrist = np.asarray(wrist_transform(wrist))
+    R, p = T_world_wrist[:3, :3], T_world_wrist[:3, 3]
+    p_wrist_palm_corners = np.asarray(hand.palm_center) + _BOX_SIGNS * np.asarray(hand.palm_half_extents)
+    p_wrist_mounts = np.asarray(hand.mount_segments())
+    return dict(chain=chain, mounts=p_wrist_mounts @ R.T + p, palm=p_wrist_palm_corners @ R.T + p)
+
+
+def _object_mesh(obj, n: int = 28) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Surface grids (X, Y, Z) of the object in the world frame, one per smooth patch."""
+    R_world_object = np.asarray(obj.rotation, dtype=np.float64)
+    p_world_object = np.asarray(obj.position, dtype=np.float64)
+    to_world = lambda P: P @ R_world_object.T + p_world_object  # noqa: E731  (..., 3) object -> world
+    patches = []
+    if isinstance(obj, Cylinder):
+        r, h = float(obj.radius), float(obj.height)
+        phi = np.linspace(0, 2 * np.pi, n + 1)
+        y = np.linspace(-h / 2, h / 2, max(4, int(np.ceil(n * h / (np.pi * r)) // 2)))
+        Phi, Y = np.meshgrid(phi, y)
+        patches.append(np.stack([r * np.cos(Phi), Y, -r * np.sin(Phi)], -1))
+        rho = np.linspace(0, r, 3)
+        Rho, Phi = np.meshgrid(rho, phi)
+        for s in (-1, 1):  # the caps
+            patches.append(np.stack([Rho * np.cos(Phi), np.full_like(Rho, s * h / 2), -Rho * np.sin(Phi)], -1))
+    elif isinstance(obj, (Sphere, Ellipsoid)):
+        scale = np.full(3, float(obj.radius)) if isinstance(obj, Sphere) else np.asarray(obj.semi_axes, dtype=np.float64)
+        theta, phi = np.meshgrid(np.linspace(0, np.pi, n // 2 + 1), np.linspace(0, 2 * np.pi, n + 1))
+        u = np.stack([np.sin(theta) * np.cos(phi), np.cos(theta), -np.sin(theta) * np.sin(phi)], -1)
+        patches.append(u * scale)
+    elif isinstance(obj, Box):
+        a = np.asarray(obj.half_extents, dtype=np.float64)
+        s = np.linspace(-1, 1, 2)
+        S, T = np.meshgrid(s, s)
+        for axis in range(3):
+            i, j = [k for k in range(3) if k != axis]
+            for sign in (-1, 1):
+                P = np.zeros(S.shape + (3,))
+                P[..., axis], P[..., i], P[..., j] = sign * a[axis], S * a[i], T * a[j]
+                patches.append(P)
+    else:
+        raise TypeError(f"obj: expected a Cylinder, Sphere, Box or Ellipsoid, got {type(obj).__name__}")
+    return [tuple(np.moveaxis(to_world(P), -1, 0)) for P in patches]
+
+
+def _draw_hand(ax, points, *, final: bool):
+    alpha, ls = (1.0, "-") if final else (0.4, "--")
+    lw = 4.5 if final else 2.0
+    for i, chain in enumerate(points["chain"]):
+        color = _FINGER_COLORS[i % len(_FINGER_COLORS)]
+        ax.plot(*chain.T, color=color, lw=lw, ls=ls, alpha=alpha, solid_capstyle="round")
+        ax.plot(*chain[:3].T, ls="none", marker="o", ms=3.5 if final else 2.5, color="k", alpha=alpha)
+    for seg in points["mounts"]:
+        if np.linalg.norm(seg[1] - seg[0]) > 1e-9:
+            ax.plot(*seg.T, color="0.35", lw=lw, ls=ls, alpha=alpha)
+    palm = points["palm"]
+    for a, b in _BOX_EDGES:
+        ax.plot(*palm[[a, b]].T, color="0.2" if final else "0.5", lw=1.4 if final else 1.0, ls=ls, alpha=alpha)
+
+
+def plot_grasp_3d(
+    path,
+    hand: HandModel,
+    obj,
+    q_final,
+    wrist_final,
+    *,
+    q_initial=None,
+    wrist_initial=None,
+    contacts=None,
+    forces=None,
+    title: str = "",
+    force_scale: float | None = None,
+    views: Sequence[tuple[float, float]] = ((18.0, -50.0), (18.0, 40.0)),
+    vertical_axis: str = "y",
+    dpi: int = 120,
+) -> pathlib.Path:
+    """3D view of a grasp, like thesis Fig. 4.3 (PNG).
+
+    Draws the object (translucent surface and wireframe of the primitive in its pose), the
+    final hand solid and the initial hand (if given) faded and dashed: each finger as thick
+    lines through its joint origins to the tip E (from :func:`graspjax.link_frames`; one colour
+    per finger, thumb to pinky = red, orange, green, blue, purple), the mounts joining finger
+    bases to the palm and the palm box's edges; the contact points as red dots; the contact
+    forces as arrows that end at their contact points (the finger pushes along the arrow).
+    Equal scale on all axes.
+
+    Args:
+      path: the PNG to write (atomically).
+      hand: the hand model.
+      obj: a Cylinder, Sphere, Box or Ellipsoid.
+      q_final, wrist_final: (nq,) joint angles [rad] and (6,) wrist pose of the result.
+      q_initial, wrist_initial: the initial posture (both or neither).
+      contacts: (k, 3) contact points p_world_contact [m].
+      forces: (k, 3) contact forces on the object in the world frame [N] (needs ``contacts``).
+      title: figure title.
+      force_scale: arrow length per newton [m/N]; default: the largest force is 3 cm long.
+      views: (elevation, azimuth) in degrees, one panel each.
+      vertical_axis: the world axis drawn upwards ("y": the thesis' and
+        :func:`graspjax.weight_wrench`'s vertical).
+      dpi: resolution.
+    Returns:
+      The path written.
+    Raises:
+      ValueError: shapes, only one of q_initial/wrist_initial, forces without contacts.
+    """
+    from matplotlib.lines import Line2D
+
+    def vec(name, x, shape):
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.ndim != len(shape) or any(s is not None and s != m for s, m in zip(shape, arr.shape)):
+            raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+        return arr
+
+    q_final = vec("q_final", q_final, (hand.n_q,))
+    wrist_final = vec("wrist_final", wrist_final, (6,))
+    if (q_initial is None) != (wrist_initial is None):
+        raise ValueError("q_initial, wrist_initial: give both or neither")
+    if contacts is not None:
+        contacts = vec("contacts", contacts, (None, 3))
+    if forces is not None:
+        if contacts is None:
+            raise ValueError("forces: need the contact points (contacts) to draw forces")
+        forces = vec("forces", forces, contacts.shape)
+
+    final = _hand_points(hand, q_final, wrist_final)
+    initial = None
+    if q_initial is not None:
+        initial = _hand_points(hand, vec("q_initial", q_initial, (hand.n_q,)), vec("wrist_initial", wrist_initial, (6,)))
+    mesh = _object_mesh(obj)
+    arrows = None
+    if forces is not None:
+        magnitude = np.linalg.norm(forces, axis=-1)
+        if force_scale is None:
+            f_max = float(np.nanmax(magnitude)) if np.any(np.isfinite(magnitude)) else 0.0
+            force_scale = 0.03 / f_max if f_max > 0 else 0.0
+        arrows = force_scale * forces
+    cloud = [final["chain"].reshape(-1, 3), final["palm"], *(np.stack(p, -1).reshape(-1, 3) for p in mesh)]
+    if initial is not None:
+        cloud += [initial["chain"].reshape(-1, 3), initial["palm"]]
+    if contacts is not None:
+        cloud.append(contacts)
+    if arrows is not None:
+        cloud.append(contacts - arrows)
+    cloud = np.concatenate(cloud)
+    cloud = cloud[np.all(np.isfinite(cloud), axis=1)]
+    center = 0.5 * (cloud.min(0) + cloud.max(0))
+    half = 0.5 * float(np.max(cloud.max(0) - cloud.min(0))) * 1.05 + 1e-3
+
+    fig = _new_figure((5.6 * len(views), 5.6))
+    for k, (elev, azim) in enumerate(views):
+        ax = fig.add_subplot(1, len(views), k + 1, projection="3d")
+        for X, Y, Z in mesh:
+            ax.plot_surface(X, Y, Z, color="lightsteelblue", alpha=0.25, lw=0, shade=True)
+            ax.plot_wireframe(X, Y, Z, color="steelblue", lw=0.4, alpha=0.5, rcount=12, ccount=16)
+        if initial is not None:
+            _draw_hand(ax, initial, final=False)
+        _draw_hand(ax, final, final=True)
+        if contacts is not None:
+            ax.scatter(*contacts.T, s=36, color="red", edgecolors="k", linewidths=0.6, depthshade=False, zorder=5)
+        if arrows is not None:
+            tails = contacts - arrows
+            ax.quiver(*tails.T, *arrows.T, color="crimson", lw=1.6, arrow_length_ratio=0.3)
+        for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), center):
+            setter(c - half, c + half)
+        ax.set_box_aspect((1.0, 1.0, 1.0))
+        ax.view_init(elev=elev, azim=azim, vertical_axis=vertical_axis)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.tick_params(labelsize=7)
+    handles = [Line2D([], [], color=_FINGER_COLORS[i % len(_FINGER_COLORS)], lw=3, label=f)
+               for i, f in enumerate(hand.finger_names)]
+    handles.append(Line2D([], [], color="0.3", lw=3, label="final"))
+    if initial is not None:
+        handles.append(Line2D([], [], color="0.3", lw=2, ls="--", alpha=0.5, label="initial"))
+    if contacts is not None:
+        handles.append(Line2D([], [], ls="none", marker="o", color="red", mec="k", label="contacts"))
+    if arrows is not None:
+        handles.append(Line2D([], [], color="crimson", lw=1.6, label=f"forces (1 N = {1e3 * force_scale:.3g} mm)"))
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 5), fontsize=8, frameon=False)
+    if title:
+        fig.suptitle(title)
+    return savefig_atomic(fig, path, dpi=dpi)
