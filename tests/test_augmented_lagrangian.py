@@ -1,0 +1,110 @@
+"""The batched augmented-Lagrangian solver against SciPy's SLSQP on small nonlinear programs."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from graspjax.augmented_lagrangian import ALSettings, ALStatus, al_solve
+
+SETTINGS = ALSettings(outer_iterations=10, inner_iterations=80, history=True)
+
+
+def _rosenbrock(x, d):
+    """Rosenbrock with x0 + x1 = d (equality), x0 + x1²/10 <= 0.8 (inequality), x1 >= 0 (bound)."""
+    z = (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2
+    return z, jnp.stack([z, (1 - x[0]) ** 2]), jnp.stack([x[0] + x[1] - d]), jnp.stack([x[0] + 0.1 * x[1] ** 2 - 0.8])
+
+
+LOWER = np.array([-np.inf, 0.0])
+
+
+@jax.jit
+def _solve(x0, d):
+    return al_solve(_rosenbrock, x0, d, lower=jnp.asarray(LOWER), settings=SETTINGS)
+
+
+def _slsqp(d, x0):
+    res = minimize(lambda x: (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2, x0, method="SLSQP", tol=1e-14,
+                   constraints=[{"type": "eq", "fun": lambda x: x[0] + x[1] - d},
+                                {"type": "ineq", "fun": lambda x: 0.8 - x[0] - 0.1 * x[1] ** 2}],
+                   bounds=[(None, None), (0, None)], options={"maxiter": 500})
+    assert res.success
+    return res.x
+
+
+@pytest.fixture(scope="module")
+def batch():
+    rng = np.random.default_rng(4)
+    x0 = 0.5 + 0.2 * rng.normal(size=(6, 2))  # in the basin of the global minimum
+    d = np.array([1.5, 1.5, 1.2, 0.8, 1.9, 1.0])  # 1.5 and 1.9: the inequality is active
+    return x0, d, _solve(jnp.asarray(x0), jnp.asarray(d))
+
+
+def test_matches_slsqp_on_every_lane(batch):
+    x0, d, res = batch
+    assert np.all(np.asarray(res.status) == ALStatus.CONVERGED) or np.all(np.asarray(res.status) <= ALStatus.MAX_ITERATIONS)
+    for i in range(len(d)):
+        ref = _slsqp(d[i], [0.5, 0.5])
+        np.testing.assert_allclose(np.asarray(res.x[i]), ref, atol=1e-6)
+        assert float(res.violation[i]) <= SETTINGS.tol
+
+
+def test_inequality_multiplier_matches_kkt(batch):
+    """At d = 1.9 the inequality is active: ∇z + λ ∇h + ν ∇g = 0 with ν > 0."""
+    _, d, res = batch
+    i = 4
+    x = np.asarray(res.x[i])
+    grad_z = np.array([-2 * (1 - x[0]) - 400 * x[0] * (x[1] - x[0] ** 2), 200 * (x[1] - x[0] ** 2)])
+    lam, nu = float(res.eq_multipliers[i][0]), float(res.ineq_multipliers[i][0])
+    assert nu > 0
+    residual = grad_z + lam * np.array([1.0, 1.0]) + nu * np.array([1.0, 0.2 * x[1]])
+    assert np.max(np.abs(residual)) < 1e-4 * (1 + np.max(np.abs(grad_z)))
+
+
+def test_vmap_equals_loop(batch):
+    x0, d, res = batch
+    for i in (0, 3):
+        one = _solve(jnp.asarray(x0[i: i + 1]), jnp.asarray(d[i: i + 1]))
+        np.testing.assert_allclose(np.asarray(one.x[0]), np.asarray(res.x[i]), rtol=1e-10, atol=1e-12)
+        assert int(one.inner_iterations[0]) == int(res.inner_iterations[i])
+
+
+def test_history_and_work_bound(batch):
+    _, _, res = batch
+    bound = SETTINGS.outer_iterations * SETTINGS.inner_iterations
+    assert np.all(np.asarray(res.inner_iterations) <= bound)
+    assert np.all(np.asarray(res.history.length) == np.asarray(res.inner_iterations))
+    h = np.asarray(res.history.violation)
+    n = int(res.history.length[0])
+    assert h[0, n - 1] < h[0, 0]  # the violation went down
+    assert res.history.components.shape == (6, bound, 2)
+
+
+def test_nan_lane_does_not_poison_the_batch(batch):
+    x0, d, res = batch
+    bad = np.array(d)
+    bad[2] = np.nan  # an impossible equality target in one lane
+    out = _solve(jnp.asarray(x0), jnp.asarray(bad))
+    status = np.asarray(out.status)
+    assert status[2] == ALStatus.NAN
+    keep = np.arange(6) != 2
+    np.testing.assert_array_equal(np.asarray(out.x)[keep], np.asarray(res.x)[keep])
+    assert np.all(np.isfinite(np.asarray(out.x)))  # the NaN lane keeps its last finite point
+
+
+def test_infeasible_problem_is_reported():
+    def fun(x, _):  # x0 + x1 = 3 and x0² + x1² <= 2 cannot both hold
+        return jnp.sum(x**2), jnp.sum(x**2)[None], jnp.stack([x[0] + x[1] - 3.0]), jnp.stack([x[0] ** 2 + x[1] ** 2 - 2.0])
+
+    res = jax.jit(lambda x: al_solve(fun, x, None, settings=ALSettings(outer_iterations=6, inner_iterations=30),
+                                     batched_data=False))(jnp.zeros((2, 2)))
+    assert np.all(np.asarray(res.status) == ALStatus.INFEASIBLE)
+    assert np.all(np.asarray(res.violation) > 1e-3)
+
+
+def test_bad_shapes_raise():
+    with pytest.raises(ValueError, match="lower"):
+        al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), lower=jnp.zeros(3))
+    with pytest.raises(ValueError, match="x0"):
+        al_solve(_rosenbrock, jnp.zeros(()), jnp.ones(2))
