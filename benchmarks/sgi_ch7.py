@@ -1,6 +1,6 @@
 """Reproduce thesis ch. 7 (SGI): ⌀6 cm cylinder and ⌀4 cm sphere, 2 N, μ = 0.8.
 
-Runs :func:`graspjax.improve` from the initial grasps in ``configs/sgi_*.toml`` with the
+Runs :func:`graspjax.improve` from the initial grasps in ``configs/grasps/sgi_*.toml`` with the
 thesis' sign-step rule (Alg. 2) and with the projected-gradient line search, and writes the
 iterations and the initial and final F, M_ref/M and Q to ``benchmarks/results/sgi_ch7.json`` and the
 per-iteration components (the analogue of the thesis' Figs. 7.3 and 7.5) to ``sgi_ch7.png``.
@@ -27,7 +27,7 @@ def load(name: str):
 
     import graspjax as gj
 
-    cfg = tomllib.loads((ROOT / "configs" / name).read_text())
+    cfg = tomllib.loads((ROOT / "configs" / "grasps" / name).read_text())
     o = cfg["object"]
     obj = gj.cylinder(o["radius"], o["height"], mass=o["mass"]) if o["type"] == "cylinder" else gj.sphere(o["radius"], mass=o["mass"])
     q, wrist = np.array(cfg["grasp"]["q"]), np.array(cfg["grasp"]["wrist"])

@@ -112,7 +112,7 @@ def test_mjcf_command_writes_a_loadable_model(tmp_path, capsys):
 def test_example_configs_place_their_fingertips_on_the_surface():
     import pathlib
 
-    files = sorted((pathlib.Path(__file__).parents[1] / "configs").glob("*.toml"))
+    files = sorted((pathlib.Path(__file__).parents[1] / "configs" / "grasps").glob("*.toml"))
     assert files
     for path in files:
         rep = cli.evaluate(cli._load(str(path)), source=str(path))

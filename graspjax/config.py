@@ -1,0 +1,346 @@
+"""Sweep configurations: TOML files validated into typed, frozen dataclasses (host-side).
+
+A configuration file has the tables below; every key is optional and defaults to the value
+shown by ``graspjax sweep --print-config``. Unknown tables or keys, wrong types and impossible
+values raise :class:`ConfigError` (a ``ValueError``) naming the file, the key and the reason,
+before anything is traced.
+
+========================= ===================================================================
+table                     keys
+========================= ===================================================================
+``[problem]``             ``formulation`` ("surface" = thesis 4a, "joint" = 4b, "synergy" = ch. 5,
+                          "bilevel" = 4a with the exact GFO as inner problem), ``non_penetration``
+                          (links with their thickness outside the object and clear of each other
+                          and the palm; default on), ``label`` (free text)
+``[objective]``           weights ``force`` (wF), ``manipulability`` (wM, term wM·M_ref/M),
+                          ``task`` (wC, ch. 6: z = wF F + wC C)
+``[task]``                ``force_directions``/``velocity_directions`` (lists of 6-vectors),
+                          ``*_weights``, ``*_signs`` (±1: the exponent of α, β in eq. 2.53; z
+                          minimizes C, so -1 asks for a large ratio along that direction)
+``[hand]``                ``fingertip_radius`` [m], ``synergies`` ("builtin" or a CSV path of
+                          postures, one row of 15 joint angles [rad] per posture), ``n_synergies``,
+                          ``stiffness`` k [N/m] (K = k I, ch. 5)
+``[object]``              ``type`` (cylinder, sphere, box, ellipsoid), ``radius``, ``height``,
+                          ``half_extents``, ``semi_axes``, ``position``, ``orientation`` (X-Y-Z fixed
+                          angles [rad]), ``mass`` [kg]
+``[contact]``             ``mu``, ``gravity`` [m/s²]
+``[constraints]``         ``finger_gap`` [m] (the thesis' finger succession: neighbouring contacts
+                          at least this far apart, in the order index-middle-ring-pinky along the
+                          hand's spread axis)
+``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty``,
+                          ``growth``
+``[sweep]``               ``restarts``, ``seed``, ``standoff`` [m] (gap between palm and object at
+                          the start, [min, max]), ``reach`` [m] (object centre along the fingers,
+                          [min, max]), ``tilt`` [rad] (random tilt of the hand's spread axis
+                          against the cylinder axis)
+========================= ===================================================================
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import tomllib
+from typing import Any
+
+__all__ = ["ConfigError", "SweepConfig", "load_config", "config_from_dict", "config_to_dict", "FORMULATIONS"]
+
+FORMULATIONS = ("surface", "joint", "synergy", "bilevel")
+OBJECT_TYPES = ("cylinder", "sphere", "box", "ellipsoid")
+
+
+class ConfigError(ValueError):
+    """A configuration error: file, key and reason in one line."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ProblemConfig:
+    formulation: str = "joint"
+    non_penetration: bool = True
+    label: str = "default: 4b joint angles, ⌀4 cm cylinder, collision-free"
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectiveConfig:
+    force: float = 1.0
+    manipulability: float = 0.0
+    task: float = 0.0
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskConfig:
+    force_directions: tuple = ()
+    force_weights: tuple = ()
+    force_signs: tuple = ()
+    velocity_directions: tuple = ()
+    velocity_weights: tuple = ()
+    velocity_signs: tuple = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class HandConfig:
+    fingertip_radius: float = 0.010
+    synergies: str = "builtin"
+    n_synergies: int = 5
+    stiffness: float = 1e5
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectConfig:
+    type: str = "cylinder"
+    radius: float = 0.02
+    height: float = 0.15
+    half_extents: tuple = (0.02, 0.05, 0.02)
+    semi_axes: tuple = (0.02, 0.04, 0.02)
+    position: tuple = (0.0, 0.0, 0.0)
+    orientation: tuple = (0.0, 0.0, 0.0)
+    mass: float = 2.0 / 9.81
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactConfig:
+    mu: float = 0.8
+    gravity: tuple = (0.0, -9.81, 0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class ConstraintConfig:
+    finger_gap: float = 0.016
+
+
+@dataclasses.dataclass(frozen=True)
+class SolverConfig:
+    outer_iterations: int = 8
+    inner_iterations: int = 150
+    tol: float = 1e-7
+    penalty: float = 10.0
+    growth: float = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplingConfig:
+    restarts: int = 64
+    seed: int = 0
+    standoff: tuple = (0.01, 0.04)
+    reach: tuple = (0.07, 0.11)
+    tilt: float = 0.35
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """A whole sweep: problem, objective, task, hand, object, contact, constraints, solver, sweep."""
+
+    problem: ProblemConfig = ProblemConfig()
+    objective: ObjectiveConfig = ObjectiveConfig()
+    task: TaskConfig = TaskConfig()
+    hand: HandConfig = HandConfig()
+    object: ObjectConfig = ObjectConfig()
+    contact: ContactConfig = ContactConfig()
+    constraints: ConstraintConfig = ConstraintConfig()
+    solver: SolverConfig = SolverConfig()
+    sweep: SamplingConfig = SamplingConfig()
+
+    def replace(self, **tables) -> "SweepConfig":
+        """A copy with some keys changed: ``cfg.replace(sweep={"restarts": 8})``."""
+        d = config_to_dict(self)
+        for table, values in tables.items():
+            d.setdefault(table, {}).update(values)
+        return config_from_dict(d, "replace()")
+
+
+_TABLE_TYPES = {
+    "problem": ProblemConfig, "objective": ObjectiveConfig, "task": TaskConfig, "hand": HandConfig,
+    "object": ObjectConfig, "contact": ContactConfig, "constraints": ConstraintConfig, "solver": SolverConfig,
+    "sweep": SamplingConfig,
+}
+
+# shapes of the list-valued keys: an int is a fixed length, "n6" a list of 6-vectors, "n" any length
+_LIST_SHAPES = {
+    ("task", "force_directions"): "n6", ("task", "velocity_directions"): "n6",
+    ("task", "force_weights"): "n", ("task", "velocity_weights"): "n",
+    ("task", "force_signs"): "n", ("task", "velocity_signs"): "n",
+    ("object", "half_extents"): 3, ("object", "semi_axes"): 3, ("object", "position"): 3,
+    ("object", "orientation"): 3, ("contact", "gravity"): 3, ("sweep", "standoff"): 2, ("sweep", "reach"): 2,
+}
+
+
+def _number(value, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: expected a number, got {type(value).__name__}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: must be finite, got {value}")
+    return float(value)
+
+
+def _convert(table: str, key: str, value, default, where: str):
+    shape = _LIST_SHAPES.get((table, key))
+    if shape is not None:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where}: expected a list, got {type(value).__name__}")
+        if shape == "n6":
+            out = []
+            for i, row in enumerate(value):
+                if not isinstance(row, (list, tuple)) or len(row) != 6:
+                    raise ConfigError(f"{where}[{i}]: expected a list of 6 numbers (a wrench or twist direction)")
+                out.append(tuple(_number(v, f"{where}[{i}]") for v in row))
+            return tuple(out)
+        if isinstance(shape, int) and len(value) != shape:
+            raise ConfigError(f"{where}: expected {shape} numbers, got {len(value)}")
+        return tuple(_number(v, where) for v in value)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true or false, got {type(value).__name__}")
+        return value
+    if isinstance(default, int):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where}: expected an integer, got {type(value).__name__}")
+        return value
+    if isinstance(default, float):
+        return _number(value, where)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {type(value).__name__}")
+        return value
+    raise AssertionError(f"unhandled key {table}.{key}")  # pragma: no cover
+
+
+def _check_values(cfg: SweepConfig, source: str) -> None:
+    def fail(key, reason):
+        raise ConfigError(f"{source}: {key}: {reason}")
+
+    if cfg.problem.formulation not in FORMULATIONS:
+        fail("problem.formulation", f"must be one of {', '.join(FORMULATIONS)}, got {cfg.problem.formulation!r}")
+    if cfg.object.type not in OBJECT_TYPES:
+        fail("object.type", f"must be one of {', '.join(OBJECT_TYPES)}, got {cfg.object.type!r}")
+    if cfg.problem.formulation in ("surface", "bilevel") and cfg.object.type == "box":
+        fail("object.type", f"formulation {cfg.problem.formulation!r} needs surface coordinates (cylinder, sphere or ellipsoid)")
+    for key in ("force", "manipulability", "task"):
+        if getattr(cfg.objective, key) < 0:
+            fail(f"objective.{key}", "weights must be >= 0")
+    if cfg.objective.force + cfg.objective.manipulability + cfg.objective.task <= 0:
+        fail("objective", "at least one weight must be positive")
+    t = cfg.task
+    for group in ("force", "velocity"):
+        n = len(getattr(t, f"{group}_directions"))
+        for key in ("weights", "signs"):
+            if len(getattr(t, f"{group}_{key}")) != n:
+                fail(f"task.{group}_{key}", f"needs one entry per direction ({n})")
+        if any(w < 0 for w in getattr(t, f"{group}_weights")):
+            fail(f"task.{group}_weights", "must be >= 0")
+        if any(s not in (-1.0, 1.0) for s in getattr(t, f"{group}_signs")):
+            fail(f"task.{group}_signs", "entries must be +1 or -1")
+        if any(math.fsum(v * v for v in d) <= 0 for d in getattr(t, f"{group}_directions")):
+            fail(f"task.{group}_directions", "directions must be non-zero")
+    if cfg.objective.task > 0 and not (t.force_directions or t.velocity_directions):
+        fail("objective.task", "is positive but [task] has no directions")
+    if cfg.problem.formulation == "bilevel" and cfg.objective.task > 0:
+        fail("objective.task", "the bilevel formulation supports the force and manipulability terms only")
+    if cfg.hand.fingertip_radius < 0:
+        fail("hand.fingertip_radius", "must be >= 0")
+    if cfg.problem.non_penetration and cfg.hand.fingertip_radius <= 0:
+        fail("hand.fingertip_radius", "non-penetration needs a fingertip sphere (> 0): a point fingertip cannot "
+             "touch the object without its distal link entering it")
+    if not 1 <= cfg.hand.n_synergies <= 15:
+        fail("hand.n_synergies", "must be between 1 and 15")
+    if cfg.hand.stiffness <= 0:
+        fail("hand.stiffness", "must be > 0")
+    o = cfg.object
+    for key in ("radius", "height", "mass"):
+        if getattr(o, key) <= 0:
+            fail(f"object.{key}", "must be > 0")
+    for key in ("half_extents", "semi_axes"):
+        if any(v <= 0 for v in getattr(o, key)):
+            fail(f"object.{key}", "entries must be > 0")
+    if cfg.contact.mu <= 0:
+        fail("contact.mu", "must be > 0")
+    if math.fsum(v * v for v in cfg.contact.gravity) <= 0:
+        fail("contact.gravity", "must be non-zero (the weight is the external wrench)")
+    if cfg.constraints.finger_gap < 0:
+        fail("constraints.finger_gap", "must be >= 0")
+    s = cfg.solver
+    if s.outer_iterations < 1 or s.inner_iterations < 1:
+        fail("solver.outer_iterations" if s.outer_iterations < 1 else "solver.inner_iterations", "must be >= 1")
+    if s.tol <= 0 or s.penalty <= 0 or s.growth <= 1:
+        fail("solver.tol" if s.tol <= 0 else "solver.penalty" if s.penalty <= 0 else "solver.growth",
+             "tol and penalty must be > 0, growth > 1")
+    w = cfg.sweep
+    if w.restarts < 1:
+        fail("sweep.restarts", "must be >= 1")
+    if w.seed < 0:
+        fail("sweep.seed", "must be >= 0")
+    for key in ("standoff", "reach"):
+        lo, hi = getattr(w, key)
+        if not (0 <= lo <= hi):
+            fail(f"sweep.{key}", "must be [min, max] with 0 <= min <= max")
+    if w.tilt < 0:
+        fail("sweep.tilt", "must be >= 0")
+
+
+def config_from_dict(user: dict, source: str = "config") -> SweepConfig:
+    """Validate a nested dict (as parsed from TOML) into a :class:`SweepConfig`."""
+    if not isinstance(user, dict):
+        raise ConfigError(f"{source}: expected a table of tables")
+    tables = {}
+    for table, values in user.items():
+        if table not in _TABLE_TYPES:
+            raise ConfigError(f"{source}: unknown table [{table}] (known: {', '.join(_TABLE_TYPES)})")
+        if not isinstance(values, dict):
+            raise ConfigError(f"{source}: [{table}] must be a table")
+        cls = _TABLE_TYPES[table]
+        defaults = cls()
+        known = {f.name for f in dataclasses.fields(cls)}
+        kw = {}
+        for key, value in values.items():
+            if key not in known:
+                raise ConfigError(f"{source}: unknown key {table}.{key} (known: {', '.join(sorted(known))})")
+            kw[key] = _convert(table, key, value, getattr(defaults, key), f"{source}: {table}.{key}")
+        tables[table] = cls(**kw)
+    cfg = SweepConfig(**tables)
+    _check_values(cfg, source)
+    return cfg
+
+
+def load_config(path: str | pathlib.Path | None) -> SweepConfig:
+    """Read and validate a TOML configuration (``None``: the built-in default sweep)."""
+    if path is None:
+        return SweepConfig()
+    path = str(path)
+    try:
+        with open(path, "rb") as fh:
+            user = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, not a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    return config_from_dict(user, path)
+
+
+def _plain(v: Any):
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def config_to_dict(cfg: SweepConfig) -> dict:
+    """The configuration as a plain nested dict (JSON/TOML-serializable)."""
+    return {name: {k: _plain(v) for k, v in dataclasses.asdict(getattr(cfg, name)).items()} for name in _TABLE_TYPES}
+
+
+def config_to_toml(cfg: SweepConfig) -> str:
+    """TOML text of a configuration (for ``graspjax sweep --print-config``)."""
+    import json
+
+    lines = []
+    for table, values in config_to_dict(cfg).items():
+        lines.append(f"[{table}]")
+        for k, v in values.items():
+            if isinstance(v, bool):
+                lines.append(f"{k} = {'true' if v else 'false'}")
+            else:
+                lines.append(f"{k} = {json.dumps(v)}")
+        lines.append("")
+    return "\n".join(lines)
+

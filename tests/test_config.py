@@ -1,0 +1,75 @@
+"""Sweep configurations: every shipped file validates; bad files fail with file, key and reason."""
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+from graspjax.config import ConfigError, SweepConfig, config_from_dict, config_to_dict, load_config
+
+CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
+
+
+def test_every_shipped_config_validates():
+    files = sorted(CONFIGS.glob("*.toml"))
+    assert len(files) >= 7
+    for f in files:
+        cfg = load_config(f)
+        assert isinstance(cfg, SweepConfig)
+
+
+def test_default_file_is_the_builtin_default():
+    assert load_config(CONFIGS / "default.toml") == SweepConfig() == load_config(None)
+
+
+def test_round_trip():
+    cfg = load_config(CONFIGS / "ch6_task_cylinder_4cm.toml")
+    assert config_from_dict(config_to_dict(cfg)) == cfg
+    assert cfg.task.force_directions == ((0.0, 0.0, 0.0, 0.0, 1.0, 0.0),)
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("[problem]\nformulation = 'magic'\n", r"bad\.toml: problem\.formulation: must be one of"),
+        ("[problem]\nspeed = 3\n", r"bad\.toml: unknown key problem\.speed"),
+        ("[oops]\nx = 1\n", r"bad\.toml: unknown table \[oops\]"),
+        ("[object]\nradius = 'big'\n", r"bad\.toml: object\.radius: expected a number, got str"),
+        ("[object]\nradius = -0.01\n", r"bad\.toml: object\.radius: must be > 0"),
+        ("[object]\nposition = [0, 0]\n", r"bad\.toml: object\.position: expected 3 numbers, got 2"),
+        ("[sweep]\nrestarts = 2.5\n", r"bad\.toml: sweep\.restarts: expected an integer, got float"),
+        ("[problem]\nnon_penetration = 1\n", r"bad\.toml: problem\.non_penetration: expected true or false"),
+        ("[hand]\nfingertip_radius = 0.0\n", r"bad\.toml: hand\.fingertip_radius: non-penetration needs a fingertip sphere"),
+        ("[objective]\ntask = 1.0\n", r"bad\.toml: objective\.task: is positive but \[task\] has no directions"),
+        ("[task]\nforce_directions = [[0, 0, 0, 0, 1]]\nforce_weights = [1]\nforce_signs = [1]\n",
+         r"bad\.toml: task\.force_directions\[0\]: expected a list of 6 numbers"),
+        ("[task]\nforce_directions = [[0, 0, 0, 0, 1, 0]]\nforce_weights = [1]\nforce_signs = [2]\n",
+         r"bad\.toml: task\.force_signs: entries must be \+1 or -1"),
+        ("[problem]\nformulation = 'surface'\n[object]\ntype = 'box'\n", r"bad\.toml: object\.type: formulation 'surface' needs"),
+        ("not toml ==", r"bad\.toml: not valid TOML"),
+    ],
+)
+def test_bad_values_name_file_key_and_reason(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_config(path)
+
+
+def test_missing_file():
+    with pytest.raises(ConfigError, match="no such file"):
+        load_config("/nonexistent/sweep.toml")
+
+
+def test_cli_config_error_exits_2_with_one_line(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[solver]\nouter_iterations = 0\n")
+    out = subprocess.run([sys.executable, "-m", "graspjax", "sweep", str(path), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "solver.outer_iterations: must be >= 1" in lines[0], out.stderr
+    assert not (tmp_path / "o").exists()
+    out = subprocess.run([sys.executable, "-m", "graspjax", "sweep", "--restarts", "0"], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 2 and "--restarts must be >= 1" in out.stderr and len(out.stderr.strip().splitlines()) == 1
