@@ -1,8 +1,9 @@
 """graspjax: JAX-differentiable grasp synthesis for multi-fingered hands (DLR/HIT II).
 
 Data flow, one module per stage: ``hand_model`` (parameters, host-side validation) ->
-``kinematics`` (FK, IK, hand Jacobian) -> ``objects`` (analytic surfaces) -> ``contacts``
-(contact frames, grasp matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
+``kinematics`` (FK, IK, hand Jacobian) -> ``objects`` (analytic surfaces) -> ``clearance``
+(non-penetration distances of links, palm and object) -> ``contacts`` (contact frames, grasp
+matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
 ``force_optimization`` (exact-cone GFO, implicit derivatives) and ``synergies`` (ch. 5 force
 model) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the MuJoCo model of the
 hand) -> ``cli``.
@@ -13,6 +14,7 @@ from graspjax import _xla_flags
 _xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see the module
 
 from graspjax import (  # noqa: E402
+    clearance,
     cli,
     contacts,
     force_optimization,
@@ -24,6 +26,7 @@ from graspjax import (  # noqa: E402
     objects,
     synergies,
 )
+from graspjax.clearance import *  # noqa: F403, E402
 from graspjax.contacts import *  # noqa: F403, E402
 from graspjax.force_optimization import GFOResult, GFOStatus, solve_gfo  # noqa: E402
 from graspjax.grasp_improvement import (  # noqa: E402
