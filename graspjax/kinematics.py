@@ -249,6 +249,13 @@ def _planar_fk(q1, q2, l1, l2, l3):
     return r, z
 
 
+def _safe_sqrt(x):
+    """sqrt(max(x, 0)) with a finite (zero) derivative where x <= 0: out-of-reach targets give
+    finite IK gradients (the grasp optimizer differentiates through IK, thesis ch. 4a)."""
+    pos = x > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, x, 1.0)), 0.0)
+
+
 def _finger_ik_core(p_base, l1, l2, l3):
     """Closed-form IK of one finger in its base frame (Appendix A.2, eqs. A.5-A.37).
 
@@ -270,10 +277,10 @@ def _finger_ik_core(p_base, l1, l2, l3):
     K2 = 2 * l2 * (l1 + l3)
     K1 = l1 * l1 + l2 * l2 + l3 * l3 - 2 * l1 * l3 - rho2
     disc = K2 * K2 - 4 * K3 * K1
-    c = (-K2 + jnp.sqrt(jnp.maximum(disc, 0.0))) / (2 * K3)
+    c = (-K2 + _safe_sqrt(disc)) / (2 * K3)
     in_range = (disc >= 0) & (c <= 1.0) & (c >= -1.0)
     c = jnp.clip(c, -1.0, 1.0)
-    q2 = jnp.arctan2(jnp.sqrt(jnp.maximum(1.0 - c * c, 0.0)), c)
+    q2 = jnp.arctan2(_safe_sqrt(1.0 - c * c), c)
     # One Newton step on g(q2) = |chain(q2)|^2 - ρ^2 in angle space: the quadratic formula loses
     # digits to cancellation near the limits (c -> 1); this restores full precision.
     g = l1 * l1 + l2 * l2 + l3 * l3 + 2 * l2 * (l1 + l3) * jnp.cos(q2) + 2 * l1 * l3 * jnp.cos(2 * q2) - rho2
