@@ -15,21 +15,31 @@ synergy displacements δσ are the columns of
 
 so that f = G_K^R (-w_ext) + F_s δσ (5.3) balances w_ext for every δσ (G F_s = 0).
 
-The thesis' synergy matrix came from CyberGlove recordings that are not published; W is an
-input here (from your own postures via :func:`postural_synergies`, or any ns × nq matrix).
+The thesis' synergy matrix came from CyberGlove recordings that are not published. graspjax
+ships instead a small posture set that the project generated itself (``graspjax/data/
+postures_generated.csv``: collision-free optimized grasps of cylinders and spheres of several
+sizes, made by ``benchmarks/make_postures.py``; they are robot-hand optimizer output, not human
+recordings). :func:`load_postures` reads it or a user's CSV of recorded postures and
+:func:`fit_synergies` / :func:`load_synergies` turn postures into W.
 """
 
 from __future__ import annotations
 
+import pathlib
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from graspjax._validation import as_array, is_concrete
 
 __all__ = [
+    "BUILTIN_POSTURES",
     "PosturalSynergies",
+    "fit_synergies",
+    "load_postures",
+    "load_synergies",
     "k_weighted_pinv",
     "postural_synergies",
     "synergy_force_basis",
@@ -165,3 +175,63 @@ def synergy_forces(G, J, W, w_ext, dsigma, K=1e5):
     f_internal = (Fs @ dsigma[..., None])[..., 0]
     shape = jnp.broadcast_shapes(f_weight.shape, f_internal.shape)
     return jnp.broadcast_to(f_weight, shape) + jnp.broadcast_to(f_internal, shape)
+
+
+BUILTIN_POSTURES = pathlib.Path(__file__).parent / "data" / "postures_generated.csv"
+
+
+def fit_synergies(postures, ns: int = 5) -> tuple[jax.Array, jax.Array]:
+    """PCA of postures (thesis §5.1.3): (W (ns, nq), cumulative explained variance (nq,)).
+
+    The mean posture is :func:`postural_synergies`' ``mean``; use that function for all three.
+    """
+    res = postural_synergies(postures, ns)
+    return res.W, res.cumulative_variance
+
+
+def load_postures(source="builtin", n_q: int = 15) -> np.ndarray:
+    """Postures from the built-in generated set or a CSV file: (n_samples, n_q) [rad].
+
+    The CSV has one posture per row, n_q comma-separated joint angles in radians in the order
+    of ``q`` (SPEC §2); lines starting with ``#`` and a header row of names are skipped.
+
+    Raises:
+      ValueError: the file is missing, a row has the wrong length or a value is not a finite
+        number (the message names the file and the line).
+    """
+    path = BUILTIN_POSTURES if str(source) == "builtin" else pathlib.Path(source)
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError:
+        raise ValueError(f"hand.synergies: {path}: no such file") from None
+    rows = []
+    for k, line in enumerate(lines, 1):
+        s = line.strip()
+        if not s or s.startswith("#"):
+            continue
+        parts = [p.strip() for p in s.split(",")]
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            if not rows:  # a header row of names
+                continue
+            raise ValueError(f"hand.synergies: {path}:{k}: not a number in {s[:60]!r}") from None
+        if len(vals) != n_q or not all(np.isfinite(vals)):
+            raise ValueError(f"hand.synergies: {path}:{k}: expected {n_q} finite joint angles, got {len(vals)} values")
+        rows.append(vals)
+    if len(rows) < 2:
+        raise ValueError(f"hand.synergies: {path}: needs at least 2 postures, found {len(rows)}")
+    return np.asarray(rows, dtype=np.float64)
+
+
+def load_synergies(source="builtin", ns: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """(W (ns, nq), mean posture (nq,)) from :func:`load_postures` (host-side, float64)."""
+    X = load_postures(source)
+    if not 1 <= ns <= X.shape[1]:
+        raise ValueError(f"hand.n_synergies: expected 1 <= ns <= {X.shape[1]}, got {ns}")
+    mean = X.mean(axis=0)
+    _, _, Vt = np.linalg.svd(X - mean, full_matrices=False)
+    if Vt.shape[0] < ns:
+        raise ValueError(f"hand.n_synergies: {ns} synergies need at least {ns + 1} postures, got {X.shape[0]}")
+    sign = np.sign(Vt[np.arange(Vt.shape[0]), np.argmax(np.abs(Vt), axis=1)])
+    return (Vt * sign[:, None])[:ns], mean
