@@ -19,14 +19,9 @@ def machine_info() -> dict:
     import mujoco
     import numpy as np
 
-    cpu = platform.processor() or ""
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from graspjax.outputs import cpu_model
+
+    cpu = cpu_model()
     dev = jax.devices()[0]
     return {
         "date": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),

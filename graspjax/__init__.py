@@ -5,9 +5,11 @@ Data flow, one module per stage: ``hand_model`` (parameters, host-side validatio
 (non-penetration distances of links, palm and object) -> ``contacts`` (contact frames, grasp
 matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
 ``force_optimization`` (exact-cone GFO, implicit derivatives) and ``synergies`` (ch. 5 force
-model) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the MuJoCo model of the
-hand, grasp scenes) -> ``outputs`` (atomic result files, convergence and 3D grasp plots) ->
-``cli``.
+model) -> ``augmented_lagrangian``
+(the batched solver) -> ``grasp_optimization`` (ch. 4-6 formulations, ``sweep``; ``config``
+validates its TOML files) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the
+MuJoCo model of the hand, grasp scenes) -> ``outputs`` (atomic result files, convergence and 3D
+grasp plots) -> ``cli``.
 """
 
 from graspjax import _xla_flags
@@ -15,11 +17,14 @@ from graspjax import _xla_flags
 _xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see the module
 
 from graspjax import (  # noqa: E402
+    augmented_lagrangian,
     clearance,
     cli,
+    config,
     contacts,
     force_optimization,
     grasp_improvement,
+    grasp_optimization,
     hand_model,
     kinematics,
     metrics,
@@ -30,7 +35,20 @@ from graspjax import (  # noqa: E402
 )
 from graspjax.clearance import *  # noqa: F403, E402
 from graspjax.contacts import *  # noqa: F403, E402
+from graspjax.augmented_lagrangian import ALResult, ALSettings, ALStatus, al_solve  # noqa: E402
+from graspjax.config import ConfigError, SweepConfig, config_from_dict, load_config  # noqa: E402
 from graspjax.force_optimization import GFOResult, GFOStatus, solve_gfo  # noqa: E402
+from graspjax.grasp_optimization import (  # noqa: E402
+    GraspChecks,
+    GraspProblem,
+    SweepResult,
+    build_problem,
+    check_grasps,
+    evaluate_grasp,
+    initial_guesses,
+    solve_grasps,
+    sweep,
+)
 from graspjax.grasp_improvement import (  # noqa: E402
     GraspState,
     SensitivityStatus,

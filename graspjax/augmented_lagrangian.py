@@ -80,7 +80,7 @@ class ALSettings(NamedTuple):
     outer_iterations: int = 12
     inner_iterations: int = 60
     memory: int = 10
-    linesearch_steps: int = 12
+    linesearch_steps: int = 5
     tol: float = 1e-7
     gtol: float = 1e-9
     ftol: float = 1e-13
@@ -176,7 +176,7 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
         optax.scale_by_lbfgs(memory_size=settings.memory),
         optax.scale(-1.0),
         optax.clip_by_global_norm(settings.max_step),
-        optax.scale_by_backtracking_linesearch(settings.linesearch_steps, store_grad=True),
+        optax.scale_by_backtracking_linesearch(settings.linesearch_steps, decrease_factor=0.5, store_grad=True),
     )
 
     class Outer(NamedTuple):
@@ -279,27 +279,34 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
         return jnp.concatenate([h, g])
 
     def polish_body(_, carry):
-        u, viol, nu_, stop = carry
-        c = all_constraints(u)
+        # one linearization per step (primal and tangents in one trace); a step is kept only if
+        # the next linearization point shows a smaller violation, so the best iterate is returned
+        u, u_best, viol_best, stop = carry
+        c, tangent = jax.linearize(all_constraints, u)
+        viol = constraint_violation(c[:m_eq], c[m_eq:])
+        better = jnp.isfinite(viol) & (viol < viol_best)
+        u_best, viol_best = jnp.where(better, u, u_best), jnp.where(better, viol, viol_best)
+        stop = stop | ~better
         gpart = c[m_eq:]
-        active = jnp.concatenate([jnp.ones((m_eq,), bool), (gpart > -settings.active_tol) | (nu_ > 0)])
-        A = jax.jacfwd(all_constraints)(u)
+        active = jnp.concatenate([jnp.ones((m_eq,), bool), (gpart > -settings.active_tol) | (o.nu > 0)])
+        # the Jacobian column by column (one traced JVP in a scan): jax.jacfwd's n-wide tangent
+        # batch through the clearance searches costs much more XLA compile time
+        A = jax.lax.map(tangent, jnp.eye(u.shape[0], dtype=dtype)).T
         A = jnp.where(active[:, None], A, 0.0)
         r = jnp.where(active, c, 0.0)
         AAt = A @ A.T
         delta = jnp.maximum(1e3 * finfo.eps * jnp.max(jnp.abs(jnp.diagonal(AAt))), finfo.tiny)
         M = AAt + delta * jnp.eye(AAt.shape[0], dtype=dtype) + jnp.diag(jnp.where(active, 0.0, 1.0))
         u_new = u - A.T @ jnp.linalg.solve(M, r)
-        c_new = all_constraints(u_new)
-        viol_new = constraint_violation(c_new[:m_eq], c_new[m_eq:])
-        ok = ~stop & jnp.isfinite(viol_new) & (viol_new < viol)
-        return (jnp.where(ok, u_new, u), jnp.where(ok, viol_new, viol), nu_, stop | ~ok)
+        u_next = jnp.where(stop | ~jnp.all(jnp.isfinite(u_new)), u, u_new)
+        return (u_next, u_best, viol_best, stop)
 
     u_final = o.u
     if settings.polish_steps > 0 and (m_eq + m_in) > 0:
-        c0 = all_constraints(o.u)
-        carry = (o.u, constraint_violation(c0[:m_eq], c0[m_eq:]), o.nu, o.bad)
-        u_final = jax.lax.fori_loop(0, settings.polish_steps, polish_body, carry)[0]
+        inf = jnp.asarray(jnp.inf, dtype)
+        # polish_steps + 1 linearizations: the last only evaluates the last step
+        carry = (o.u, o.u, inf, o.bad)
+        u_final = jax.lax.fori_loop(0, settings.polish_steps + 1, polish_body, carry)[1]
     x, z, comps, h, g = parts(u_final)
     viol = constraint_violation(h, g)
     finite = jnp.isfinite(z) & jnp.isfinite(viol) & ~o.bad

@@ -3,6 +3,9 @@
     graspjax                       evaluate the built-in grasp and print a table
     graspjax grasp [FILE.toml]     evaluate a grasp (hand posture, wrist, object) from a file
     graspjax mjcf --out PATH       write the hand's MJCF (open it in the MuJoCo viewer)
+    graspjax sweep [CONFIG.toml] [--restarts N] [--seed S] [--out DIR]
+                                   batched random-restart grasp optimization (thesis ch. 4-6)
+    graspjax improve DIR           sequential grasp improvement (ch. 7) from a sweep's best grasp
 
 Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback).
 """
@@ -268,10 +271,27 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--json", action="store_true", help="print the report as JSON")
     g.add_argument("--fingertip-radius", type=float, help="override hand.fingertip_radius [m]")
     g.add_argument("--mu", type=float, help="override contact.mu")
+    sw = sub.add_parser("sweep", help="optimize grasps from many random restarts at once (thesis ch. 4-6)")
+    sw.add_argument("config", nargs="?", help="sweep configuration (TOML, see configs/); default: the built-in "
+                    "default sweep (DLR/HIT II, ⌀4 cm cylinder, joint-angle formulation, non-penetration on)")
+    sw.add_argument("--restarts", type=int, help="number of random restarts (overrides sweep.restarts)")
+    sw.add_argument("--seed", type=int, help="random seed (overrides sweep.seed)")
+    sw.add_argument("--out", default="sweep_out", help="output directory (default: sweep_out)")
+    sw.add_argument("--chunk", type=int, help="restarts per compiled batch (default min(restarts, 256))")
+    sw.add_argument("--no-history", action="store_true", help="do not record the per-iteration history")
+    sw.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sw.add_argument("--thesis-constraints", action="store_true",
+                    help="reproduction mode: the thesis' constraints only (point fingertips, non-penetration off; "
+                    "links may pass through the object, SPEC §5)")
+    sw.add_argument("--print-config", action="store_true", help="print the effective configuration and exit")
+    im = sub.add_parser("improve", help="run SGI (thesis ch. 7) from the best grasp of a sweep's output directory")
+    im.add_argument("dir", help="a directory written by graspjax sweep")
+    im.add_argument("--method", choices=("sign", "line_search"), default="sign")
+    im.add_argument("--steps", type=int, default=240, help="maximum SGI iterations")
     mj = sub.add_parser("mjcf", help="write the hand's MJCF model")
     mj.add_argument("--out", required=True, help="output path (.xml)")
     mj.add_argument("--fingertip-radius", type=float, default=0.0)
-    for p in (g, mj):
+    for p in (g, mj, sw, im):
         p.error = _Parser.error.__get__(p)  # type: ignore[method-assign]
     return ap
 
@@ -290,6 +310,10 @@ def main(argv: list[str] | None = None) -> int:
             path = gj.write_hand_mjcf(args.out, gj.dlr_hit2(args.fingertip_radius))
             print(f"wrote {path}  (view: python -m mujoco.viewer --mjcf={path})")
             return 0
+        if args.cmd == "sweep":
+            return _cmd_sweep(args)
+        if args.cmd == "improve":
+            return _cmd_improve(args)
         file = getattr(args, "file", None)
         cfg = _load(file)
         if getattr(args, "fingertip_radius", None) is not None:
@@ -302,6 +326,9 @@ def main(argv: list[str] | None = None) -> int:
         else:
             _print_table(rep)
         return 0
+    except KeyboardInterrupt:
+        print("graspjax: interrupted (files already written are complete)", file=sys.stderr)
+        return 130
     except (UsageError, ValueError, OSError) as exc:
         if args.debug:
             raise
@@ -309,3 +336,157 @@ def main(argv: list[str] | None = None) -> int:
         print(f"graspjax: error: {msg}", file=sys.stderr)
         return 2
 
+
+
+# --- graspjax sweep / improve -----------------------------------------------------------------------
+
+
+class _Progress:
+    """A one-line progress bar on stderr: restarts done, feasible so far, best objective."""
+
+    def __init__(self, stream=None, width: int = 24):
+        self.stream = sys.stderr if stream is None else stream
+        self.width = width
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def __call__(self, done, total, feasible, best):
+        filled = int(round(self.width * done / max(total, 1)))
+        bar = "#" * filled + "." * (self.width - filled)
+        best_s = "-" if best == float("inf") else f"{best:.4f}"
+        line = f"[{bar}] {done}/{total} restarts, {feasible} feasible, best z {best_s}"
+        end = "" if (self.tty and done < total) else "\n"
+        print(("\r" if self.tty else "") + line, end=end, file=self.stream, flush=True)
+
+
+def _print_sweep_table(result, paths) -> None:
+    import numpy as np
+
+    from graspjax.grasp_optimization import COMPONENTS
+
+    cfg = result.config
+    n = result.objective.shape[0]
+    feas = result.feasible
+    mode = "thesis constraints only (reproduction: links may enter the object)" if result.reproduction_only \
+        else "non-penetration on"
+    print(f"\ngraspjax sweep: {cfg.problem.label} ({cfg.problem.formulation} formulation, {cfg.object.type}, {mode})")
+    rows = [("restarts", f"{n}"), ("feasible", f"{int(feas.sum())} ({100.0 * feas.mean():.1f} %)")]
+    if feas.any():
+        zf = result.objective[feas]
+        Ff = result.components[feas, 0]
+        rows += [("best objective z", f"{zf.min():.6f}"), ("median objective z (feasible)", f"{np.median(zf):.6f}"),
+                 ("best F [N]", f"{result.components[result.best, 0]:.6f}"), ("median F [N] (feasible)", f"{np.median(Ff):.6f}")]
+    rows += [("iterations (median / max / bound)", f"{int(np.median(result.inner_iterations))} / "
+              f"{int(result.inner_iterations.max())} / {cfg.solver.outer_iterations * cfg.solver.inner_iterations}"),
+             ("time [s] (compile / solve / total)", "{compile_s:.1f} / {solve_s:.1f} / {total_s:.1f}".format(**result.timings))]
+    width = max(len(a) for a, _ in rows)
+    for a, b in rows:
+        print(f"  {a:{width}s}  {b}")
+    if result.best >= 0:
+        b = result.best
+        print(f"\nbest grasp (restart {b}): " + ", ".join(f"{name} {result.components[b, i]:.5g}"
+                                                        for i, name in enumerate(COMPONENTS)))
+        print(f"  {'finger':8s} {'q0':>8s} {'q1':>8s} {'q2':>8s}   {'contact x':>9s} {'y':>9s} {'z':>9s}   {'fn [N]':>7s} {'|ft| [N]':>8s}")
+        import graspjax as gj
+
+        for i, name in enumerate(gj.FINGER_NAMES):
+            qq = result.q[b, 3 * i: 3 * i + 3]
+            c = result.p_world_contact[b, i]
+            f = result.f[b, i]
+            print(f"  {name:8s} {qq[0]:8.4f} {qq[1]:8.4f} {qq[2]:8.4f}   {c[0]:9.5f} {c[1]:9.5f} {c[2]:9.5f}   "
+                  f"{f[0]:7.4f} {float(np.hypot(f[1], f[2])):8.4f}")
+        w = result.wrist[b]
+        print(f"  wrist (x, y, z [m], α, β, γ [rad]): {' '.join(f'{v:.5f}' for v in w)}")
+        chk = result.checks
+        print(f"  checks: joint limits {chk.joint_limits[b]:.1e} rad, on surface {chk.surface[b]:.1e} m, cones "
+              f"{chk.cone[b]:.1e} N, equilibrium {chk.equilibrium[b]:.1e}, finger order {chk.finger_order[b]:.1e} m"
+              + ("" if result.reproduction_only else f", min clearance {1e3 * chk.min_clearance[b]:.3f} mm"))
+    else:
+        print("\nno feasible grasp: try more restarts or iterations (see summary.json for the statuses)")
+    print("\nwrote " + ", ".join(str(p) for p in paths.values()))
+    if "best_scene" in paths:
+        print(f"view: python -m mujoco.viewer --mjcf={paths['best_scene']}")
+
+
+def _cmd_sweep(args) -> int:
+    from graspjax.config import config_to_toml, load_config
+
+    cfg = load_config(args.config)
+    over = {}
+    if args.restarts is not None:
+        if args.restarts < 1:
+            raise UsageError(f"--restarts must be >= 1, got {args.restarts}")
+        over["restarts"] = args.restarts
+    if args.seed is not None:
+        if args.seed < 0:
+            raise UsageError(f"--seed must be >= 0, got {args.seed}")
+        over["seed"] = args.seed
+    if args.chunk is not None and args.chunk < 1:
+        raise UsageError(f"--chunk must be >= 1, got {args.chunk}")
+    if over:
+        cfg = cfg.replace(sweep=over)
+    if args.thesis_constraints:
+        cfg = cfg.replace(problem={"non_penetration": False, "label": (cfg.problem.label or cfg.problem.formulation)
+                                   + " [thesis constraints]"}, hand={"fingertip_radius": 0.0})
+    if args.print_config:
+        print(config_to_toml(cfg))
+        return 0
+    import pathlib
+
+    out = pathlib.Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    from graspjax.grasp_optimization import sweep
+    from graspjax.outputs import write_sweep_outputs
+
+    print(f"graspjax sweep: {cfg.sweep.restarts} restarts of {args.config or 'the built-in default'} "
+          "(the first batch includes JAX compilation)", file=sys.stderr)
+    result = sweep(cfg, history=not args.no_history, chunk=args.chunk, progress=_Progress())
+    paths = write_sweep_outputs(out, result, plots=not args.no_plots)
+    _print_sweep_table(result, paths)
+    return 0
+
+
+def _cmd_improve(args) -> int:
+    import pathlib
+
+    import numpy as np
+
+    import graspjax as gj
+    from graspjax.config import config_from_dict
+    from graspjax.grasp_optimization import build_problem
+    from graspjax.outputs import write_json_atomic
+
+    d = pathlib.Path(args.dir)
+    try:
+        with open(d / "summary.json") as fh:
+            summary = json.load(fh)
+    except FileNotFoundError:
+        raise UsageError(f"{d}: no summary.json (run graspjax sweep --out {d} first)") from None
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{d / 'summary.json'}: not valid JSON ({exc})") from None
+    if not summary.get("best"):
+        raise UsageError(f"{d}: the sweep found no feasible grasp to improve")
+    if args.steps < 1:
+        raise UsageError(f"--steps must be >= 1, got {args.steps}")
+    cfg = config_from_dict(summary["config"], str(d / "summary.json"))
+    if cfg.object.type not in ("cylinder", "sphere", "ellipsoid"):
+        raise UsageError(f"object.type {cfg.object.type!r}: SGI needs surface coordinates (cylinder, sphere, ellipsoid)")
+    prob = build_problem(cfg)
+    best = summary["best"]
+    contacts = np.asarray(best["p_world_contact_m"])
+    coords = np.asarray(gj.surface_coordinates(prob.obj, contacts))
+    p0 = np.concatenate([coords[:, 0], coords[:, 1], np.asarray(best["wrist"])])
+    res = gj.improve(prob.hand, prob.obj, p0, mu=cfg.contact.mu, weights=(1.0, 0.3, 0.3), method=args.method,
+                     max_iterations=args.steps, gravity=cfg.contact.gravity)
+    h = res.history
+    rep = {"method": res.method, "from_restart": best["restart"], "iterations": res.iterations,
+           "stop_reason": res.stop_reason, "p_initial": p0, "p_final": res.p, "q_final_rad": res.q,
+           "history": h, "log_m_ref": res.log_m_ref,
+           "note": "SGI (thesis ch. 7, z = F + 0.3 M_ref/M + 0.3 Q) keeps the thesis' constraints (IK limits, finger "
+                   "order, force closure); it does not re-check non-penetration: a reproduction of ch. 7"}
+    path = write_json_atomic(d / "improve.json", rep)
+    print(f"SGI ({res.method}) from restart {best['restart']}: {res.iterations} steps, stopped: {res.stop_reason}")
+    print(f"  F {h['F'][0]:.5f} -> {h['F'][-1]:.5f} N,  M_ref/M {h['inv_M'][0]:.4f} -> {h['inv_M'][-1]:.4f},  "
+          f"Q {h['Q'][0]:.4f} -> {h['Q'][-1]:.4f}")
+    print(f"wrote {path}")
+    return 0

@@ -120,7 +120,7 @@ class SolverConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SamplingConfig:
-    restarts: int = 64
+    restarts: int = 32
     seed: int = 0
     standoff: tuple = (0.01, 0.04)
     reach: tuple = (0.07, 0.11)

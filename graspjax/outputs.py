@@ -49,6 +49,9 @@ __all__ = [
     "savefig_atomic",
     "plot_convergence",
     "plot_grasp_3d",
+    "environment_info",
+    "sweep_summary",
+    "write_sweep_outputs",
 ]
 
 # --- atomic writers -------------------------------------------------------------------------
@@ -562,3 +565,142 @@ def plot_grasp_3d(
     if title:
         fig.suptitle(title)
     return savefig_atomic(fig, path, dpi=dpi)
+
+
+# --- the files of a sweep ---------------------------------------------------------------------------
+
+
+def cpu_model() -> str:
+    """The CPU's model name (from /proc/cpuinfo where there is one)."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def environment_info() -> dict:
+    """Versions of the stack and a description of the machine, for result files."""
+    import sys
+
+    import jax
+
+    versions = {"python": sys.version.split()[0]}
+    for name in ("graspjax", "jax", "jaxlib", "numpy", "optax", "jaxopt", "mujoco", "mujoco_mjx", "matplotlib"):
+        try:
+            mod = __import__(name)
+            versions[name] = getattr(mod, "__version__", "?")
+        except Exception:  # noqa: BLE001 - an optional package missing is not an error here
+            versions[name] = None
+    cpu = cpu_model()
+    dev = jax.devices()[0]
+    return {"versions": versions, "device": {"platform": dev.platform, "kind": getattr(dev, "device_kind", "?"),
+                                             "count": jax.device_count(), "cpu": cpu, "cpu_count": os.cpu_count(),
+                                             "x64": bool(jax.config.jax_enable_x64)}}
+
+
+def sweep_summary(result) -> dict:
+    """The JSON summary of a :class:`graspjax.SweepResult` (config, versions, timings, best grasp)."""
+    from graspjax.augmented_lagrangian import ALStatus
+    from graspjax.config import config_to_dict
+    from graspjax.grasp_optimization import COMPONENTS
+
+    cfg = result.config
+    n = int(result.objective.shape[0])
+    feas = np.asarray(result.feasible)
+    obj_feas = np.asarray(result.objective)[feas]
+    status_counts = {name: int(np.sum(result.status == code)) for code, name in enumerate(ALStatus.names)}
+    summary = {
+        "constraints": ("thesis constraints only: a reproduction, finger links may pass through the object (SPEC §5)"
+                        if result.reproduction_only else
+                        "thesis constraints + non-penetration (links, palm and fingers clear, with their thickness)"),
+        "config": config_to_dict(cfg),
+        **environment_info(),
+        "timings_s": result.timings,
+        "restarts": n,
+        "feasible": int(feas.sum()),
+        "feasible_fraction": float(feas.mean()) if n else 0.0,
+        "status_counts": status_counts,
+        "iterations": {"outer_median": float(np.median(result.outer_iterations)),
+                       "inner_median": float(np.median(result.inner_iterations)),
+                       "inner_max": int(np.max(result.inner_iterations)),
+                       "inner_bound": cfg.solver.outer_iterations * cfg.solver.inner_iterations},
+        "objective": {"best": float(obj_feas.min()) if obj_feas.size else None,
+                      "median_feasible": float(np.median(obj_feas)) if obj_feas.size else None},
+        "F": {"best": float(np.min(result.components[feas, 0])) if feas.any() else None,
+              "median_feasible": float(np.median(result.components[feas, 0])) if feas.any() else None},
+        "best": None,
+    }
+    b = result.best
+    if b >= 0:
+        chk = {k: float(np.asarray(getattr(result.checks, k))[b]) for k in result.checks._fields if k != "feasible"}
+        summary["best"] = {
+            "restart": b,
+            "objective": float(result.objective[b]),
+            "components": {name: float(result.components[b, i]) for i, name in enumerate(COMPONENTS)},
+            "q_rad": result.q[b], "wrist": result.wrist[b],
+            "p_world_contact_m": result.p_world_contact[b],
+            "f_contact_frame_N": result.f[b], "f_world_N": result.f_world[b],
+            "checks": chk,
+            "status": ALStatus.names[int(result.status[b])],
+            "outer_iterations": int(result.outer_iterations[b]), "inner_iterations": int(result.inner_iterations[b]),
+        }
+    return to_jsonable(summary)
+
+
+def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pathlib.Path]:
+    """Write a sweep's files into ``out_dir`` (created if needed), each atomically.
+
+    ``summary.json`` (:func:`sweep_summary`), ``grasps.npz`` (every restart: x, x0, q, wrist,
+    q0, wrist0, contacts, frames, forces, status, objective and its components, violation,
+    iteration counts, checks, the history as float32), ``best.xml`` (a MuJoCo scene of hand and
+    object in the best grasp, keyframes "grasp" and "initial"; only when a restart is feasible)
+    and the plots ``convergence.png`` (thesis Figs. 4.5-4.6) and ``grasp_3d.png`` (Fig. 4.3).
+    Returns the paths written.
+    """
+    from graspjax.grasp_optimization import COMPONENTS, build_problem
+    from graspjax.mjcf import write_scene_mjcf
+
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    arrays = {k: np.asarray(getattr(result, k)) for k in (
+        "x", "x0", "q", "wrist", "q0", "wrist0", "p_world_contact", "R_world_contact", "f", "f_world", "objective",
+        "components", "violation", "status", "outer_iterations", "inner_iterations", "feasible")}
+    arrays.update({f"check_{k}": np.asarray(getattr(result.checks, k)) for k in result.checks._fields})
+    arrays["component_names"] = np.asarray(COMPONENTS)
+    if result.history is not None:
+        arrays.update({f"history_{k}": np.asarray(v, np.float32) for k, v in result.history.items()})
+        arrays["history_length"] = np.asarray(result.history_length)
+    paths["grasps"] = savez_atomic(out / "grasps.npz", **arrays)
+    prob = build_problem(result.config) if (result.best >= 0 or plots) else None
+    if result.best >= 0:
+        b = result.best
+        paths["best_scene"] = write_scene_mjcf(out / "best.xml", prob.hand, prob.obj, result.q[b], result.wrist[b],
+                                               q_initial=result.q0[b], wrist_initial=result.wrist0[b],
+                                               contacts=result.p_world_contact[b])
+    if plots:
+        label = result.config.problem.label or result.config.problem.formulation
+        tag = "\nthesis constraints only: a reproduction, links may pass through the object" if result.reproduction_only else ""
+        if result.history is not None:
+            hist = {}
+            for k, v in result.history.items():
+                v = np.array(v, np.float64)
+                idx = np.arange(v.shape[1])[None, :]
+                v[idx >= np.asarray(result.history_length)[:, None]] = np.nan  # padding past each restart's end
+                hist[k] = v
+            paths["convergence"] = plot_convergence(out / "convergence.png", hist, title=f"{label}{tag}",
+                                                    best=result.best if result.best >= 0 else None,
+                                                    feasibility_tol=result.config.solver.tol)
+        b = result.best if result.best >= 0 else int(np.argmin(result.violation))
+        paths["grasp_3d"] = plot_grasp_3d(
+            out / "grasp_3d.png", prob.hand, prob.obj, result.q[b], result.wrist[b], q_initial=result.q0[b],
+            wrist_initial=result.wrist0[b], contacts=result.p_world_contact[b], forces=result.f_world[b],
+            title=f"{label}: restart {b}, F = {result.components[b, 0]:.4f} N{tag}")
+    paths["summary"] = write_json_atomic(out / "summary.json", sweep_summary(result))
+    return paths

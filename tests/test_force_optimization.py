@@ -124,7 +124,7 @@ def test_one_sided_grasp_is_infeasible_and_a_nan_lane_leaves_the_others_bit_iden
 def test_jit_vmap_and_loop_agree(grasps):
     G = np.stack(grasps[5][:3])
     batched = solve(G, W_EXT, 0.8)
-    looped = [graspjax.solve_gfo(G[k], W_EXT, 0.8) for k in range(3)]
+    looped = [solve(G[k], W_EXT, 0.8) for k in range(3)]  # one jitted problem at a time
     vmapped = jax.vmap(solve, in_axes=(0, None, None))(G, W_EXT, 0.8)
     for k in range(3):
         np.testing.assert_allclose(np.asarray(batched.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)

@@ -1,0 +1,760 @@
+"""Whole-grasp optimization over contacts, joint angles and wrist pose (thesis ch. 4a, 4b, 5, 6).
+
+Each formulation maps a decision vector x to a grasp (joint angles q, wrist pose w, contact
+points c_i with frames R_i = [n̂ t̂ ô], contact forces f_i) and from it to the objective
+z = wF F + wM M_ref/M + wC C and the constraints; :func:`graspjax.augmented_lagrangian.al_solve`
+solves all random restarts at once.
+
+================ ============================ ===================== ==================================
+formulation      x                            grasp from x          constraints (besides the common)
+================ ============================ ===================== ==================================
+``"surface"``    (λ 15, s 2nc, w 6)  eq. 4.2  c = s(coords) on ∂O,  IK reaches the tips (FK∘IK = tip),
+  (4a)                                        q = IK(c - r n̂, w)    q_min <= IK <= q_max (eq. 4.4)
+``"joint"``      (λ 15, q 15, w 6)   eq. 4.8  tips E(q, w) = FK     sd(E) = r: tips on ∂O (eq. 4.13),
+  (4b, 6)                                                           q_min <= q <= q_max (bounds)
+``"synergy"``    (δσ ns, σ ns, w 6)  ch. 5    q = q̄ + Wᵀσ, FK       as "joint", limits on q(σ)
+``"bilevel"``    (s 2nc, w 6)                 as "surface"          as "surface"; f = exact GFO
+================ ============================ ===================== ==================================
+
+Forces: "surface"/"joint" use the thesis' parametrization f = G†(-w_ext) + (I - G†G) λ
+(eqs. 4.1, 6.1; the projector V = I - G†G is smooth in G, a null-space basis is not), so
+G f = -w_ext holds identically; "synergy" uses f = G_K^R(-w_ext) + F_s δσ (eqs. 5.3-5.5,
+6.12-6.14); "bilevel" solves the exact second-order-cone GFO (:func:`graspjax.solve_gfo`) as
+the inner problem and differentiates it implicitly (no λ in x).
+
+Common constraints: Coulomb cones √(ft² + fo²) <= μ fn (eq. 4.3, smoothed by 1e-8 N under the
+root, which only tightens them); the thesis' finger succession (eq. 4.5): neighbouring contacts
+of index, middle, ring, pinky ordered along the hand's spread axis (wrist y) at least
+``finger_gap`` apart, the thumb's contact at least ``finger_gap`` from every other; and, when
+``non_penetration`` is on (the default), the clearances of :mod:`graspjax.clearance`: every link
+capsule, the mounts and the palm box outside the object, the fingers' capsules clear of each
+other and of the palm. With it off, results satisfy only the thesis' constraints -- links may
+pass through the object (SPEC §5, "Caution") -- and are reported as a reproduction.
+
+All lengths in the constraints are divided by ``LENGTH_SCALE`` (1 cm) and forces by 1 N, so the
+solver tolerance applies to comparable numbers; :func:`check_grasps` re-checks every returned
+grasp independently in SI units.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from graspjax.augmented_lagrangian import ALResult, ALSettings, ALStatus, al_solve
+from graspjax.config import SweepConfig
+from graspjax.contacts import contact_frames, grasp_matrix, hand_object_jacobian
+from graspjax.force_optimization import solve_gfo
+from graspjax.hand_model import HandModel, dlr_hit2
+from graspjax.kinematics import fingertip_positions, hand_jacobian, inverse_kinematics, rotation_xyz_fixed
+from graspjax.metrics import log_manipulability, task_compatibility
+from graspjax.objects import (
+    Cylinder,
+    closest_surface_point,
+    cylinder,
+    ellipsoid,
+    box,
+    signed_distance,
+    sphere,
+    surface_coordinates,
+    surface_frame,
+    surface_normal,
+    weight_wrench,
+)
+from graspjax.synergies import k_weighted_pinv
+
+__all__ = [
+    "GraspProblem",
+    "GraspEvaluation",
+    "GraspChecks",
+    "SweepResult",
+    "COMPONENTS",
+    "build_problem",
+    "evaluate_grasp",
+    "initial_guesses",
+    "solve_grasps",
+    "check_grasps",
+    "sweep",
+]
+
+LENGTH_SCALE = 0.01  # [m] constraint scaling of lengths
+COMPONENTS = ("F", "inv_M", "C")  # objective terms: F, M_ref / M, C (unweighted)
+_CONE_SMOOTHING = 1e-8  # [N]
+_NEIGHBOURS = ((1, 2), (2, 3), (3, 4))  # index-middle, middle-ring, ring-pinky along wrist +y
+RIM_MARGIN = 1e-3  # [m] lateral contacts stay this far (plus the fingertip radius) from a cylinder's rims
+SYNERGY_TASK_EPS = 1e-8  # regularization of H Hᵀ for the synergistic hand's task index (rank ns < 6)
+CHECK_TOL = 1e-6  # [m], [N], [rad]: tolerance of the independent checks
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class GraspProblem:
+    """One grasp-optimization problem (a pytree: arrays are leaves, the structure is static).
+
+    Build it with :func:`build_problem`. Array fields may be traced and differentiated.
+    """
+
+    hand: HandModel
+    obj: object
+    mu: jax.Array  # ()
+    w_ext: jax.Array  # (6,) the weight (m g, 0) at the centre of mass
+    weights: jax.Array  # (3,) wF, wM, wC
+    log_m_ref: jax.Array  # () log M_ref (manipulability normalization)
+    finger_gap: jax.Array  # () [m]
+    task: tuple  # (force dirs (l,6), weights (l,), signs (l,), velocity dirs (v,6), weights, signs)
+    W: jax.Array  # (ns, nq) synergy matrix (rows orthonormal), zeros(0, nq) if unused
+    q_mean: jax.Array  # (nq,) mean posture of the synergies
+    stiffness: jax.Array  # () k [N/m]
+    formulation: str = dataclasses.field(metadata=dict(static=True), default="joint")
+    non_penetration: bool = dataclasses.field(metadata=dict(static=True), default=True)
+    use_jacobian: bool = dataclasses.field(metadata=dict(static=True), default=False)
+    use_task: bool = dataclasses.field(metadata=dict(static=True), default=False)
+
+    @property
+    def n_x(self) -> int:
+        nc, nq = self.hand.n_fingers, self.hand.n_q
+        ns = self.W.shape[0]
+        return {"surface": 3 * nc + 2 * nc + 6, "joint": 3 * nc + nq + 6, "synergy": 2 * ns + 6,
+                "bilevel": 2 * nc + 6}[self.formulation]
+
+
+class GraspEvaluation(NamedTuple):
+    """A grasp and its terms at one decision vector (no batch axes)."""
+
+    q: jax.Array  # (nq,)
+    wrist: jax.Array  # (6,)
+    p_world_tip: jax.Array  # (nc, 3) fingertip (sphere centre) E_i
+    p_world_contact: jax.Array  # (nc, 3)
+    R_world_contact: jax.Array  # (nc, 3, 3)
+    f: jax.Array  # (nc, 3) contact-frame forces (fn, ft, fo)
+    components: jax.Array  # (3,) F, M_ref/M, C
+    objective: jax.Array  # ()
+    h: jax.Array  # equality constraints (scaled)
+    g: jax.Array  # inequality constraints g <= 0 (scaled)
+
+
+def _obj_from_config(cfg: SweepConfig, dtype):
+    o = cfg.object
+    kw = dict(position=o.position, orientation=o.orientation, mass=o.mass, dtype=dtype)
+    if o.type == "cylinder":
+        return cylinder(o.radius, o.height, **kw)
+    if o.type == "sphere":
+        return sphere(o.radius, **kw)
+    if o.type == "box":
+        return box(o.half_extents, **kw)
+    return ellipsoid(o.semi_axes, **kw)
+
+
+def reference_log_manipulability(hand: HandModel) -> jax.Array:
+    """log M at the middle of the joint range (wrist at the origin): the M_ref of z's wM term.
+
+    For the square hard-finger J (15 x 15) M = |det J| does not depend on the contact frames.
+    """
+    q = hand.q_mid
+    R = jnp.broadcast_to(jnp.eye(3, dtype=q.dtype), (hand.n_fingers, 3, 3))
+    return log_manipulability(hand_jacobian(hand, q, jnp.zeros(6, q.dtype), R))
+
+
+def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProblem:
+    """The :class:`GraspProblem` of a validated configuration (host-side).
+
+    Args:
+      cfg: a :class:`graspjax.config.SweepConfig`.
+      dtype: float dtype (default: float64 if x64 is enabled, else float32).
+      synergies: optional (W (ns, nq), q_mean (nq,)) overriding ``cfg.hand.synergies``.
+    """
+    dtype = jnp.zeros(()).dtype if dtype is None else dtype
+    hand = dlr_hit2(cfg.hand.fingertip_radius, dtype=dtype)
+    obj = _obj_from_config(cfg, dtype)
+    t = cfg.task
+
+    def dirs(d):
+        return jnp.asarray(np.asarray(d, dtype=np.float64).reshape(-1, 6), dtype)
+
+    task = (dirs(t.force_directions), jnp.asarray(t.force_weights, dtype).reshape(-1),
+            jnp.asarray(t.force_signs, dtype).reshape(-1), dirs(t.velocity_directions),
+            jnp.asarray(t.velocity_weights, dtype).reshape(-1), jnp.asarray(t.velocity_signs, dtype).reshape(-1))
+    if cfg.problem.formulation == "synergy":
+        if synergies is None:
+            from graspjax.synergies import load_synergies
+
+            synergies = load_synergies(cfg.hand.synergies, cfg.hand.n_synergies)
+        W, q_mean = (jnp.asarray(a, dtype) for a in synergies)
+    else:
+        W, q_mean = jnp.zeros((0, hand.n_q), dtype), hand.q_mid
+    return GraspProblem(
+        hand=hand,
+        obj=obj,
+        mu=jnp.asarray(cfg.contact.mu, dtype),
+        w_ext=weight_wrench(obj, jnp.asarray(cfg.contact.gravity, dtype)),
+        weights=jnp.asarray([cfg.objective.force, cfg.objective.manipulability, cfg.objective.task], dtype),
+        log_m_ref=reference_log_manipulability(hand),
+        finger_gap=jnp.asarray(cfg.constraints.finger_gap, dtype),
+        task=task,
+        W=W,
+        q_mean=q_mean,
+        stiffness=jnp.asarray(cfg.hand.stiffness, dtype),
+        formulation=cfg.problem.formulation,
+        non_penetration=cfg.problem.non_penetration,
+        use_jacobian=cfg.objective.manipulability > 0 or cfg.objective.task > 0,
+        use_task=cfg.objective.task > 0,
+    )
+
+
+# --- the formulations -----------------------------------------------------------------------------
+
+
+def _safe_norm(v, axis=-1):
+    s = jnp.sum(v * v, axis=axis)
+    pos = s > 0
+    return jnp.where(pos, jnp.sqrt(jnp.where(pos, s, 1.0)), 0.0)
+
+
+def _pinv_forces(G, w_ext, lam):
+    """f = G†(-w_ext) + (I - G†G) λ (eq. 4.1) with G† = Gᵀ(GGᵀ)⁻¹."""
+    GGt = G @ G.T
+    Gp = jnp.linalg.solve(GGt, G).T  # (3nc, 6)
+    return Gp @ (-w_ext) + lam - Gp @ (G @ lam)
+
+
+def _split_coords(x, nc):
+    return jnp.stack([x[:nc], x[nc: 2 * nc]], axis=-1)
+
+
+def _contacts_from_tips(prob: GraspProblem, tips):
+    r = prob.hand.fingertip_radius
+    n = surface_normal(prob.obj, tips)
+    p_c = tips + r * n
+    R_c = contact_frames(n)
+    return p_c, R_c
+
+
+def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
+    """The grasp, objective terms and constraints of one decision vector x (no batch axes)."""
+    hand, obj = prob.hand, prob.obj
+    nc, nq = hand.n_fingers, hand.n_q
+    r = hand.fingertip_radius
+    dtype = x.dtype
+    h_parts, g_parts = [], []
+    if prob.formulation in ("surface", "bilevel"):
+        off = 3 * nc if prob.formulation == "surface" else 0
+        lam = x[:off]
+        coords = _split_coords(x[off:], nc)
+        wrist = x[off + 2 * nc:]
+        p_c, R_c = surface_frame(obj, coords)
+        tips = p_c - r * R_c[:, :, 0]
+        ik = inverse_kinematics(hand, tips, wrist)
+        q = ik.q
+        h_parts.append(((fingertip_positions(hand, q, wrist) - tips) / LENGTH_SCALE).reshape(-1))
+        g_parts += [hand.q_min - q, q - hand.q_max]
+    elif prob.formulation == "joint":
+        lam = x[: 3 * nc]
+        q = x[3 * nc: 3 * nc + nq]
+        wrist = x[3 * nc + nq:]
+        tips = fingertip_positions(hand, q, wrist)
+        p_c, R_c = _contacts_from_tips(prob, tips)
+        h_parts.append((signed_distance(obj, tips) - r) / LENGTH_SCALE)
+    else:  # synergy
+        ns = prob.W.shape[0]
+        dsigma = x[:ns]
+        sigma = x[ns: 2 * ns]
+        wrist = x[2 * ns:]
+        q = prob.q_mean + prob.W.T @ sigma
+        tips = fingertip_positions(hand, q, wrist)
+        p_c, R_c = _contacts_from_tips(prob, tips)
+        h_parts.append((signed_distance(obj, tips) - r) / LENGTH_SCALE)
+        g_parts += [hand.q_min - q, q - hand.q_max]
+
+    if isinstance(obj, Cylinder):
+        # contacts on the lateral surface, |h| <= height/2 - r - 1 mm (the fingertip sphere clear
+        # of the rims, where the normal is undefined), as the thesis' (h, φ) parametrization implies (eq. 4.2); without it 4b finds
+        # "grasps" that hook a fingertip over the rim and beat the lateral-contact floor
+        h_axis = (p_c - obj.position[None, :]) @ obj.rotation[:, 1]
+        half = 0.5 * obj.height - r - RIM_MARGIN
+        g_parts += [(h_axis - half) / LENGTH_SCALE, (-half - h_axis) / LENGTH_SCALE]
+    G = grasp_matrix(p_c, None, obj.position, frames=R_c)
+    J = None
+    if prob.use_jacobian or prob.formulation == "synergy":
+        J = hand_jacobian(hand, q, wrist, R_c, p_c)
+    if prob.formulation in ("surface", "joint"):
+        f = _pinv_forces(G, prob.w_ext, lam)
+    elif prob.formulation == "synergy":
+        K = prob.stiffness
+        GR = k_weighted_pinv(G, K)
+        Fs = (jnp.eye(3 * nc, dtype=dtype) - GR @ G) @ (K * (J @ prob.W.T))
+        f = GR @ (-prob.w_ext) + Fs @ dsigma
+    else:
+        f = solve_gfo(G, prob.w_ext, prob.mu).f
+    f = f.reshape(nc, 3)
+    if prob.formulation != "bilevel":
+        g_parts.append(jnp.sqrt(f[:, 1] ** 2 + f[:, 2] ** 2 + _CONE_SMOOTHING**2) - prob.mu * f[:, 0])
+
+    # finger succession (eq. 4.5): order along the wrist's y axis (index at +y) and spacing
+    y_world_wrist = rotation_xyz_fixed(wrist[3:])[:, 1]
+    for i, j in _NEIGHBOURS:
+        g_parts.append(jnp.reshape((prob.finger_gap - (p_c[i] - p_c[j]) @ y_world_wrist) / LENGTH_SCALE, (1,)))
+    g_parts.append((prob.finger_gap - _safe_norm(p_c[1:] - p_c[0][None, :])) / LENGTH_SCALE)
+    if prob.non_penetration:
+        from graspjax.clearance import clearance_vector, clearances
+
+        g_parts.append(-clearance_vector(clearances(hand, obj, q, wrist)) / LENGTH_SCALE)
+
+    F = jnp.sqrt(jnp.sum(f[:, 0] ** 2) + jnp.finfo(dtype).tiny)
+    inv_M = jnp.zeros((), dtype)
+    C = jnp.zeros((), dtype)
+    if prob.use_jacobian:
+        inv_M = jnp.exp(prob.log_m_ref - log_manipulability(J))
+    if prob.use_task:
+        if prob.formulation == "synergy":
+            # Jσ = J Wᵀ (eq. 6.11): H = (G†)ᵀ Jσ is 6 x ns with ns = 5 < 6, so H Hᵀ has rank 5 and
+            # the velocity ratios β (eq. 6.3) need (H Hᵀ)⁻¹: regularize it to (H Hᵀ + ε I)⁻¹ by
+            # appending √ε I to the columns of H (ε = SYNERGY_TASK_EPS)
+            H = hand_object_jacobian(G, J @ prob.W.T)
+            H = jnp.concatenate([H, jnp.sqrt(jnp.asarray(SYNERGY_TASK_EPS, dtype)) * jnp.eye(6, dtype=dtype)], axis=1)
+        else:
+            H = hand_object_jacobian(G, J)
+        C = task_compatibility(H, *prob.task)
+    comps = jnp.stack([F, inv_M, C])
+    z = prob.weights @ comps
+    h = jnp.concatenate(h_parts) if h_parts else jnp.zeros((0,), dtype)
+    g = jnp.concatenate([jnp.reshape(v, (-1,)) for v in g_parts])
+    return GraspEvaluation(q, wrist, tips, p_c, R_c, f, comps, z, h, g)
+
+
+def _al_fun(x, prob):
+    ev = evaluate_grasp(prob, x)
+    return ev.objective, ev.components, ev.h, ev.g
+
+
+def variable_bounds_and_scale(prob: GraspProblem):
+    """(lower, upper, scale) of x: joint limits on q for "joint", unbounded otherwise."""
+    hand = prob.hand
+    nc, nq = hand.n_fingers, hand.n_q
+    dtype = prob.mu.dtype
+    inf = jnp.inf
+    wrist_scale = jnp.asarray([0.05, 0.05, 0.05, 1.0, 1.0, 1.0], dtype)
+    if prob.formulation in ("surface", "bilevel"):
+        first = 0.05 if isinstance(prob.obj, Cylinder) else 1.0
+        coord_scale = jnp.concatenate([jnp.full((nc,), first, dtype), jnp.ones((nc,), dtype)])
+        scale = jnp.concatenate([jnp.ones((3 * nc,), dtype), coord_scale, wrist_scale]) if prob.formulation == "surface" \
+            else jnp.concatenate([coord_scale, wrist_scale])
+        n = scale.shape[0]
+        return jnp.full((n,), -inf, dtype), jnp.full((n,), inf, dtype), scale
+    if prob.formulation == "joint":
+        lo = jnp.concatenate([jnp.full((3 * nc,), -inf, dtype), hand.q_min, jnp.full((6,), -inf, dtype)])
+        hi = jnp.concatenate([jnp.full((3 * nc,), inf, dtype), hand.q_max, jnp.full((6,), inf, dtype)])
+        scale = jnp.concatenate([jnp.ones((3 * nc,), dtype), jnp.ones((nq,), dtype), wrist_scale])
+        return lo, hi, scale
+    ns = prob.W.shape[0]
+    scale = jnp.concatenate([jnp.full((ns,), 1e-4, dtype), jnp.ones((ns,), dtype), wrist_scale])
+    n = scale.shape[0]
+    return jnp.full((n,), -inf, dtype), jnp.full((n,), inf, dtype), scale
+
+
+# --- random restarts ---------------------------------------------------------------------------------
+
+
+def _angles_from_rotation(R):
+    """X-Y-Z fixed angles (α, β, γ) with R = Rz(γ) Ry(β) Rx(α) (SPEC §2)."""
+    beta = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
+    alpha = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    gamma = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return np.stack([alpha, beta, gamma], axis=-1)
+
+
+def _random_wrists(prob: GraspProblem, cfg: SweepConfig, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Wrist poses that put the object in front of the palm, between the fingers.
+
+    The palm normal (+x of {W}, where the fingers flex) points at the object centre from a
+    random direction (perpendicular to the axis for a cylinder); the hand's spread axis (y of
+    {W}) is the cylinder axis tilted by up to ``tilt`` (either way up), or uniform about the
+    approach for other shapes; the object surface sits ``standoff`` in front of the palm and its
+    centre ``reach`` along the fingers (z of {W}).
+    """
+    obj = prob.obj
+    R_obj = np.asarray(obj.rotation, np.float64)
+    centre = np.asarray(obj.position, np.float64)
+    s = cfg.sweep
+    if isinstance(obj, Cylinder):
+        axis = R_obj[:, 1]
+        e1, e2 = R_obj[:, 0], R_obj[:, 2]
+        phi = rng.uniform(-np.pi, np.pi, n)
+        radial = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2  # from the centre towards the palm
+        x_w = -radial
+        flip = np.where(rng.random(n) < 0.5, 1.0, -1.0)
+        tilt = rng.uniform(-s.tilt, s.tilt, n)
+        z_dir = np.cross(x_w, axis)
+        y_w = flip[:, None] * (np.cos(tilt)[:, None] * axis + np.sin(tilt)[:, None] * z_dir)
+        size = float(obj.radius)
+    else:
+        v = rng.normal(size=(n, 3))
+        x_w = v / np.linalg.norm(v, axis=1, keepdims=True)
+        u = rng.normal(size=(n, 3))
+        u -= np.sum(u * x_w, axis=1, keepdims=True) * x_w
+        y_w = u / np.linalg.norm(u, axis=1, keepdims=True)
+        size = float(np.max(np.asarray(getattr(obj, "radius", None) if hasattr(obj, "radius") else
+                                       getattr(obj, "semi_axes", getattr(obj, "half_extents", 0.02)))))
+    z_w = np.cross(x_w, y_w)
+    R = np.stack([x_w, y_w, z_w], axis=-1)  # columns: the wrist axes in the world
+    palm_front = float(prob.hand.palm_center[0] + prob.hand.palm_half_extents[0])
+    standoff = rng.uniform(*s.standoff, n)
+    reach = rng.uniform(*s.reach, n)
+    spread = rng.uniform(-0.01, 0.01, n)
+    p_wrist_centre = np.stack([palm_front + size + standoff, spread, reach], axis=-1)  # the centre in {W}
+    p_world_wrist = centre - np.einsum("nij,nj->ni", R, p_wrist_centre)
+    return np.concatenate([p_world_wrist, _angles_from_rotation(R)], axis=-1)
+
+
+def initial_guesses(prob: GraspProblem, cfg: SweepConfig, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random restarts: (x0 (n, n_x), q0 (n, nq), wrist0 (n, 6)), reproducible from ``seed``.
+
+    See :func:`_initial_guesses`. For "bilevel", whose objective (the exact GFO optimum F*) is
+    undefined where no contact forces can balance the weight, candidates are drawn in rounds of
+    4 n and the first n whose initial GFO is solvable are kept (the rest of the batch, if too
+    few are found in 8 rounds, starts from unsolvable grasps and ends with status NAN).
+    """
+    if prob.formulation != "bilevel":
+        return _initial_guesses(prob, cfg, n, seed)
+    keep = [[], [], []]
+    found = 0
+    for k in range(8):
+        x0, q0, w0 = _initial_guesses(prob, cfg, 4 * n, seed + 7919 * k)
+        ok = np.asarray(_gfo_solvable(prob, jnp.asarray(x0, prob.mu.dtype)))
+        for lst, arr in zip(keep, (x0, q0, w0)):
+            lst.append(arr[ok])
+        found += int(ok.sum())
+        if found >= n:
+            break
+    if found < n:
+        for lst, arr in zip(keep, (x0, q0, w0)):
+            lst.append(arr[~ok])
+    return tuple(np.concatenate(lst)[:n] for lst in keep)
+
+
+@jax.jit
+def _gfo_solvable(prob: GraspProblem, x0):
+    from graspjax.force_optimization import GFOStatus
+
+    def one(x):
+        nc = prob.hand.n_fingers
+        p_c, R_c = surface_frame(prob.obj, _split_coords(x, nc))
+        G = grasp_matrix(p_c, None, prob.obj.position, frames=R_c)
+        return solve_gfo(G, prob.w_ext, prob.mu).status
+
+    return GFOStatus.solved(jax.vmap(one)(x0))
+
+
+def _initial_guesses(prob: GraspProblem, cfg: SweepConfig, n: int, seed: int):
+    """Random restarts: (x0 (n, n_x), q0 (n, nq), wrist0 (n, 6)), reproducible from ``seed``.
+
+    Joint angles uniform within the limits (shrunk by 5 %), the wrist from
+    :func:`_random_wrists`, λ = 0 and δσ = 0; for "surface"/"bilevel" the contact coordinates
+    are those of the surface points closest to the initial fingertips; for "synergy" σ is the
+    projection of the random posture onto the synergies.
+    """
+    hand = prob.hand
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(hand.q_min, np.float64), np.asarray(hand.q_max, np.float64)
+    pad = 0.05 * (hi - lo)
+    dtype = prob.mu.dtype
+    if prob.non_penetration and prob.formulation != "synergy":
+        q0 = _self_clear_postures(prob, rng, n, lo + pad, hi - pad)
+    else:
+        q0 = rng.uniform(lo + pad, hi - pad, size=(n, hand.n_q))
+    wrist0 = _random_wrists(prob, cfg, rng, n)
+    nc = hand.n_fingers
+    if prob.formulation == "synergy":
+        W = np.asarray(prob.W, np.float64)
+        q_mean = np.asarray(prob.q_mean, np.float64)
+        if prob.non_penetration:  # start from (projected) postures of the set the synergies came from
+            spread = np.std((q0 - q_mean) @ W.T, axis=0)
+            sigma = rng.normal(size=(n, W.shape[0])) * 0.5 * spread
+        else:
+            sigma = (q0 - q_mean) @ W.T
+        q0 = q_mean + sigma @ W
+        x0 = np.concatenate([np.zeros((n, W.shape[0])), sigma, wrist0], axis=1)
+    elif prob.formulation == "joint":
+        x0 = np.concatenate([np.zeros((n, 3 * nc)), q0, wrist0], axis=1)
+    else:
+        tips = np.asarray(_tips_batched(hand, jnp.asarray(q0, dtype), jnp.asarray(wrist0, dtype)))
+        coords = np.array(_coords_batched(prob.obj, jnp.asarray(tips, dtype)))
+        if isinstance(prob.obj, Cylinder):
+            half = 0.5 * float(prob.obj.height) - float(hand.fingertip_radius) - RIM_MARGIN
+            coords[..., 0] = np.clip(coords[..., 0], -half, half)
+        flat = np.concatenate([coords[..., 0], coords[..., 1]], axis=1)
+        lam = np.zeros((n, 3 * nc)) if prob.formulation == "surface" else np.zeros((n, 0))
+        x0 = np.concatenate([lam, flat, wrist0], axis=1)
+    return x0, q0, wrist0
+
+
+def _self_clear_postures(prob: GraspProblem, rng, n: int, lo, hi, margin: float = 1e-3) -> np.ndarray:
+    """n joint vectors uniform in [lo, hi] whose fingers are clear of each other, of the palm and
+    of the mounts by ``margin`` (rejection sampling; only ~4 % of uniform postures are). Falls
+    back to the least-overlapping candidates if too few are found in 16 rounds."""
+    keep, worst = [], []
+    found = 0
+    for _ in range(16):
+        cand = rng.uniform(lo, hi, size=(max(64, 8 * n), prob.hand.n_q))
+        m = np.asarray(_self_clearance(prob.hand, prob.obj, jnp.asarray(cand, prob.mu.dtype)))
+        ok = m >= margin
+        keep.append(cand[ok])
+        worst.append((cand[~ok], m[~ok]))
+        found += int(ok.sum())
+        if found >= n:
+            break
+    q = np.concatenate(keep)
+    if q.shape[0] < n:
+        rest = np.concatenate([c for c, _ in worst])
+        order = np.argsort(-np.concatenate([v for _, v in worst]))
+        q = np.concatenate([q, rest[order[: n - q.shape[0]]]])
+    return q[:n]
+
+
+@jax.jit
+def _self_clearance(hand, obj, q):
+    from graspjax.clearance import clearances
+
+    c = clearances(hand, obj, q, jnp.zeros(q.shape[:-1] + (6,), q.dtype))
+    parts = [c.finger_finger, c.link_palm.reshape(q.shape[:-1] + (-1,)), c.link_mount.reshape(q.shape[:-1] + (-1,))]
+    return jnp.min(jnp.concatenate(parts, axis=-1), axis=-1)
+
+
+@jax.jit
+def _tips_batched(hand, q, wrist):
+    return fingertip_positions(hand, q, wrist)
+
+
+@jax.jit
+def _coords_batched(obj, tips):
+    return surface_coordinates(obj, closest_surface_point(obj, tips))
+
+
+# --- solving and checking -----------------------------------------------------------------------------
+
+
+def settings_from_config(cfg: SweepConfig, history: bool = True) -> ALSettings:
+    s = cfg.solver
+    return ALSettings(outer_iterations=s.outer_iterations, inner_iterations=s.inner_iterations, tol=s.tol,
+                      penalty=s.penalty, growth=s.growth, history=history)
+
+
+def solve_grasps(prob: GraspProblem, x0, settings: ALSettings = ALSettings()) -> tuple[ALResult, GraspEvaluation]:
+    """Run the augmented-Lagrangian solver from every row of x0 and evaluate the final grasps.
+
+    Jittable (``settings`` static); batched over the leading axis of x0. Returns the solver's
+    :class:`ALResult` and the batched :class:`GraspEvaluation` of its solutions.
+    """
+    lower, upper, scale = variable_bounds_and_scale(prob)
+    res = al_solve(_al_fun, x0, prob, lower=lower, upper=upper, scale=scale, settings=settings, batched_data=False)
+    ev = jax.vmap(lambda x: evaluate_grasp(prob, x))(res.x)
+    return res, ev
+
+
+class GraspChecks(NamedTuple):
+    """Independent checks of returned grasps, in SI units (batched like the grasps).
+
+    Each field is the worst violation over the grasp (0 or negative = satisfied), except
+    ``min_clearance`` (>= 0 = satisfied; +inf when non-penetration is not checked).
+    """
+
+    joint_limits: jax.Array  # [rad] max(q_min - q, q - q_max)
+    surface: jax.Array  # [m] max |sd(E_i) - r|: fingertip spheres touching ∂O
+    cone: jax.Array  # [N] max(|f_t| - μ f_n)
+    equilibrium: jax.Array  # [N, N m] max |Σ f_i + m g|, |Σ (c_i - c_m) × f_i|
+    finger_order: jax.Array  # [m] max(gap - (c_i - c_j)·y_W), gap - |c_thumb - c_k|
+    min_clearance: jax.Array  # [m] min clearance of links, palm, fingers (non-penetration)
+    feasible: jax.Array  # bool: all within CHECK_TOL
+
+
+def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance: bool):
+    hand, obj = prob.hand, prob.obj
+    r = hand.fingertip_radius
+    tips = fingertip_positions(hand, q, wrist)
+    lim = jnp.max(jnp.maximum(hand.q_min - q, q - hand.q_max))
+    surf = jnp.max(jnp.abs(signed_distance(obj, tips) - r))
+    n = surface_normal(obj, tips)
+    c = tips + r * n
+    f_world = jnp.einsum("cij,cj->ci", R_world_contact, f)
+    fn = jnp.sum(f_world * n, axis=-1)
+    ft = _safe_norm(f_world - fn[:, None] * n)
+    cone = jnp.max(ft - prob.mu * fn)
+    force = jnp.sum(f_world, axis=0) + prob.w_ext[:3]
+    moment = jnp.sum(jnp.cross(c - obj.position[None, :], f_world), axis=0) + prob.w_ext[3:]
+    eq = jnp.maximum(jnp.max(jnp.abs(force)), jnp.max(jnp.abs(moment)))
+    y_w = rotation_xyz_fixed(wrist[3:])[:, 1]
+    order = jnp.stack([prob.finger_gap - (c[i] - c[j]) @ y_w for i, j in _NEIGHBOURS])
+    order = jnp.maximum(jnp.max(order), jnp.max(prob.finger_gap - _safe_norm(c[1:] - c[0][None, :])))
+    if check_clearance:
+        from graspjax.clearance import clearance_vector, clearances
+
+        clear = jnp.min(clearance_vector(clearances(hand, obj, q, wrist)))
+    else:
+        clear = jnp.asarray(jnp.inf, q.dtype)
+    feasible = (lim <= CHECK_TOL) & (surf <= CHECK_TOL) & (cone <= CHECK_TOL) & (eq <= CHECK_TOL) \
+        & (order <= CHECK_TOL) & (clear >= -CHECK_TOL)
+    feasible &= jnp.all(jnp.isfinite(f)) & jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(wrist))
+    return GraspChecks(lim, surf, cone, eq, order, clear, feasible)
+
+
+def check_grasps(prob: GraspProblem, q, wrist, R_world_contact, f, *, check_clearance: bool | None = None) -> GraspChecks:
+    """Re-check grasps from (q, wrist, contact frames, contact forces) alone, in SI units.
+
+    Independent of the formulation's constraint functions: the fingertips come from forward
+    kinematics, contacts and normals from the object's exact distance field, the balance of
+    forces and moments is summed directly (no grasp matrix). Batched over the leading axis.
+    """
+    check_clearance = prob.non_penetration if check_clearance is None else check_clearance
+    return jax.vmap(lambda a, b, c, d: _check_one(prob, a, b, c, d, check_clearance))(q, wrist, R_world_contact, f)
+
+
+# --- the sweep ------------------------------------------------------------------------------------------
+
+
+class SweepResult(NamedTuple):
+    """Every restart of a sweep (NumPy arrays, leading axis = restart) and its summary.
+
+    Attributes:
+      config: the :class:`graspjax.config.SweepConfig`.
+      x, x0: (B, n_x) final and initial decision vectors.
+      q, wrist, q0, wrist0: final and initial postures.
+      p_world_contact (B, nc, 3), R_world_contact (B, nc, 3, 3), f (B, nc, 3) contact-frame
+        forces, f_world (B, nc, 3).
+      objective (B,), components (B, 3) (F, M_ref/M, C), violation (B,) solver constraint
+        violation (scaled units), status (B,) :class:`ALStatus`, outer/inner iteration counts.
+      checks: :class:`GraspChecks`; feasible (B,) = solver finished feasibly and the checks pass.
+      best: index of the feasible restart with the lowest objective (-1 if none).
+      history: dict of (B, T) arrays (objective, violation, F, inv_M, C) or None.
+      timings: dict of seconds (compile, solve, total).
+    """
+
+    config: SweepConfig
+    x: np.ndarray
+    x0: np.ndarray
+    q: np.ndarray
+    wrist: np.ndarray
+    q0: np.ndarray
+    wrist0: np.ndarray
+    p_world_contact: np.ndarray
+    R_world_contact: np.ndarray
+    f: np.ndarray
+    f_world: np.ndarray
+    objective: np.ndarray
+    components: np.ndarray
+    violation: np.ndarray
+    status: np.ndarray
+    outer_iterations: np.ndarray
+    inner_iterations: np.ndarray
+    checks: GraspChecks
+    feasible: np.ndarray
+    best: int
+    history: dict | None
+    history_length: np.ndarray | None
+    timings: dict
+
+    @property
+    def reproduction_only(self) -> bool:
+        """True when non-penetration was off: thesis constraints only (SPEC §5)."""
+        return not self.config.problem.non_penetration
+
+
+_COMPILED: dict = {}
+
+
+def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
+    """The compiled solve + check for this problem structure, settings and batch shape (cached:
+    every sweep of the same formulation, switches and chunk size reuses one compilation)."""
+    key = (jax.tree.structure(prob), settings, x0.shape, str(x0.dtype),
+           tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(prob)))
+    if key not in _COMPILED:
+        def run(prob_, x0_):
+            res, ev = solve_grasps(prob_, x0_, settings)
+            checks = check_grasps(prob_, ev.q, ev.wrist, ev.R_world_contact, ev.f)
+            return res, ev, checks
+
+        _COMPILED[key] = jax.jit(run).lower(prob, x0).compile()
+    return _COMPILED[key]
+
+
+def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
+          history: bool = True, chunk: int | None = None, progress: Callable | None = None,
+          synergies=None) -> SweepResult:
+    """Run a batched random-restart grasp optimization (the ``graspjax sweep`` job).
+
+    Args:
+      config: a :class:`SweepConfig` (default: the built-in default sweep).
+      restarts, seed: override ``config.sweep``.
+      history: keep the per-iteration history (objective, components, violation).
+      chunk: restarts per compiled batch (default min(restarts, 256)); the last chunk is padded
+        so that every chunk reuses one compilation.
+      progress: optional callback ``progress(done, total, feasible, best_objective)`` after
+        each chunk.
+      synergies: optional (W, q_mean) for the "synergy" formulation.
+    Returns:
+      :class:`SweepResult`.
+    """
+    cfg = SweepConfig() if config is None else config
+    if restarts is not None or seed is not None:
+        cfg = cfg.replace(sweep={"restarts": cfg.sweep.restarts if restarts is None else int(restarts),
+                                 "seed": cfg.sweep.seed if seed is None else int(seed)})
+    t_start = time.perf_counter()
+    prob = build_problem(cfg, synergies=synergies)
+    n = cfg.sweep.restarts
+    x0, q0, wrist0 = initial_guesses(prob, cfg, n, cfg.sweep.seed)
+    settings = settings_from_config(cfg, history)
+    chunk = min(n, 256) if chunk is None else max(1, min(int(chunk), n))
+    n_chunks = math.ceil(n / chunk)
+    pad = n_chunks * chunk - n
+    x0_padded = np.concatenate([x0, np.repeat(x0[-1:], pad, axis=0)]) if pad else x0
+    outputs = []
+    t_compile = 0.0
+    feasible_so_far, best_so_far = 0, math.inf
+    for k in range(n_chunks):
+        xs = jnp.asarray(x0_padded[k * chunk:(k + 1) * chunk], prob.mu.dtype)
+        t0 = time.perf_counter()
+        if k == 0:
+            compiled = _compiled_solver(prob, settings, xs)
+            t_compile = time.perf_counter() - t0
+        out = jax.device_get(compiled(prob, xs))
+        outputs.append(out)
+        valid = slice(0, chunk - (pad if k == n_chunks - 1 else 0))
+        res, ev, chk = out
+        ok = np.asarray(chk.feasible)[valid] & np.isin(np.asarray(res.status)[valid],
+                                                        (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+        feasible_so_far += int(ok.sum())
+        if ok.any():
+            best_so_far = min(best_so_far, float(np.min(np.asarray(res.objective)[valid][ok])))
+        if progress is not None:
+            progress(min((k + 1) * chunk, n), n, feasible_so_far, best_so_far)
+    t_total = time.perf_counter() - t_start
+
+    def cat(get):
+        return np.concatenate([np.asarray(get(o)) for o in outputs])[:n]
+
+    res_status = cat(lambda o: o[0].status)
+    checks = GraspChecks(*(cat(lambda o, i=i: o[2][i]) for i in range(len(GraspChecks._fields))))
+    feasible = checks.feasible & np.isin(res_status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    objective = cat(lambda o: o[0].objective)
+    best = int(np.argmin(np.where(feasible, objective, np.inf))) if feasible.any() else -1
+    R_c = cat(lambda o: o[1].R_world_contact)
+    f = cat(lambda o: o[1].f)
+    hist, hist_len = None, None
+    if history:
+        comps = cat(lambda o: o[0].history.components)
+        hist = {"objective": cat(lambda o: o[0].history.objective), "violation": cat(lambda o: o[0].history.violation)}
+        hist.update({name: comps[..., i] for i, name in enumerate(COMPONENTS)})
+        hist_len = cat(lambda o: o[0].history.length)
+    return SweepResult(
+        config=cfg, x=cat(lambda o: o[0].x), x0=x0, q=cat(lambda o: o[1].q), wrist=cat(lambda o: o[1].wrist),
+        q0=q0, wrist0=wrist0, p_world_contact=cat(lambda o: o[1].p_world_contact), R_world_contact=R_c, f=f,
+        f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat(lambda o: o[0].components),
+        violation=cat(lambda o: o[0].violation), status=res_status,
+        outer_iterations=cat(lambda o: o[0].outer_iterations), inner_iterations=cat(lambda o: o[0].inner_iterations),
+        checks=checks, feasible=feasible, best=best, history=hist, history_length=hist_len,
+        timings={"compile_s": t_compile, "solve_s": t_total - t_compile, "total_s": t_total},
+    )

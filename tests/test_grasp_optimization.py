@@ -1,0 +1,249 @@
+"""Grasp optimization (thesis ch. 4-6): each formulation on a small batch, checked independently.
+
+Every returned grasp that the sweep calls feasible is re-checked here from its joint angles,
+wrist pose and world-frame forces alone, with NumPy formulas written for the cylinder (not the
+library's distance functions): joint limits, fingertip spheres on the lateral surface to
+1e-6 m, friction cones and the balance of forces and moments to 1e-6, the finger order along
+the hand's spread axis. With non-penetration on, MuJoCo (C) measures the distance of every
+hand geom from the object and between the fingers in the written scene.
+
+The sweeps are small (4-6 restarts, reduced iteration budgets) and each formulation compiles
+once per session (the CLI test runs in-process to reuse the default sweep's compilation).
+"""
+import json
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import graspjax
+from graspjax import cli
+from graspjax.augmented_lagrangian import ALStatus
+from graspjax.config import load_config
+from graspjax.grasp_optimization import build_problem, evaluate_grasp, initial_guesses, sweep
+
+from helpers import central_fd
+
+CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
+TOL = 1e-6
+FLOOR = 2.0 / (0.8 * np.sqrt(5.0))  # SPEC §5: F >= 2 N / (μ √5) for lateral contacts
+
+
+def _rotation_xyz(a):
+    ca, sa, cb, sb, cg, sg = np.cos(a[0]), np.sin(a[0]), np.cos(a[1]), np.sin(a[1]), np.cos(a[2]), np.sin(a[2])
+    Rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+    Ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    Rz = np.array([[cg, -sg, 0], [sg, cg, 0], [0, 0, 1]])
+    return Rz @ Ry @ Rx
+
+
+def independent_check(cfg, q, wrist, f_world, gap):
+    """Checks of one grasp of a y-axis cylinder at the origin, from (q, wrist, world forces)."""
+    hand = graspjax.dlr_hit2(cfg.hand.fingertip_radius)
+    R, H, r = cfg.object.radius, cfg.object.height, cfg.hand.fingertip_radius
+    assert np.all(q >= np.asarray(hand.q_min) - 1e-9) and np.all(q <= np.asarray(hand.q_max) + 1e-9), "joint limits"
+    tips = np.asarray(graspjax.fingertip_positions(hand, q, wrist))
+    rho = np.hypot(tips[:, 0], tips[:, 2])
+    np.testing.assert_allclose(rho - R, r, atol=TOL, err_msg="fingertip spheres on the lateral surface")
+    assert np.all(np.abs(tips[:, 1]) <= H / 2 - r + TOL), "contacts on the lateral surface"
+    n = -np.stack([tips[:, 0] / rho, np.zeros(5), tips[:, 2] / rho], axis=1)  # inward normals
+    c = tips + r * n
+    fn = np.sum(f_world * n, axis=1)
+    ft = np.linalg.norm(f_world - fn[:, None] * n, axis=1)
+    assert np.all(ft <= cfg.contact.mu * fn + TOL), "friction cones"
+    weight = cfg.object.mass * np.asarray(cfg.contact.gravity)
+    np.testing.assert_allclose(f_world.sum(axis=0), -weight, atol=TOL, err_msg="force balance")
+    np.testing.assert_allclose(np.cross(c, f_world).sum(axis=0), 0.0, atol=TOL, err_msg="moment balance")
+    y_wrist = _rotation_xyz(wrist[3:])[:, 1]
+    for i, j in ((1, 2), (2, 3), (3, 4)):
+        assert (c[i] - c[j]) @ y_wrist >= gap - TOL, "finger order index-middle-ring-pinky"
+    assert np.all(np.linalg.norm(c[1:] - c[0], axis=1) >= gap - TOL), "thumb clear of the others"
+    return float(np.sqrt(np.sum(fn**2)))
+
+
+def mujoco_clearances(scene_xml: str):
+    """(min link-object distance, min distance between geoms of different fingers) in a scene."""
+    model = mujoco.MjModel.from_xml_string(scene_xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    names = [model.geom(i).name for i in range(model.ngeom)]
+    obj = names.index("object")
+    fromto = np.zeros(6)
+    link_object, finger_finger = np.inf, np.inf
+    fingers = graspjax.FINGER_NAMES
+    links = [i for i, nm in enumerate(names) if nm.split("_")[0] in fingers and nm.split("_")[-1]
+             in ("proximal", "medial", "distal", "mount")]
+    tips = [i for i, nm in enumerate(names) if nm.endswith("_tip")]
+    for i in links:
+        link_object = min(link_object, mujoco.mj_geomDistance(model, data, obj, i, 0.1, fromto))
+    solid = links + tips
+    for a in solid:
+        for b in solid:
+            fa, fb = names[a].split("_")[0], names[b].split("_")[0]
+            if a < b and fa != fb and not (names[a].endswith("mount") or names[b].endswith("mount")):
+                finger_finger = min(finger_finger, mujoco.mj_geomDistance(model, data, a, b, 0.1, fromto))
+    return link_object, finger_finger
+
+
+def _small(cfg_name_or_cfg, **tables):
+    cfg = load_config(CONFIGS / cfg_name_or_cfg) if isinstance(cfg_name_or_cfg, str) else cfg_name_or_cfg
+    return cfg.replace(**tables)
+
+
+THESIS = dict(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
+
+
+@pytest.fixture(scope="module")
+def default_sweep_dir(tmp_path_factory):
+    """The CLI's default sweep (non-penetration on), in-process, 6 restarts."""
+    out = tmp_path_factory.mktemp("sweep")
+    assert cli.main(["sweep", "--restarts", "6", "--seed", "3", "--out", str(out)]) == 0
+    return out
+
+
+def test_cli_sweep_writes_every_output(default_sweep_dir, capsys):
+    out = default_sweep_dir
+    for name in ("summary.json", "grasps.npz", "best.xml", "convergence.png", "grasp_3d.png"):
+        assert (out / name).stat().st_size > 0, name
+    for png in ("convergence.png", "grasp_3d.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("config", "versions", "device", "timings_s", "best", "feasible_fraction", "iterations"):
+        assert key in summary
+    assert summary["restarts"] == 6 and summary["config"]["problem"]["non_penetration"] is True
+    assert not list(out.glob("*.tmp*")) and not list(out.glob(".*"))
+    z = np.load(out / "grasps.npz")
+    for key in ("x", "q", "wrist", "p_world_contact", "f", "f_world", "status", "objective", "components",
+                "history_objective", "history_F", "history_violation"):
+        assert z[key].shape[0] == 6, key
+
+
+def test_default_sweep_best_grasp_is_physically_possible(default_sweep_dir):
+    out = default_sweep_dir
+    summary = json.loads((out / "summary.json").read_text())
+    cfg = load_config(None)
+    best = summary["best"]
+    assert best is not None, "no feasible grasp in 6 restarts of the default sweep"
+    F = independent_check(cfg, np.array(best["q_rad"]), np.array(best["wrist"]), np.array(best["f_world_N"]),
+                          cfg.constraints.finger_gap)
+    assert abs(F - best["components"]["F"]) < 1e-9 and F >= FLOOR - 1e-9
+    link_object, finger_finger = mujoco_clearances((out / "best.xml").read_text())
+    assert link_object >= -1e-6, f"a link enters the object by {-link_object:.2e} m (MuJoCo)"
+    assert finger_finger >= -1e-6, f"two fingers overlap by {-finger_finger:.2e} m (MuJoCo)"
+    z = np.load(out / "grasps.npz")
+    assert np.all(z["inner_iterations"] <= cfg.solver.outer_iterations * cfg.solver.inner_iterations)
+
+
+@pytest.fixture(scope="module")
+def surface_sweep():
+    cfg = _small("ch4a_surface_cylinder_4cm.toml", **THESIS, sweep={"restarts": 4, "seed": 2})
+    return cfg, sweep(cfg)
+
+
+def test_surface_formulation_reaches_the_floor(surface_sweep):
+    """4a under the thesis' constraints (a reproduction): feasible restarts at or near 1.118 N."""
+    cfg, res = surface_sweep
+    assert res.reproduction_only
+    assert res.feasible.sum() >= 2
+    for b in np.flatnonzero(res.feasible):
+        F = independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
+        assert FLOOR - 1e-9 <= F <= 1.5
+    assert np.min(res.components[res.feasible, 0]) <= FLOOR * 1.001
+
+
+def test_surface_formulation_status_matches_checks(surface_sweep):
+    _, res = surface_sweep
+    solved = np.isin(res.status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    assert np.all(res.feasible <= solved)
+    assert np.all(res.violation[solved] <= res.config.solver.tol)
+
+
+TASK = dict(force_directions=[[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]], force_weights=[1.0], force_signs=[-1.0],
+            velocity_directions=[[0.0, 0.0, 0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0, 1.0, 0.0]],
+            velocity_weights=[0.5, 1.0], velocity_signs=[1.0, -1.0])
+
+
+def test_task_term_is_the_public_compatibility_index():
+    """C inside the joint formulation (ch. 6) equals task_compatibility of the grasp's own H."""
+    cfg = load_config(None).replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0},
+                                    objective={"task": 0.1, "manipulability": 0.2}, task=TASK)
+    prob = build_problem(cfg)
+    x = initial_guesses(prob, cfg, 1, seed=3)[0][0]
+    ev = jax.jit(evaluate_grasp)(prob, jnp.asarray(x))
+    G = graspjax.grasp_matrix(ev.p_world_contact, None, np.zeros(3), frames=ev.R_world_contact)
+    J = graspjax.hand_jacobian(prob.hand, ev.q, ev.wrist, ev.R_world_contact, ev.p_world_contact)
+    C = graspjax.task_compatibility(graspjax.hand_object_jacobian(G, J), *prob.task)
+    inv_M = np.exp(float(graspjax.grasp_optimization.reference_log_manipulability(prob.hand)))
+    inv_M /= float(graspjax.manipulability(J))
+    np.testing.assert_allclose(float(ev.components[2]), float(C), rtol=1e-9)
+    np.testing.assert_allclose(float(ev.components[1]), inv_M, rtol=1e-9)
+    F = float(np.sqrt(np.sum(np.asarray(ev.f)[:, 0] ** 2)))
+    np.testing.assert_allclose(float(ev.objective), F + 0.2 * inv_M + 0.1 * float(C), rtol=1e-12)
+
+
+def test_bilevel_objective_is_the_exact_gfo_at_the_surface_optimum(surface_sweep):
+    """At a 4a optimum, the bilevel objective (the exact GFO over the same contacts) is <= F(λ*)."""
+    _, res = surface_sweep
+    cfg = load_config(CONFIGS / "bilevel_cylinder_4cm.toml").replace(**THESIS)
+    prob = build_problem(cfg)
+    for b in np.flatnonzero(res.feasible)[:2]:
+        ev = jax.jit(evaluate_grasp)(prob, jnp.asarray(res.x[b, 15:]))
+        F_single = res.components[b, 0]
+        assert float(ev.components[0]) <= F_single + 1e-7
+        assert float(ev.components[0]) >= FLOOR - 1e-7  # the lateral-contact floor holds for the exact optimum
+        np.testing.assert_allclose(np.asarray(ev.q), res.q[b], atol=1e-10)  # same contacts, same IK
+
+
+@pytest.fixture(scope="module")
+def synergy_sweep():
+    cfg = _small("ch5_synergy_cylinder_6cm.toml", **THESIS, sweep={"restarts": 6, "seed": 1})
+    return cfg, sweep(cfg)
+
+
+def test_synergy_formulation(synergy_sweep):
+    cfg, res = synergy_sweep
+    assert res.feasible.any()
+    W, q_mean = graspjax.load_synergies("builtin", 5)
+    for b in np.flatnonzero(res.feasible):
+        independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
+        sigma = W @ (res.q[b] - q_mean)  # the posture lies in the span of the synergies
+        np.testing.assert_allclose(q_mean + W.T @ sigma, res.q[b], atol=1e-12)
+
+
+@pytest.mark.parametrize("formulation", ["surface", "joint", "synergy"])
+def test_penalty_gradient_matches_finite_differences(formulation):
+    """∇ of z + Σh² + Σ max(g, 0)² (what L-BFGS sees) against central differences (float64).
+
+    "joint" with non-penetration (the clearances), the others with the thesis' constraints; the
+    M and C terms on ("synergy": C with the regularized H Hᵀ). The bilevel objective's gradient is
+    the implicit GFO derivative of tests/test_gfo_derivatives.py composed with the contacts."""
+    cfg = load_config(None).replace(problem={"formulation": formulation, "non_penetration": formulation == "joint"},
+                                    objective={"manipulability": 0.1, "task": 0.05}, task=TASK,
+                                    hand={"fingertip_radius": 0.01 if formulation == "joint" else 0.0})
+    prob = build_problem(cfg)
+    x = initial_guesses(prob, cfg, 1, seed=11)[0][0]
+
+    def merit(x):
+        ev = evaluate_grasp(prob, x)
+        return ev.objective + jnp.sum(ev.h**2) + jnp.sum(jnp.maximum(ev.g, 0.0) ** 2)
+
+    f = jax.jit(merit)
+    assert np.isfinite(float(f(jnp.asarray(x))))
+    g = np.asarray(jax.jit(jax.grad(merit))(jnp.asarray(x)))
+    fd = central_fd(lambda x: f(jnp.asarray(x)), x, eps=1e-7)
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-5 * (1 + np.max(np.abs(fd))))
+
+
+def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
+    assert cli.main(["improve", str(default_sweep_dir), "--steps", "3"]) == 0
+    rep = json.loads((default_sweep_dir / "improve.json").read_text())
+    assert rep["from_restart"] == json.loads((default_sweep_dir / "summary.json").read_text())["best"]["restart"]
+    z, p_hist = np.asarray(rep["history"]["z"]), np.asarray(rep["history"]["p"])
+    assert len(z) >= 1 and np.all(np.isfinite(z))
+    np.testing.assert_allclose(rep["p_initial"], p_hist[0], atol=1e-12)
+    # the returned grasp is the best iterate of the history (SGI never returns a worse grasp)
+    np.testing.assert_allclose(rep["p_final"], p_hist[int(np.argmin(z))], atol=1e-12)
+    assert cli.main(["improve", str(default_sweep_dir / "nothing_here")]) == 2
