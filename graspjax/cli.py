@@ -170,34 +170,19 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
             "ik_round_trip_rad": float(np.abs(np.asarray(ik.q) - q).max()),
             "H_force_ratio_min": float(1.0 / np.sqrt(np.linalg.eigvalsh(H @ H.T).max())),
         },
-        "mujoco": _mujoco_penetration(hand, obj, kind, q, wrist),
+        "mujoco": _mujoco_penetration(hand, obj, q, wrist),
     }
     return report
 
 
-def _mujoco_penetration(hand, obj, kind, q, wrist) -> dict:
+def _mujoco_penetration(hand, obj, q, wrist) -> dict:
     """Deepest penetration between hand geoms and the object, and among hand geoms, by C MuJoCo."""
     import mujoco
-    import numpy as np
 
     from graspjax import mjcf
 
-    R = np.asarray(obj.rotation)
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, R.reshape(9))
-    if kind == "cylinder":
-        # MuJoCo's cylinder axis is its local z; ours is the object's local y.
-        R_object_geom = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # RotX(-90°): geom z -> object y
-        mujoco.mju_mat2Quat(quat, (R @ R_object_geom).reshape(9))
-        size = f"{float(obj.radius)} {0.5 * float(obj.height)}"
-    elif kind == "sphere":
-        size = f"{float(obj.radius)}"
-    elif kind == "box":
-        size = " ".join(map(str, np.asarray(obj.half_extents)))
-    else:
-        size = " ".join(map(str, np.asarray(obj.semi_axes)))
-    pos = " ".join(map(str, np.asarray(obj.position)))
-    geom = f'<geom name="object" type="{kind}" size="{size}" pos="{pos}" quat="{" ".join(map(str, quat))}"/>'
+    attrs = " ".join(f'{k}="{v}"' for k, v in mjcf.object_geom_attributes(obj).items())
+    geom = f'<geom name="object" {attrs}/>'
     model = mujoco.MjModel.from_xml_string(mjcf.hand_mjcf(hand).replace("<worldbody>", "<worldbody>" + geom, 1))
     data = mujoco.MjData(model)
     data.qpos[:] = mjcf.qpos_from_q(model, hand, q, wrist)
