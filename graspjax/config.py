@@ -111,8 +111,8 @@ class ConstraintConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SolverConfig:
-    outer_iterations: int = 8
-    inner_iterations: int = 150
+    outer_iterations: int = 4
+    inner_iterations: int = 300
     tol: float = 1e-7
     penalty: float = 10.0
     growth: float = 10.0

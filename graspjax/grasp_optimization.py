@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import time
 from typing import Callable, NamedTuple
 
@@ -228,11 +229,31 @@ def _split_coords(x, nc):
 
 
 def _contacts_from_tips(prob: GraspProblem, tips):
+    """Contact points, frames and the surface equality (sd(E_i) - r) / LENGTH_SCALE of fingertips E_i.
+
+    On a cylinder the contacts are lateral (the rim constraint keeps them there), so the
+    distance and normal are those of its lateral surface, (ρ - R) and -e_ρ, which equal the exact
+    ones wherever the rim constraint holds. Using them everywhere keeps the equality smooth: with
+    the exact distance a fingertip that strays beyond a cap sits on the kink of the rim, where the
+    penalty's gradient vanishes and a lane stalls with the tip over the cap (seen in about a third of
+    the collision-free 4b restarts).
+    """
+    obj = prob.obj
     r = prob.hand.fingertip_radius
-    n = surface_normal(prob.obj, tips)
+    if isinstance(obj, Cylinder):
+        rel = (tips - obj.position[None, :]) @ obj.rotation  # object frame, axis local y
+        radial = rel * jnp.asarray([1.0, 0.0, 1.0], tips.dtype)[None, :]
+        rho = _safe_norm(radial)
+        e_radial = jnp.where((rho > 0)[:, None], radial / jnp.where(rho > 0, rho, 1.0)[:, None],
+                             jnp.asarray([1.0, 0.0, 0.0], tips.dtype)[None, :])
+        n = -(e_radial @ obj.rotation.T)
+        sd = rho - obj.radius
+    else:
+        n = surface_normal(obj, tips)
+        sd = signed_distance(obj, tips)
     p_c = tips + r * n
     R_c = contact_frames(n)
-    return p_c, R_c
+    return p_c, R_c, (sd - r) / LENGTH_SCALE
 
 
 def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
@@ -258,8 +279,8 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
         q = x[3 * nc: 3 * nc + nq]
         wrist = x[3 * nc + nq:]
         tips = fingertip_positions(hand, q, wrist)
-        p_c, R_c = _contacts_from_tips(prob, tips)
-        h_parts.append((signed_distance(obj, tips) - r) / LENGTH_SCALE)
+        p_c, R_c, on_surface = _contacts_from_tips(prob, tips)
+        h_parts.append(on_surface)
     else:  # synergy
         ns = prob.W.shape[0]
         dsigma = x[:ns]
@@ -267,8 +288,8 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
         wrist = x[2 * ns:]
         q = prob.q_mean + prob.W.T @ sigma
         tips = fingertip_positions(hand, q, wrist)
-        p_c, R_c = _contacts_from_tips(prob, tips)
-        h_parts.append((signed_distance(obj, tips) - r) / LENGTH_SCALE)
+        p_c, R_c, on_surface = _contacts_from_tips(prob, tips)
+        h_parts.append(on_surface)
         g_parts += [hand.q_min - q, q - hand.q_max]
 
     if isinstance(obj, Cylinder):
@@ -681,8 +702,12 @@ def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
     return _COMPILED[key]
 
 
+def _print_progress(done: int, total: int, feasible: int, best: float) -> None:
+    print(f"graspjax sweep: {done}/{total} restarts, {feasible} feasible, best z {best:.6g}", file=sys.stderr, flush=True)
+
+
 def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
-          history: bool = True, chunk: int | None = None, progress: Callable | None = None,
+          history: bool = True, chunk: int | None = None, progress: Callable | bool | None = None,
           synergies=None) -> SweepResult:
     """Run a batched random-restart grasp optimization (the ``graspjax sweep`` job).
 
@@ -693,12 +718,18 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
       chunk: restarts per compiled batch (default min(restarts, 256)); the last chunk is padded
         so that every chunk reuses one compilation.
       progress: optional callback ``progress(done, total, feasible, best_objective)`` after
-        each chunk.
+        each chunk; ``True`` prints one line per chunk to stderr, ``False``/``None`` nothing.
       synergies: optional (W, q_mean) for the "synergy" formulation.
     Returns:
       :class:`SweepResult`.
     """
     cfg = SweepConfig() if config is None else config
+    if progress is True:
+        progress = _print_progress
+    elif progress is False:
+        progress = None
+    elif progress is not None and not callable(progress):
+        raise ValueError(f"progress: expected a callable, True, False or None, got {type(progress).__name__}")
     if restarts is not None or seed is not None:
         cfg = cfg.replace(sweep={"restarts": cfg.sweep.restarts if restarts is None else int(restarts),
                                  "seed": cfg.sweep.seed if seed is None else int(seed)})
