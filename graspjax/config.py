@@ -29,6 +29,13 @@ table                     keys
                           hand's spread axis)
 ``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty``,
                           ``growth``
+``[contact_check]``       the MJX contact check (:mod:`graspjax.mjx_check`): ``enabled``,
+                          ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
+                          ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
+``[physics]``             physics validation (:mod:`graspjax.physics`, ``graspjax evaluate``):
+                          ``squeeze`` [m], ``kp`` [N m/rad], ``squeeze_time``, ``force_time`` [s],
+                          ``force_accel`` [m/s²], ``max_displacement`` [m], ``max_rotation``
+                          [rad], ``timestep`` [s], ``threads``, ``best_k``
 ``[sweep]``               ``restarts``, ``seed``, ``standoff`` [m] (gap between palm and object at
                           the start, [min, max]), ``reach`` [m] (object centre along the fingers,
                           [min, max]), ``tilt`` [rad] (random tilt of the hand's spread axis
@@ -44,7 +51,7 @@ import pathlib
 import tomllib
 from typing import Any
 
-__all__ = ["ConfigError", "SweepConfig", "load_config", "config_from_dict", "config_to_dict", "FORMULATIONS"]
+__all__ = ["ConfigError", "SweepConfig", "ContactCheckConfig", "PhysicsConfig", "load_config", "config_from_dict", "config_to_dict", "FORMULATIONS"]
 
 FORMULATIONS = ("surface", "joint", "synergy", "bilevel")
 OBJECT_TYPES = ("cylinder", "sphere", "box", "ellipsoid")
@@ -128,6 +135,85 @@ class SamplingConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ContactCheckConfig:
+    """The ``[contact_check]`` table: the MJX contact check of :mod:`graspjax.mjx_check`.
+
+    Attributes:
+      enabled: run the check on a sweep's grasps (``graspjax sweep``).
+      penetration_tol: [m] overlap tolerated (MJX's SDF colliders are approximate).
+      tip_gap_tol: [m] largest fingertip-surface gap that counts as touching.
+      report_range: [m] geom-margin range of the check model and probe range (box objects).
+      unsupported: "analytic" (geom pairs MJX lacks -- the palm against a cylinder or an
+        ellipsoid -- are measured by graspjax.clearance, and the summary says so) or "raise".
+    """
+
+    enabled: bool = True
+    penetration_tol: float = 5e-4
+    tip_gap_tol: float = 1e-3
+    report_range: float = 0.02
+    unsupported: str = "analytic"
+
+    def validate(self, where: str = "contact_check") -> None:
+        """Raise :class:`ConfigError` naming ``where.key`` for an impossible value."""
+        for name in ("penetration_tol", "tip_gap_tol", "report_range"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{where}.{name}: must be finite and > 0, got {v!r}")
+        if self.tip_gap_tol >= self.report_range:
+            raise ConfigError(f"{where}.tip_gap_tol: must be < report_range ({self.report_range})")
+        if self.unsupported not in ("analytic", "raise"):
+            raise ConfigError(f"{where}.unsupported: must be 'analytic' or 'raise', got {self.unsupported!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    """Parameters of the protocol (the ``[physics]`` table of a sweep configuration).
+
+    Attributes:
+      squeeze: [m] how far inside the surface the fingertip targets are commanded.
+      kp: [N m/rad] gain of the 15 finger position servos in the simulation (the MJCF's own
+        2 N m/rad lets every grasp slip; 20 N m/rad with a 2 mm squeeze presses a fingertip
+        with a few N, within the DLR/HIT II's ~10 N).
+      squeeze_time: [s] simulated time of the squeeze before the first push.
+      force_time: [s] duration of each push (2 s).
+      force_accel: [m/s²] the push is mass × this (10 m/s²).
+      max_displacement: [m] largest allowed movement of the object's centre (5 cm).
+      max_rotation: [rad] largest allowed rotation of the object (15°).
+      timestep: [s] MuJoCo time step.
+      threads: rollout threads (0: the machine's CPU count).
+      best_k: also report the pass rates of the k best grasps (by objective).
+    """
+
+    squeeze: float = 0.002
+    kp: float = 20.0
+    squeeze_time: float = 0.3
+    force_time: float = 2.0
+    force_accel: float = 10.0
+    max_displacement: float = 0.05
+    max_rotation: float = math.radians(15.0)
+    timestep: float = 0.002
+    threads: int = 0
+    best_k: int = 10
+
+    def validate(self, where: str = "physics") -> None:
+        """Raise :class:`ConfigError` naming ``where.key`` for an impossible value."""
+        if not (math.isfinite(self.squeeze) and self.squeeze >= 0):
+            raise ConfigError(f"{where}.squeeze: must be finite and >= 0, got {self.squeeze!r}")
+        for name in ("kp", "squeeze_time", "force_time", "force_accel", "max_displacement", "max_rotation", "timestep"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{where}.{name}: must be finite and > 0, got {v!r}")
+        if self.max_rotation >= math.pi:
+            raise ConfigError(f"{where}.max_rotation: must be < π, got {self.max_rotation!r}")
+        if self.timestep > min(self.squeeze_time, self.force_time):
+            raise ConfigError(f"{where}.timestep: must not exceed squeeze_time and force_time")
+        if self.threads < 0:
+            raise ConfigError(f"{where}.threads: must be >= 0, got {self.threads!r}")
+        if self.best_k < 1:
+            raise ConfigError(f"{where}.best_k: must be >= 1, got {self.best_k!r}")
+
+
+@dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """A whole sweep: problem, objective, task, hand, object, contact, constraints, solver, sweep."""
 
@@ -140,6 +226,8 @@ class SweepConfig:
     constraints: ConstraintConfig = ConstraintConfig()
     solver: SolverConfig = SolverConfig()
     sweep: SamplingConfig = SamplingConfig()
+    contact_check: ContactCheckConfig = ContactCheckConfig()
+    physics: PhysicsConfig = PhysicsConfig()
 
     def replace(self, **tables) -> "SweepConfig":
         """A copy with some keys changed: ``cfg.replace(sweep={"restarts": 8})``."""
@@ -152,7 +240,7 @@ class SweepConfig:
 _TABLE_TYPES = {
     "problem": ProblemConfig, "objective": ObjectiveConfig, "task": TaskConfig, "hand": HandConfig,
     "object": ObjectConfig, "contact": ContactConfig, "constraints": ConstraintConfig, "solver": SolverConfig,
-    "sweep": SamplingConfig,
+    "sweep": SamplingConfig, "contact_check": ContactCheckConfig, "physics": PhysicsConfig,
 }
 
 # shapes of the list-valued keys: an int is a fixed length, "n6" a list of 6-vectors, "n" any length
@@ -275,6 +363,11 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
             fail(f"sweep.{key}", "must be [min, max] with 0 <= min <= max")
     if w.tilt < 0:
         fail("sweep.tilt", "must be >= 0")
+    try:
+        cfg.contact_check.validate(f"{source}: contact_check")
+        cfg.physics.validate(f"{source}: physics")
+    except ConfigError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def config_from_dict(user: dict, source: str = "config") -> SweepConfig:
