@@ -6,6 +6,7 @@
     graspjax sweep [CONFIG.toml] [--restarts N] [--seed S] [--out DIR]
                                    batched random-restart grasp optimization (thesis ch. 4-6)
     graspjax improve DIR           sequential grasp improvement (ch. 7) from a sweep's best grasp
+    graspjax evaluate DIR          physics validation (C MuJoCo, six pushes) of a sweep's grasps
 
 Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback).
 """
@@ -269,14 +270,20 @@ def _parser() -> argparse.ArgumentParser:
                     help="reproduction mode: the thesis' constraints only (point fingertips, non-penetration off; "
                     "links may pass through the object, SPEC §5)")
     sw.add_argument("--print-config", action="store_true", help="print the effective configuration and exit")
+    sw.add_argument("--no-contact-check", action="store_true",
+                    help="skip the MJX contact check of the grasps (contact_check.enabled = false)")
     im = sub.add_parser("improve", help="run SGI (thesis ch. 7) from the best grasp of a sweep's output directory")
     im.add_argument("dir", help="a directory written by graspjax sweep")
     im.add_argument("--method", choices=("sign", "line_search"), default="sign")
     im.add_argument("--steps", type=int, default=240, help="maximum SGI iterations")
+    ev = sub.add_parser("evaluate", help="physics validation of a sweep's grasps in MuJoCo (six pushes, [physics] "
+                        "table); results go into DIR/summary.json")
+    ev.add_argument("dir", help="a directory written by graspjax sweep")
+    ev.add_argument("--all", action="store_true", help="simulate every restart, not only the analytically feasible ones")
     mj = sub.add_parser("mjcf", help="write the hand's MJCF model")
     mj.add_argument("--out", required=True, help="output path (.xml)")
     mj.add_argument("--fingertip-radius", type=float, default=0.0)
-    for p in (g, mj, sw, im):
+    for p in (g, mj, sw, im, ev):
         p.error = _Parser.error.__get__(p)  # type: ignore[method-assign]
     return ap
 
@@ -299,6 +306,8 @@ def main(argv: list[str] | None = None) -> int:
             return _cmd_sweep(args)
         if args.cmd == "improve":
             return _cmd_improve(args)
+        if args.cmd == "evaluate":
+            return _cmd_evaluate(args)
         file = getattr(args, "file", None)
         cfg = _load(file)
         if getattr(args, "fingertip_radius", None) is not None:
@@ -426,8 +435,24 @@ def _cmd_sweep(args) -> int:
     print(f"graspjax sweep: {cfg.sweep.restarts} restarts of {args.config or 'the built-in default'} "
           "(the first batch includes JAX compilation)", file=sys.stderr)
     result = sweep(cfg, history=not args.no_history, chunk=args.chunk, progress=_Progress())
+    if cfg.contact_check.enabled and not args.no_contact_check and cfg.hand.fingertip_radius > 0:
+        from graspjax.grasp_optimization import apply_contact_check
+
+        print("graspjax sweep: MJX contact check of every restart (includes its compilation)", file=sys.stderr)
+        result = apply_contact_check(result)
     paths = write_sweep_outputs(out, result, plots=not args.no_plots)
     _print_sweep_table(result, paths)
+    if result.contact_check is not None:
+        cc = result.contact_check
+        print(f"MJX contact check: {int(cc['collision'].sum())} of {len(cc['collision'])} restarts collide "
+              f"(status 'collision'); {int(result.feasible.sum())} of {int(cc['feasible_analytic'].sum())} analytically "
+              f"feasible pass" + (f"; pairs measured analytically (MJX lacks them): {cc['analytic_pairs']}"
+                                  if cc["analytic_pairs"] else ""))
+    if "best_scene" in paths and not args.no_plots:
+        from graspjax.outputs import render_scene_png
+
+        _, msg = render_scene_png(paths["best_scene"], out / "best_mujoco.png")
+        print(f"{msg}: {out / 'best_mujoco.png'}" if msg.startswith("rendered") else msg)
     return 0
 
 
@@ -474,4 +499,78 @@ def _cmd_improve(args) -> int:
     print(f"  F {h['F'][0]:.5f} -> {h['F'][-1]:.5f} N,  M_ref/M {h['inv_M'][0]:.4f} -> {h['inv_M'][-1]:.4f},  "
           f"Q {h['Q'][0]:.4f} -> {h['Q'][-1]:.4f}")
     print(f"wrote {path}")
+    return 0
+
+
+def _cmd_evaluate(args) -> int:
+    """``graspjax evaluate DIR``: physics validation of a sweep's grasps, into DIR/summary.json."""
+    import pathlib
+
+    import numpy as np
+
+    from graspjax import physics
+    from graspjax.config import config_from_dict
+    from graspjax.grasp_optimization import build_problem
+    from graspjax.outputs import render_scene_png, savez_atomic, to_jsonable, write_json_atomic
+
+    d = pathlib.Path(args.dir)
+    try:
+        with open(d / "summary.json") as fh:
+            summary = json.load(fh)
+        grasps = dict(np.load(d / "grasps.npz"))
+    except FileNotFoundError as exc:
+        raise UsageError(f"{d}: no {pathlib.Path(exc.filename).name} (run graspjax sweep --out {d} first)") from None
+    except (json.JSONDecodeError, ValueError) as exc:
+        raise UsageError(f"{d}: unreadable sweep output ({exc})") from None
+    cfg = config_from_dict(summary["config"], str(d / "summary.json"))
+    prob = build_problem(cfg)
+    feasible_analytic = np.asarray(grasps.get("feasible_analytic", grasps["feasible"]), bool)
+    passed = grasps.get("contact_passed")
+    if passed is None and cfg.hand.fingertip_radius > 0:
+        from graspjax import mjx_check
+
+        cc = cfg.contact_check
+        hm = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported, report_range=cc.report_range,
+                                     penetration_tol=cc.penetration_tol, tip_gap_tol=cc.tip_gap_tol)
+        passed = np.asarray(mjx_check.check_contacts(hm, prob.obj, grasps["q"], grasps["wrist"]).passed)
+    selected = np.arange(len(feasible_analytic)) if args.all else np.flatnonzero(feasible_analytic)
+    if selected.size == 0:
+        raise UsageError(f"{d}: no analytically feasible grasp to simulate (use --all to simulate every restart)")
+    print(f"graspjax evaluate: simulating {selected.size} grasps x 6 pushes in C MuJoCo", file=sys.stderr)
+    rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, grasps["q"][selected], grasps["wrist"][selected],
+                                  cfg.physics)
+    order = np.argsort(grasps["objective"][selected], kind="stable")  # best first, positions in `selected`
+    block = physics.physics_summary(rep, cfg.physics, order=order)
+    block["selection"] = "every restart" if args.all else "analytically feasible restarts"
+    block["restarts"] = selected
+    if passed is not None:
+        mjx_ok = np.asarray(passed, bool)[selected]
+        both = mjx_ok & rep.success
+        k = min(cfg.physics.best_k, selected.size)
+        block["mjx_pass"] = int(mjx_ok.sum())
+        block["mjx_and_physics_pass"] = int(both.sum())
+        block["mjx_and_physics_rate"] = float(both.mean())
+        block["best_k"]["mjx_and_physics_success"] = int(both[order[:k]].sum())
+        block["best_k"]["mjx_and_physics_rate"] = float(both[order[:k]].mean())
+    summary["physics"] = to_jsonable(block)
+    savez_atomic(d / "physics.npz", restarts=selected, displacement=rep.displacement, rotation=rep.rotation,
+                 direction_ok=rep.direction_ok, success=rep.success, squeeze_displacement=rep.squeeze_displacement,
+                 initial_penetration=rep.initial_penetration, squeeze_penetration=rep.squeeze_penetration,
+                 directions=np.asarray(physics.DIRECTIONS))
+    path = write_json_atomic(d / "summary.json", summary)
+    print(f"physics validation: {int(rep.success.sum())} of {selected.size} grasps hold in all six pushes "
+          f"({100.0 * rep.success.mean():.1f} %); failures per direction "
+          + ", ".join(f"{k} {v}" for k, v in block["failures_per_direction"].items()))
+    if "mjx_and_physics_pass" in block:
+        bk = block["best_k"]
+        print(f"  MJX check and physics: {block['mjx_and_physics_pass']} of {selected.size}; best {bk['k']} by objective: "
+              f"{bk['mjx_and_physics_success']} pass both")
+    pen = block["penetration_m"]
+    print(f"  deepest penetration: initial {1e3 * pen['initial_max']:.3f} mm, after the squeeze "
+          f"{1e3 * pen['after_squeeze_max']:.3f} mm;  {rep.timings['simulate_s']:.1f} s simulated on "
+          f"{rep.timings['threads']} threads")
+    if (d / "best.xml").exists() and not (d / "best_mujoco.png").exists():
+        _, msg = render_scene_png(d / "best.xml", d / "best_mujoco.png")
+        print(msg)
+    print(f"wrote {path}, {d / 'physics.npz'}")
     return 0

@@ -81,6 +81,7 @@ __all__ = [
     "solve_grasps",
     "check_grasps",
     "sweep",
+    "apply_contact_check",
 ]
 
 LENGTH_SCALE = 0.01  # [m] constraint scaling of lengths
@@ -631,6 +632,10 @@ class SweepResult(NamedTuple):
       best: index of the feasible restart with the lowest objective (-1 if none).
       history: dict of (B, T) arrays (objective, violation, F, inv_M, C) or None.
       timings: dict of seconds (compile, solve, total).
+      contact_check: None, or after :func:`apply_contact_check` a dict with the MJX
+        :class:`graspjax.mjx_check.ContactReport` (NumPy), ``collision`` (B,) bool (lanes that
+        fail it: status "collision"), ``feasible_analytic`` (B,) (``feasible`` before the check),
+        ``analytic_pairs`` and ``timings``.
     """
 
     config: SweepConfig
@@ -656,6 +661,7 @@ class SweepResult(NamedTuple):
     history: dict | None
     history_length: np.ndarray | None
     timings: dict
+    contact_check: dict | None = None
 
     @property
     def reproduction_only(self) -> bool:
@@ -758,3 +764,48 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         checks=checks, feasible=feasible, best=best, history=hist, history_length=hist_len,
         timings={"compile_s": t_compile, "solve_s": t_total - t_compile, "total_s": t_total},
     )
+
+
+# --- the MJX contact check of a sweep (stage "checks") -----------------------------------------------
+
+
+def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
+    """Pass a sweep's grasps through the MJX contact check (:func:`graspjax.check_contacts`).
+
+    Every restart is checked (one jitted, vmapped call); lanes that fail get the status
+    "collision" (``contact_check["collision"]``), ``feasible`` becomes analytically feasible
+    *and* collision-free in MJX, and ``best`` is re-chosen among those. Parameters from
+    ``result.config.contact_check``.
+
+    Args:
+      result: a :class:`SweepResult` with non-penetration on and fingertip spheres (> 0).
+      hand_mjx: optional prebuilt :class:`graspjax.mjx_check.HandMJX` for this hand and object.
+    Returns:
+      a new :class:`SweepResult`.
+    Raises:
+      ValueError for a reproduction-mode sweep (point fingertips) or an unsupported pair
+      (``contact_check.unsupported = "raise"``).
+    """
+    import time
+
+    from graspjax import mjx_check
+
+    cfg = result.config
+    if result.contact_check is not None:
+        raise ValueError("result: the contact check was already applied")
+    cc = cfg.contact_check
+    t0 = time.perf_counter()
+    prob = build_problem(cfg)
+    if hand_mjx is None:
+        hand_mjx = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported,
+                                           report_range=cc.report_range, penetration_tol=cc.penetration_tol,
+                                           tip_gap_tol=cc.tip_gap_tol)
+    report = jax.device_get(mjx_check.check_contacts(hand_mjx, prob.obj, result.q, result.wrist))
+    report = mjx_check.ContactReport(*(np.asarray(a) for a in report))
+    collision = ~report.passed
+    feasible = np.asarray(result.feasible) & report.passed
+    best = int(np.argmin(np.where(feasible, result.objective, np.inf))) if feasible.any() else -1
+    info = {"report": report, "collision": collision, "feasible_analytic": np.asarray(result.feasible),
+            "analytic_pairs": [list(p) for p in hand_mjx.analytic_pairs],
+            "timings": {"check_s": time.perf_counter() - t0}}
+    return result._replace(feasible=feasible, best=best, contact_check=info)

@@ -52,6 +52,8 @@ __all__ = [
     "environment_info",
     "sweep_summary",
     "write_sweep_outputs",
+    "contact_check_summary",
+    "render_scene_png",
 ]
 
 # --- atomic writers -------------------------------------------------------------------------
@@ -650,7 +652,42 @@ def sweep_summary(result) -> dict:
             "status": ALStatus.names[int(result.status[b])],
             "outer_iterations": int(result.outer_iterations[b]), "inner_iterations": int(result.inner_iterations[b]),
         }
+    if getattr(result, "contact_check", None) is not None:
+        summary["contact_check"] = contact_check_summary(result)
+        summary["status_counts"]["collision"] = summary["contact_check"]["collision"]
     return to_jsonable(summary)
+
+
+def contact_check_summary(result) -> dict:
+    """The ``contact_check`` block of ``summary.json`` (after :func:`graspjax.apply_contact_check`):
+    how many analytically feasible restarts MJX finds collision-free, the reasons, and the
+    penetration statistics [m] over those restarts."""
+    from graspjax.mjx_check import ContactStatus
+
+    info = result.contact_check
+    rep = info["report"]
+    fa = np.asarray(info["feasible_analytic"])
+    status = np.asarray(rep.status)
+    reasons = {f.name: int(np.sum(fa & ((status & f.value) != 0))) for f in ContactStatus if f.value}
+
+    def stat(x):
+        x = np.asarray(x)[fa]
+        return {"max": float(x.max()), "median": float(np.median(x))} if x.size else None
+
+    tip = np.abs(np.asarray(rep.tip_distance))
+    return {
+        "checker": "MJX (mujoco-mjx) collision of the DLR/HIT II MJCF with the object as a primitive",
+        "analytic_pairs": info["analytic_pairs"],
+        "collision": int(np.sum(np.asarray(info["collision"]))),
+        "feasible_analytic": int(fa.sum()),
+        "feasible_analytic_and_collision_free": int(np.sum(fa & np.asarray(rep.passed))),
+        "reasons_among_feasible_analytic": reasons,
+        "penetration_m_among_feasible_analytic": {
+            "finger_finger": stat(rep.finger_finger_penetration), "finger_palm": stat(rep.finger_palm_penetration),
+            "hand_object": stat(np.max(np.asarray(rep.object_penetration), axis=-1)),
+            "fingertip_abs_distance": stat(np.max(tip, axis=-1))},
+        "timings_s": info["timings"],
+    }
 
 
 def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pathlib.Path]:
@@ -674,6 +711,11 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
         "components", "violation", "status", "outer_iterations", "inner_iterations", "feasible")}
     arrays.update({f"check_{k}": np.asarray(getattr(result.checks, k)) for k in result.checks._fields})
     arrays["component_names"] = np.asarray(COMPONENTS)
+    if getattr(result, "contact_check", None) is not None:
+        info = result.contact_check
+        arrays["collision"] = np.asarray(info["collision"])
+        arrays["feasible_analytic"] = np.asarray(info["feasible_analytic"])
+        arrays.update({f"contact_{k}": np.asarray(v) for k, v in info["report"]._asdict().items()})
     if result.history is not None:
         arrays.update({f"history_{k}": np.asarray(v, np.float32) for k, v in result.history.items()})
         arrays["history_length"] = np.asarray(result.history_length)
@@ -704,3 +746,65 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
             title=f"{label}: restart {b}, F = {result.components[b, 0]:.4f} N{tag}")
     paths["summary"] = write_json_atomic(out / "summary.json", sweep_summary(result))
     return paths
+
+
+# --- MuJoCo off-screen rendering ------------------------------------------------------------------
+
+_RENDER_SCRIPT = r"""
+import sys, mujoco, numpy as np
+from PIL import Image
+model = mujoco.MjModel.from_xml_path(sys.argv[1])
+data = mujoco.MjData(model)
+if model.nkey:
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+mujoco.mj_forward(model, data)
+width, height = int(sys.argv[3]), int(sys.argv[4])
+model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
+model.vis.global_.offheight = max(model.vis.global_.offheight, height)
+renderer = mujoco.Renderer(model, height=height, width=width)
+cam = mujoco.MjvCamera()
+mujoco.mjv_defaultFreeCamera(model, cam)
+cam.distance = 0.45
+cam.azimuth, cam.elevation = float(sys.argv[5]), -25.0
+renderer.update_scene(data, cam)
+Image.fromarray(renderer.render()).save(sys.argv[2])
+"""
+
+
+def render_scene_png(scene_xml_path, png_path, *, width: int = 640, height: int = 480, azimuth: float = 135.0,
+                     backends=("egl", "osmesa"), timeout: float = 60.0) -> tuple[pathlib.Path | None, str]:
+    """Render a grasp scene (:func:`graspjax.write_scene_mjcf`, keyframe "grasp") off-screen with MuJoCo.
+
+    MuJoCo picks its GL backend from ``MUJOCO_GL`` when it is first imported, so each backend
+    (EGL on GPU machines, OSMesa on CPU ones; ``MUJOCO_GL`` first if set) is tried in a fresh
+    subprocess; the PNG is written atomically.
+
+    Returns:
+      (path, message): the path or None where no backend works (message says why: no GL here,
+      the render is skipped -- never an exception).
+    """
+    import subprocess
+    import sys
+
+    png_path = pathlib.Path(png_path)
+    env_gl = os.environ.get("MUJOCO_GL")
+    tried = ([env_gl] if env_gl else []) + [b for b in backends if b != env_gl]
+    errors = []
+    for backend in tried:
+        tmp = png_path.with_name(f".{png_path.name}.{backend}.tmp.png")
+        env = dict(os.environ, MUJOCO_GL=backend, PYOPENGL_PLATFORM=backend)
+        try:
+            proc = subprocess.run([sys.executable, "-c", _RENDER_SCRIPT, str(scene_xml_path), str(tmp), str(width),
+                                   str(height), str(azimuth)], env=env, capture_output=True, text=True, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            errors.append(f"{backend}: timed out")
+            continue
+        if proc.returncode == 0 and tmp.exists():
+            data = tmp.read_bytes()
+            tmp.unlink()
+            _write_atomic(png_path, lambda f: f.write(data))
+            return png_path, f"rendered with MUJOCO_GL={backend}"
+        tmp.unlink(missing_ok=True)
+        last = (proc.stderr.strip().splitlines() or ["failed"])[-1]
+        errors.append(f"{backend}: {last}")
+    return None, "MuJoCo off-screen rendering skipped (no GL backend available: " + "; ".join(errors) + ")"
