@@ -8,7 +8,8 @@ matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
 model) -> ``augmented_lagrangian``
 (the batched solver) -> ``grasp_optimization`` (ch. 4-6 formulations, ``sweep``; ``config``
 validates its TOML files) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the
-MuJoCo model of the hand, grasp scenes) -> ``outputs`` (atomic result files, convergence and 3D
+MuJoCo model of the hand, grasp scenes) -> checks: ``mjx_check`` (batched MJX contact check) and
+``physics`` (C MuJoCo six-push validation) -> ``outputs`` (atomic result files, convergence and 3D
 grasp plots) -> ``cli``.
 """
 
@@ -29,8 +30,10 @@ from graspjax import (  # noqa: E402
     kinematics,
     metrics,
     mjcf,
+    mjx_check,
     objects,
     outputs,
+    physics,
     synergies,
 )
 from graspjax.clearance import *  # noqa: F403, E402
@@ -48,6 +51,7 @@ from graspjax.grasp_optimization import (  # noqa: E402
     initial_guesses,
     solve_grasps,
     sweep,
+    apply_contact_check,
 )
 from graspjax.grasp_improvement import (  # noqa: E402
     GraspState,
@@ -76,6 +80,8 @@ from graspjax.kinematics import (
 )
 from graspjax.metrics import *  # noqa: F403
 from graspjax.mjcf import hand_mjcf, scene_mjcf, write_hand_mjcf, write_scene_mjcf
+from graspjax.mjx_check import ContactReport, ContactStatus, HandMJX, check_contacts, make_hand_mjx  # noqa: E402
+from graspjax.physics import PhysicsReport, validate_grasps  # noqa: E402
 from graspjax.objects import *  # noqa: F403
 from graspjax.synergies import *  # noqa: F403
 

@@ -212,7 +212,7 @@ class HandMJX:
       body_geom_names: the non-fingertip hand geoms of ``object_penetration``.
       analytic_pairs: pairs measured with graspjax.clearance instead of MJX (see module doc).
       probes: whether fingertip distances come from probe spheres (box objects).
-      report_range, penetration_tol, tip_gap_tol: [m].
+      report_range, penetration_tol, tip_gap_tol: [m]; fast_compile: see :func:`make_hand_mjx`.
     """
 
     hand: HandModel
@@ -231,6 +231,7 @@ class HandMJX:
     report_range: float
     penetration_tol: float
     tip_gap_tol: float
+    fast_compile: bool
     _tables: dict = dataclasses.field(repr=False)
     _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
 
@@ -249,7 +250,8 @@ def _geom_class(name: str, hand: HandModel) -> tuple[str, int]:
 
 
 def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_range: float = DEFAULT_REPORT_RANGE,
-                  penetration_tol: float = DEFAULT_PENETRATION_TOL, tip_gap_tol: float = DEFAULT_TIP_GAP_TOL) -> HandMJX:
+                  penetration_tol: float = DEFAULT_PENETRATION_TOL, tip_gap_tol: float = DEFAULT_TIP_GAP_TOL,
+                  fast_compile: bool = False) -> HandMJX:
     """Host-side set-up of the MJX check for one hand and one object (§ module docstring).
 
     Args:
@@ -263,6 +265,8 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         this) and the probe range for box objects.
       penetration_tol: [m] overlap tolerated by the pass/fail (MJX's SDF colliders are
         approximate); tip_gap_tol: [m] largest fingertip–surface gap that counts as touching.
+      fast_compile: compile the check with XLA's CPU backend optimizations off (about 40 %
+        less compile time, about twice the run time): for tests and small batches.
     Raises:
       ValueError naming the field for bad values, or naming the geom pair MJX lacks.
     """
@@ -381,7 +385,8 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
                    xml=xml, pair_geoms=np.array(pair_list, dtype=np.int32), pair_names=tuple(names),
                    pair_kind=tuple(kinds), pair_class=tuple(classes), body_geom_names=tuple(body_geoms),
                    analytic_pairs=tuple(analytic), probes=probes, report_range=float(report_range),
-                   penetration_tol=float(penetration_tol), tip_gap_tol=float(tip_gap_tol), _tables=tables)
+                   penetration_tol=float(penetration_tol), tip_gap_tol=float(tip_gap_tol), fast_compile=bool(fast_compile),
+                   _tables=tables)
 
 
 # --- the jitted check ---------------------------------------------------------------------------
@@ -447,10 +452,15 @@ def _compiled(hm: HandMJX, obj, q, wrist):
         def run(mjx_model, data0, obj, q, wrist):
             return jax.vmap(lambda a, b: _check_one(hm, data0, mjx_model, obj, a, b))(q, wrist)
 
-        jitted = jax.jit(run)
-        hm._compiled[key] = (jitted, data0)
-    jitted, data0 = hm._compiled[key]
-    return jitted(hm.mjx_model, data0, obj, q, wrist)
+        # MJX's own code relies on NumPy rank promotion (e.g. box vertices (8, 3) x size (3,)):
+        # allow it while tracing even where the caller's strict mode raises
+        with jax.numpy_rank_promotion("allow"):
+            lowered = jax.jit(run).lower(hm.mjx_model, data0, obj, q, wrist)
+        options = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True} \
+            if hm.fast_compile else None
+        hm._compiled[key] = (lowered.compile(compiler_options=options), data0)
+    compiled, data0 = hm._compiled[key]
+    return compiled(hm.mjx_model, data0, obj, q, wrist)
 
 
 def check_contacts(hand_mjx: HandMJX, obj, q, wrist) -> ContactReport:

@@ -32,6 +32,7 @@ SI units, radians; frames in names (``T_world_wrist``, ``p_wrist_object``).
 
 from __future__ import annotations
 
+import functools
 import os
 import xml.etree.ElementTree as ET
 from typing import NamedTuple
@@ -144,26 +145,35 @@ def squeeze_targets(hand: HandModel, obj, q, wrist, squeeze: float) -> np.ndarra
     Returns:
       (B, 15) [rad].
     """
+    import jax.numpy as jnp
+
+    q = np.asarray(q, np.float64).reshape(-1, hand.n_q)
+    wrist = np.asarray(wrist, np.float64).reshape(-1, 6)
+    out = _squeeze_targets_jit()(hand, obj, jnp.asarray(q), jnp.asarray(wrist), jnp.asarray(float(squeeze)))
+    return np.asarray(out, np.float64)
+
+
+@functools.cache
+def _squeeze_targets_jit():
+    """The jitted core of :func:`squeeze_targets` (hand and object are pytree arguments, so one
+    compilation serves every object of a type)."""
     import jax
     import jax.numpy as jnp
 
     from graspjax.kinematics import fingertip_positions
     from graspjax.objects import surface_normal
 
-    q = np.asarray(q, np.float64).reshape(-1, hand.n_q)
-    wrist = np.asarray(wrist, np.float64).reshape(-1, 6)
-
-    def one(q_, w_):
+    def one(hand, obj, q_, w_, squeeze):
         tips = fingertip_positions(hand, q_, w_)
         n_in = surface_normal(obj, tips)
         J = jax.jacfwd(fingertip_positions, argnums=1)(hand, q_, w_)  # (nf, 3, nq)
         nf = hand.n_fingers
         blocks = jnp.stack([J[i, :, 3 * i:3 * i + 3] for i in range(nf)])  # (nf, 3, 3)
-        JJt = blocks @ jnp.swapaxes(blocks, -1, -2) + 1e-6 * jnp.eye(3)
+        JJt = blocks @ jnp.swapaxes(blocks, -1, -2) + 1e-6 * jnp.eye(3)[None]
         dq = jnp.swapaxes(blocks, -1, -2) @ jnp.linalg.solve(JJt, squeeze * n_in[..., None])
         return jnp.clip(q_ + dq.reshape(-1), hand.q_min, hand.q_max)
 
-    return np.asarray(jax.jit(jax.vmap(one))(jnp.asarray(q), jnp.asarray(wrist)), np.float64)
+    return jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None)))
 
 
 def _rotation_angle(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,195 @@
+"""MJX contact check (graspjax.mjx_check) against C MuJoCo and the optimizer's clearances.
+
+One MJX model (the stored grasp's ⌀4 cm cylinder, palm–cylinder measured analytically since
+MJX 3.17 has no box–cylinder function) and one compiled check of a batch of four postures
+are shared by every test (module fixtures; an MJX compilation costs ~20 s here):
+
+  0. an optimized, collision-free grasp from a real sweep (tests/data, see its provenance);
+  1. the same grasp with index and middle finger abducted into each other;
+  2. the same hand orientation with the palm centre at the object's centre;
+  3. the grasp with the wrist pulled back 1 cm along the palm normal (fingertips off).
+
+References: C MuJoCo's ``mj_collision`` on the same check model (geom margins make it report
+every pair within ``report_range``) and ``mj_geomDistance``, and graspjax.clearance.
+"""
+
+import json
+import pathlib
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+
+import graspjax as gj
+from graspjax import mjcf
+from graspjax import mjx_check as mc
+
+_DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
+# MJX's closed-form colliders regularize the closest-point parameters (1e-6 added to |ab|^2 and
+# to 1 - cos^2): a second-order error, observed <= 5e-8 m on the hand's capsules.
+_MJ_TOL = 1e-6  # [m] MJX vs C MuJoCo, closed-form pairs (sphere/capsule pairs)
+_ANALYTIC_TOL = 1e-6  # [m] MJX vs graspjax.clearance, closed-form pairs
+
+
+def _stored_grasp():
+    d = json.loads(_DATA.read_text())
+    o = d["object"]
+    obj = gj.cylinder(o["radius"], o["height"], position=o["position"], orientation=o["orientation"], mass=o["mass"])
+    return gj.dlr_hit2(d["fingertip_radius"]), obj, np.array(d["q"]), np.array(d["wrist"])
+
+
+@pytest.fixture(scope="module")
+def setup():
+    hand, obj, q, wrist = _stored_grasp()
+    hm = mc.make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)
+    R_world_wrist = np.asarray(gj.rotation_xyz_fixed(wrist[3:]))
+    # 1: index (q0 index 3) and middle (q0 index 6) abducted towards each other (index at +y)
+    q_cross = q.copy()
+    q_cross[3], q_cross[6] = 0.26, -0.26
+    q_cross[4], q_cross[5] = q[7], q[8]  # the middle finger's flexion, so that they meet
+    # 2: palm centre at the object's centre
+    wrist_palm = wrist.copy()
+    wrist_palm[:3] = np.asarray(obj.position) - R_world_wrist @ np.asarray(hand.palm_center)
+    # 3: 1 cm back along the palm normal (+x of {W} points from the palm to the fingers' flexion side)
+    wrist_back = wrist.copy()
+    wrist_back[:3] -= 0.01 * R_world_wrist[:, 0]
+    qs = np.stack([q, q_cross, q, q])
+    wrists = np.stack([wrist, wrist, wrist_palm, wrist_back])
+    report = jax.device_get(mc.check_contacts(hm, obj, qs, wrists))
+    return hand, obj, hm, qs, wrists, report
+
+
+def _c_contacts(hm, qpos):
+    """{(geom name, geom name): least dist} from C MuJoCo's mj_collision on the check model."""
+    model = hm.model
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    out = {}
+    for c in data.contact[: data.ncon]:
+        key = tuple(sorted((model.geom(c.geom1).name, model.geom(c.geom2).name)))
+        out[key] = min(out.get(key, np.inf), float(c.dist))
+    return out
+
+
+def test_optimized_grasp_passes(setup):
+    _, _, hm, _, _, rep = setup
+    assert bool(rep.passed[0]), mc.ContactStatus.describe(rep.status[0])
+    assert rep.finger_finger_penetration[0] <= hm.penetration_tol
+    assert np.all(np.abs(rep.tip_distance[0]) <= hm.tip_gap_tol)
+
+
+def test_fingers_through_each_other_flagged(setup):
+    hand, obj, hm, qs, wrists, rep = setup
+    # independent evidence: C MuJoCo finds index and middle overlapping
+    c = _c_contacts(hm, mjcf.qpos_from_q(hm.model, hand, qs[1], wrists[1]))
+
+    def finger(name):
+        f, _, part = name.partition("_")
+        return f if f in hand.finger_names and part != "mount" else None
+
+    between = {k: v for k, v in c.items() if finger(k[0]) and finger(k[1]) and finger(k[0]) != finger(k[1])}
+    depth_index_middle = -min(v for k, v in between.items() if {finger(k[0]), finger(k[1])} == {"index", "middle"})
+    assert depth_index_middle > 5e-3
+    assert rep.status[1] & mc.ContactStatus.FINGER_FINGER
+    assert not rep.passed[1]
+    np.testing.assert_allclose(rep.finger_finger_penetration[1], -min(between.values()), atol=_MJ_TOL)
+
+
+def test_palm_inside_object_flagged(setup):
+    _, _, hm, _, _, rep = setup
+    assert rep.status[2] & mc.ContactStatus.HAND_OBJECT
+    assert not rep.passed[2]
+    names = list(hm.body_geom_names)
+    assert hm.analytic_pairs == (("palm", "object"),)
+    # the palm box (analytic, MJX lacks box-cylinder) holds the 2 cm cylinder radius deep at least
+    assert rep.object_penetration[2, names.index("palm")] >= 0.02 - 1e-9
+    # and MJX itself sees the mounts and proximal links inside the object
+    assert max(rep.object_penetration[2, names.index(n)] for n in names if n.endswith("_mount")) > 1e-3
+
+
+def test_fingertips_off_the_surface_flagged(setup):
+    _, _, _, _, _, rep = setup
+    assert rep.status[3] & mc.ContactStatus.TIP_GAP
+    assert np.max(rep.tip_distance[3]) > 5e-3
+
+
+def test_mjx_distances_agree_with_c_mujoco(setup):
+    """Every closed-form pair C's mj_collision reports (within the margins) has MJX's distance to
+    1e-6 m, and every closed-form pair MJX puts within the margin range C reports as well; the
+    pairs far apart agree with mj_geomDistance."""
+    hand, _, hm, qs, wrists, rep = setup
+    kinds = np.array(hm.pair_kind)
+    closed = np.flatnonzero(kinds == "closed_form")
+    assert closed.size > 150
+    worst = 0.0
+    for b in range(qs.shape[0]):
+        qpos = mjcf.qpos_from_q(hm.model, hand, qs[b], wrists[b])
+        c = _c_contacts(hm, qpos)
+        data = mujoco.MjData(hm.model)
+        data.qpos[:] = qpos
+        mujoco.mj_kinematics(hm.model, data)
+        for k in closed:
+            key = tuple(sorted(hm.pair_names[k]))
+            d_mjx = float(rep.pair_distance[b, k])
+            if d_mjx < hm.report_range - 1e-4:
+                assert key in c, (b, key, d_mjx)
+            if key in c:
+                worst = max(worst, abs(d_mjx - c[key]))
+                assert abs(d_mjx - c[key]) <= _MJ_TOL, (b, key, d_mjx, c[key])
+            else:
+                d_c = mujoco.mj_geomDistance(hm.model, data, *map(int, hm.pair_geoms[k]), 0.2, None)
+                assert abs(d_mjx - d_c) <= _MJ_TOL, (b, key, d_mjx, d_c)
+    assert worst > 0.0 or closed.size == 0  # some pair was actually compared
+
+
+def test_mjx_agrees_with_analytic_clearances(setup):
+    """Finger-finger capsule/sphere pairs: MJX = the optimizer's exact distances to 1e-6 m.
+
+    The optimizer's ``clearances(...).finger_finger`` is segment_segment_distance of the
+    hand_capsules minus the radii (graspjax.clearance); those two are evaluated here directly
+    (the full clearances would cost a further ~30 s of compilation in this suite)."""
+    hand, obj, hm, qs, wrists, rep = setup
+    caps = jax.device_get(jax.jit(gj.hand_capsules)(hand, qs, wrists))
+    idx = gj.FINGER_PAIR_INDEX
+    seg = caps.segments  # (B, nf, 4, 2, 3)
+    A, B_ = seg[:, idx[:, 0], idx[:, 2]], seg[:, idx[:, 1], idx[:, 3]]  # (B, P, 2, 3)
+    d = np.asarray(jax.jit(gj.segment_segment_distance)(A[..., 0, :], A[..., 1, :], B_[..., 0, :], B_[..., 1, :]))
+    finger_finger = d - caps.radii[:, idx[:, 0], idx[:, 2]] - caps.radii[:, idx[:, 1], idx[:, 3]]
+    index = {}
+    for r, (i, j, k, l) in enumerate(idx):
+        a = f"{hand.finger_names[i]}_{gj.CAPSULE_NAMES[k]}"
+        b = f"{hand.finger_names[j]}_{gj.CAPSULE_NAMES[l]}"
+        index[tuple(sorted((a, b)))] = r
+    compared = 0
+    for p, names in enumerate(hm.pair_names):
+        key = tuple(sorted(names))
+        if hm.pair_class[p] == "finger_finger" and key in index:
+            np.testing.assert_allclose(rep.pair_distance[:, p], finger_finger[:, index[key]], atol=_ANALYTIC_TOL,
+                                       err_msg=str(key))
+            compared += 1
+    assert compared == len(idx)
+
+
+def test_missing_mjx_pair_raises_at_setup():
+    hand, obj, _, _ = _stored_grasp()
+    with pytest.raises(ValueError, match=r"palm \(box\).*object \(cylinder\)|object \(cylinder\).*palm \(box\)"):
+        mc.make_hand_mjx(hand, obj)
+    with pytest.raises(ValueError, match="ellipsoid"):
+        mc.make_hand_mjx(hand, gj.ellipsoid((0.02, 0.03, 0.04)))
+
+
+def test_bad_input_raises_before_tracing(setup):
+    hand, obj, hm, qs, wrists, _ = setup
+    with pytest.raises(ValueError, match="q"):
+        mc.check_contacts(hm, obj, qs[:, :14], wrists)
+    bad = wrists.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="wrist"):
+        mc.check_contacts(hm, obj, qs, bad)
+    with pytest.raises(ValueError, match="obj.radius"):
+        mc.check_contacts(hm, gj.cylinder(0.021, 0.15), qs, wrists)
+    with pytest.raises(ValueError, match="fingertip_radius"):
+        mc.make_hand_mjx(gj.dlr_hit2(), obj, unsupported="analytic")
