@@ -18,7 +18,8 @@ Which geom pairs are checked (MuJoCo's own filtering, as in the simulation):
     distance), every other geom (palm, mounts, links) as a penetration.
 
 MJX 3.17 collision functions and what their ``Contact.dist`` means (read from
-``mujoco/mjx/_src/collision_*.py``; measured in ``benchmarks/mjx_check.py``):
+``mujoco/mjx/_src/collision_*.py``; closed-form pairs checked against C MuJoCo in
+tests/test_mjx_check.py):
   * closed form (sphere–sphere, sphere–capsule, capsule–capsule): the signed distance at any
     separation, exact up to MJX's regularization of the closest-point parameters (it adds
     1e-6 m² to |ab|² and 1e-6 to 1 - cos²), which is second order in the distance: < 1e-7 m
