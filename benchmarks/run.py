@@ -1,0 +1,348 @@
+"""Run the benchmark suite, regenerate the results table, or check for regressions.
+
+    python -m benchmarks.run                  # the suite (see SUITE), JSON in benchmarks/results/, then the table
+    python -m benchmarks.run --only scipy_baseline
+    python -m benchmarks.run --quick          # the quick subset (graspjax vs SLSQP, 4a and 4b, small batches)
+    python -m benchmarks.run --table          # only regenerate benchmarks/results/README.md (+ plot) from stored JSON
+    python -m benchmarks.run --check          # re-measure the quick subset, compare with the stored baseline,
+                                              # exit 1 when a figure regressed by more than the margins
+    python -m benchmarks.run --check --update-baseline   # store this machine's quick figures as the baseline
+
+The quick subset and the baseline are per backend (``results/baseline/check_<backend>.json``):
+throughput is compared only as the ratio graspjax / SLSQP measured in the same run, so the check
+is meaningful on a loaded or different CPU; quality (best F) and feasible fractions are compared
+directly (same seeds, same starts). Margins: ``--margin-ratio`` (default 0.30: a ratio more than
+30 % lower fails), ``--margin-feasible`` (default 0.10 absolute), ``--margin-quality`` (default 1e-3
+relative on best F).
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import pathlib
+import subprocess
+import sys
+import tempfile
+
+RESULTS = pathlib.Path(__file__).parent / "results"
+BASELINE_DIR = RESULTS / "baseline"
+
+
+def _batches_for(backend: str) -> str:
+    return "1,4,16,64,256" if backend == "cpu" else "1,16,256,1024,4096,16384,65536"
+
+
+def suite(backend: str) -> dict:
+    """name -> module arguments of the full suite."""
+    return {
+        "scipy_baseline": ["--batches", _batches_for(backend), "--float32"],
+        "scipy_baseline_physical": ["--mode", "physical", "--problems", "4b", "--batches", _batches_for(backend),
+                                    "--trust-constr-restarts", "0"],
+        "gfo": [],
+        "kinematics": [],
+        "grasp_sweep": [],
+    }
+
+
+QUICK_ARGS = ["--problems", "4a,4b", "--scipy-restarts", "4", "--trust-constr-restarts", "0", "--methods", "SLSQP",
+              "--batches", "16", "--repeats", "1", "--quick", "--no-plot"]
+
+
+def _backend() -> str:
+    import jax
+
+    return jax.default_backend()
+
+
+def run_module(name: str, args: list[str]) -> int:
+    module = "scipy_baseline" if name.startswith("scipy_baseline") else name
+    cmd = [sys.executable, "-m", f"benchmarks.{module}", *args]
+    print("$", " ".join(cmd), flush=True)
+    return subprocess.call(cmd, cwd=pathlib.Path(__file__).parents[1])
+
+
+# --- the regression check ----------------------------------------------------------------------------
+
+
+def compare(baseline: dict, current: dict, *, margin_ratio: float = 0.30, margin_feasible: float = 0.10,
+            margin_quality: float = 1e-3) -> tuple[list[str], list[str]]:
+    """Regressions of ``current`` against ``baseline`` (two scipy_baseline payloads).
+
+    Returns (regressions, notes). A regression: a feasible fraction lower by more than
+    ``margin_feasible`` (absolute), a best F higher by more than ``margin_quality`` (relative) or
+    lost altogether, a graspjax/SciPy ratio of feasible grasps per second lower by more than
+    ``margin_ratio`` (relative). Ratios are compared only when both runs used the same kind of
+    device (they are measured within one run, so the host's load cancels, but not the device).
+    """
+    regressions, notes = [], []
+    same_device = (baseline.get("device", {}).get("device_kind") == current.get("device", {}).get("device_kind")
+                   and baseline.get("machine", {}).get("jax_backend") == current.get("machine", {}).get("jax_backend"))
+    if not same_device:
+        notes.append("baseline and current ran on different devices: throughput ratios not compared")
+
+    def quality(where: str, b: dict, c: dict):
+        bf, cf = b.get("feasible_fraction"), c.get("feasible_fraction")
+        if bf is not None and (cf is None or cf < bf - margin_feasible):
+            regressions.append(f"{where}: feasible fraction {cf} < baseline {bf} - {margin_feasible}")
+        bF, cF = b.get("best_F_N"), c.get("best_F_N")
+        if bF is not None and (cF is None or cF > bF * (1.0 + margin_quality)):
+            regressions.append(f"{where}: best F {cF} > baseline {bF} (+{margin_quality:.0e})")
+
+    for name, bp in baseline.get("problems", {}).items():
+        cp = current.get("problems", {}).get(name)
+        if cp is None:
+            regressions.append(f"{name}: missing from the current run")
+            continue
+        for meth, bs in bp.get("scipy", {}).items():
+            if meth in cp.get("scipy", {}):
+                quality(f"{name} {meth}", bs, cp["scipy"][meth])
+            else:
+                notes.append(f"{name} {meth}: not in the current run")
+        cur_rows = {(r["dtype"], r["batch"]): r for r in cp.get("graspjax", [])}
+        for br in bp.get("graspjax", []):
+            cr = cur_rows.get((br["dtype"], br["batch"]))
+            if cr is None:
+                notes.append(f"{name} graspjax {br['dtype']} batch {br['batch']}: not in the current run")
+                continue
+            quality(f"{name} graspjax {br['dtype']} B={br['batch']}", br, cr)
+        if same_device:
+            for key, bv in bp.get("ratios", {}).items():
+                cv = cp.get("ratios", {}).get(key)
+                if bv.get("ratio") is None:
+                    continue
+                if cv is None or cv.get("ratio") is None:
+                    regressions.append(f"{name} {key}: ratio lost (baseline {bv['ratio']:.3g})")
+                elif cv["ratio"] < bv["ratio"] * (1.0 - margin_ratio):
+                    regressions.append(f"{name} {key}: ratio {cv['ratio']:.3g} < baseline {bv['ratio']:.3g} "
+                                       f"- {100 * margin_ratio:.0f} %")
+    return regressions, notes
+
+
+def check(args) -> int:
+    backend = _backend()
+    base_path = BASELINE_DIR / f"check_{backend}.json"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = pathlib.Path(tmp) / "quick.json"
+        rc = run_module("scipy_baseline", QUICK_ARGS + ["--out", str(out)])
+        if rc != 0:
+            print(f"check: the quick benchmark failed (exit {rc})")
+            return rc
+        current = json.loads(out.read_text())
+    if args.update_baseline:
+        from graspjax.outputs import write_json_atomic
+
+        write_json_atomic(base_path, current)
+        print(f"stored the baseline {base_path}")
+        return 0
+    if not base_path.exists():
+        print(f"check: no stored baseline {base_path}; run with --update-baseline first")
+        return 2
+    baseline = json.loads(base_path.read_text())
+    regressions, notes = compare(baseline, current, margin_ratio=args.margin_ratio,
+                                 margin_feasible=args.margin_feasible, margin_quality=args.margin_quality)
+    for n in notes:
+        print("note:", n)
+    for name, p in current["problems"].items():
+        for key, v in p.get("ratios", {}).items():
+            b = baseline["problems"].get(name, {}).get("ratios", {}).get(key, {})
+            print(f"{name} {key}: {_x(v.get('ratio'))} (baseline {_x(b.get('ratio'))})")
+    if regressions:
+        print("REGRESSIONS:")
+        for r in regressions:
+            print("  " + r)
+        return 1
+    print(f"check passed against {base_path} (baseline from {baseline['machine']['date']})")
+    return 0
+
+
+# --- the Markdown table ------------------------------------------------------------------------------
+
+
+def _x(v, fmt="{:.3g}x"):
+    return "–" if v is None else fmt.format(v)
+
+
+def _n(v, fmt="{:.4g}"):
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return fmt.format(v)
+
+
+def _machine_line(m: dict, dev: dict | None = None) -> str:
+    d = dev["device_kind"] if dev else m.get("device")
+    return (f"{m.get('cpu')} ({m.get('cpu_count')} cores), device {d}, jax {m.get('jax')}, "
+            f"x64 {m.get('x64')}, {m.get('date')}")
+
+
+def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
+    lines = [f"### {path.name}: graspjax vs SciPy, {d['mode']} constraints", "",
+             f"Machine: {_machine_line(d['machine'], d.get('device'))}.", ""]
+    lines += ["| problem | solver | restarts (batch) | feasible | best F [N] | median F [N] | time / restart [s] "
+              "| compile [s] | median iterations | feasible grasps / s |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for name, p in d["problems"].items():
+        for meth, s in p.get("scipy", {}).items():
+            lines.append(f"| {name} | SciPy {meth} (λ start: {s.get('lambda_start', 'GFO')}), one at a time "
+                         f"| {s['restarts']} | {_n(s['feasible_fraction'], '{:.2f}')} | {_n(s['best_F_N'])} "
+                         f"| {_n(s['median_F_N'])} | {_n(s['time_per_restart_median_s'], '{:.3g}')} "
+                         f"| {_n(s['compile_s'], '{:.1f}')} | {_n(s['median_nit'], '{:.0f}')} "
+                         f"| {_n(s['feasible_per_s'], '{:.3g}')} |")
+        for r in p.get("graspjax", []):
+            lines.append(f"| {name} | graspjax {r['dtype']}, batched | {r['batch']} "
+                         f"| {_n(r['feasible_fraction'], '{:.2f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N'])} "
+                         f"| {_n(r['solve_s'] / r['batch'], '{:.3g}')} (batch {_n(r['solve_s'], '{:.3g}')}) "
+                         f"| {_n(r['compile_s'], '{:.1f}')} | {_n(r['median_iterations'], '{:.0f}')} "
+                         f"| {_n(r['feasible_per_s'], '{:.3g}')} |")
+    ratios = [(name, k, v) for name, p in d["problems"].items() for k, v in p.get("ratios", {}).items()]
+    if ratios:
+        lines += ["", "| problem | ratio of feasible grasps / s | value | graspjax batch |", "|---|---|---|---|"]
+        lines += [f"| {n} | {k} | {_x(v['ratio'])} | {v['batch']} |" for n, k, v in ratios]
+    return lines + [""]
+
+
+def table_grasp_sweep(path: pathlib.Path, d: dict) -> list[str]:
+    lines = [f"### {path.name}: the reproduction table (graspjax sweep)", "",
+             f"Machine: {_machine_line(d['machine'])}.", "",
+             "| experiment | mode | thesis figure | restarts | feasible | best F [N] | median F [N] | median it "
+             "| compile [s] | solve [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        lines.append(f"| {r['experiment']} ({r['config']}) | {r['mode']} | {r.get('thesis_figure', '')} | {r['restarts']} "
+                     f"| {_n(r['feasible_fraction'], '{:.3f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N_feasible'])} "
+                     f"| {_n(r['median_iterations'], '{:.0f}')} | {_n(r['compile_s'], '{:.1f}')} "
+                     f"| {_n(r['solve_s'], '{:.1f}')} |")
+    return lines + [""]
+
+
+def table_gfo(path: pathlib.Path, d: dict) -> list[str]:
+    c = d["clarabel"]
+    lines = [f"### {path.name}: solve_gfo vs Clarabel ({d['dtype']})", "", f"Machine: {_machine_line(d['machine'])}. "
+             f"Clarabel: {_n(1e6 * c['seconds_per_problem'], '{:.0f}')} µs per problem, one at a time.", "",
+             "| batch | compile [s] | median [s] | solves / s | × Clarabel |", "|---|---|---|---|---|"]
+    for r in d["rows"]:
+        lines.append(f"| {r['batch']} | {_n(r['compile_s'], '{:.2f}')} | {_n(r['median_s'], '{:.3g}')} "
+                     f"| {_n(r['solves_per_s'], '{:.3g}')} | {_n(r['speedup_vs_clarabel'], '{:.3g}')} |")
+    return lines + [""]
+
+
+def table_generic(path: pathlib.Path, d: dict) -> list[str]:
+    m = d.get("machine", {})
+    return [f"### {path.name}", "", f"Machine: {_machine_line(m)}." if m else "", f"(see the JSON: {len(d.get('rows', []))} rows)", ""]
+
+
+def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
+    """benchmarks/results/README.md from every stored JSON (and throughput_vs_batch.png)."""
+    from graspjax.outputs import write_text_atomic
+
+    lines = ["# Benchmark results", "",
+             "Generated by `python -m benchmarks.run --table` from the JSON files in this folder; every figure was "
+             "measured in the run named, against its baseline in the same run, on the machine named beside it. "
+             "Do not edit by hand.", ""]
+    files = sorted(pathlib.Path(p) for p in glob.glob(str(results / "*.json")))
+    sb = [f for f in files if f.name.startswith("scipy_baseline")]
+    headline = []
+    for f in sb:
+        d = json.loads(f.read_text())
+        for name, p in d["problems"].items():
+            v = p.get("ratios", {})
+            for k, r in v.items():
+                if k.endswith("/SLSQP"):
+                    headline.append(f"| {f.name} | {d['device']['device_kind']} | {name} | {k} | {_x(r['ratio'])} "
+                                    f"| {r['batch']} | {_n(r['graspjax_feasible_per_s'], '{:.3g}')} "
+                                    f"| {_n(r['baseline_feasible_per_s'], '{:.3g}')} |")
+    if headline:
+        lines += ["## Headline: feasible grasps per second, graspjax (batched) / SciPy SLSQP (one restart at a time)",
+                  "", "| run | device | problem | ratio | value | graspjax batch | graspjax feasible/s | SLSQP feasible/s |",
+                  "|---|---|---|---|---|---|---|---|", *headline, ""]
+    if (results / "throughput_vs_batch.png").exists() or sb:
+        lines += ["![feasible grasps per second vs batch size](throughput_vs_batch.png)", ""]
+    lines += ["## Runs", ""]
+    for f in files:
+        d = json.loads(f.read_text())
+        if f.name.startswith("scipy_baseline"):
+            lines += table_scipy_baseline(f, d)
+        elif f.name.startswith("grasp_sweep"):
+            lines += table_grasp_sweep(f, d)
+        elif f.name.startswith("gfo"):
+            lines += table_gfo(f, d)
+        else:
+            lines += table_generic(f, d)
+    path = write_text_atomic(results / "README.md", "\n".join(lines) + "\n")
+    if sb:
+        plot_all(sb, results / "throughput_vs_batch.png")
+    return path
+
+
+def plot_all(files, path) -> None:
+    """Feasible grasps/s vs batch size, one panel per problem, a line per (device, dtype) over the
+    stored scipy_baseline runs in thesis mode (quick runs excluded), SLSQP as dashed lines."""
+    from matplotlib.figure import Figure
+
+    from graspjax.outputs import savefig_atomic
+
+    runs = [json.loads(pathlib.Path(f).read_text()) for f in files if "quick" not in pathlib.Path(f).name]
+    runs = [r for r in runs if r["mode"] == "thesis"]
+    if not runs:
+        return
+    names = sorted({n for r in runs for n in r["problems"]})
+    fig = Figure(figsize=(5.0 * len(names), 4.0))
+    for i, name in enumerate(names):
+        ax = fig.add_subplot(1, len(names), i + 1)
+        for r in runs:
+            p = r["problems"].get(name)
+            if not p:
+                continue
+            dev = r["device"]["device_kind"]
+            for dt in sorted({g["dtype"] for g in p["graspjax"]}):
+                rows = [g for g in p["graspjax"] if g["dtype"] == dt]
+                ax.plot([g["batch"] for g in rows], [max(g["feasible_per_s"], 1e-3) for g in rows], "o-",
+                        label=f"graspjax {dt}, {dev}")
+            s = p["scipy"].get("SLSQP")
+            if s and s["feasible_per_s"] > 0:
+                ax.axhline(s["feasible_per_s"], ls="--", color="k", lw=1,
+                           label=f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})")
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("batch size")
+        ax.set_ylabel("feasible grasps / s")
+        ax.set_title(f"{name}, thesis constraints")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=6)
+    fig.tight_layout()
+    savefig_atomic(fig, path, dpi=110)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="run only the quick subset")
+    ap.add_argument("--only", default=None, help="comma-separated suite entries")
+    ap.add_argument("--table", action="store_true", help="only regenerate the Markdown table and plot")
+    ap.add_argument("--check", action="store_true", help="re-measure the quick subset and compare with the baseline")
+    ap.add_argument("--update-baseline", action="store_true", help="with --check: store the figures as the baseline")
+    ap.add_argument("--margin-ratio", type=float, default=0.30)
+    ap.add_argument("--margin-feasible", type=float, default=0.10)
+    ap.add_argument("--margin-quality", type=float, default=1e-3)
+    args = ap.parse_args(argv)
+    if args.check:
+        return check(args)
+    if not args.table:
+        if args.quick:
+            rc = run_module("scipy_baseline", QUICK_ARGS)
+            if rc:
+                return rc
+        else:
+            entries = suite(_backend())
+            only = [e for e in args.only.split(",") if e] if args.only else list(entries)
+            for name in only:
+                rc = run_module(name, entries[name])
+                if rc:
+                    print(f"{name} failed (exit {rc})")
+                    return rc
+    path = write_table()
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,625 @@
+"""Feasible grasps per second: batched graspjax vs SciPy SLSQP / trust-constr, one restart at a time.
+
+The thesis solved 4a and 4b with MATLAB fmincon (active set); the open equivalent is SciPy's
+``minimize(method="SLSQP")`` (and the interior-point ``trust-constr``). Both baselines here solve
+**the same formulation** as graspjax -- the objective and the constraint vectors h = 0, g <= 0 of
+:func:`graspjax.grasp_optimization.evaluate_grasp`, with the smooth null-space projector
+(I - G†G) λ for the forces (eq. 4.1), in the same scaled variables u = x / scale
+(:func:`variable_bounds_and_scale`; the joint limits of 4b as simple bounds) -- with exact
+gradients and Jacobians (and, for trust-constr, exact Hessians of the objective and of the
+constraint Lagrangian) from JAX, jitted once on the CPU and reused for every restart. The
+restarts are the same random starts graspjax uses (:func:`initial_guesses`, one array drawn for
+the largest batch; SciPy gets its first rows), except that the baselines start λ from the convex
+GFO's optimal forces at the initial contacts (a feasible start for equilibrium and cones;
+graspjax starts from λ = 0). Every result, SciPy's and graspjax's, is re-checked by the same
+independent :func:`check_grasps` in float64.
+
+Figures per method: feasible fraction, best and median F (of feasible restarts), time per
+restart (median, compile excluded and reported separately), feasible grasps per second
+(feasible restarts / solve time). graspjax is timed per batch size and dtype with compile time
+separately; feasible grasps/s of graspjax over those of SLSQP in the same run is the headline
+ratio. Peak memory: device ``memory_stats()`` where the backend has them (GPU), else the
+process' peak RSS (monotone over the run: read it as "up to this row").
+
+    python -m benchmarks.scipy_baseline                               # 4a, 4b, thesis constraints
+    python -m benchmarks.scipy_baseline --batches 1,16,256,4096,65536 --float32   # on a GPU
+    python -m benchmarks.scipy_baseline --problems 4b --scipy-restarts 4 --batches 1,16 --quick
+    python -m benchmarks.scipy_baseline --mode physical               # with non-penetration
+
+Writes ``benchmarks/results/scipy_baseline_<backend>_<mode>.json`` and a PNG of feasible grasps
+per second against batch size beside it.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import pathlib
+import resource
+import statistics
+import sys
+import time
+import warnings
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import graspjax  # noqa: E402,F401  (sets the XLA flags before anything runs)
+from benchmarks._common import RESULTS, machine_info  # noqa: E402
+from graspjax.augmented_lagrangian import ALStatus  # noqa: E402
+from graspjax.config import load_config  # noqa: E402
+from graspjax.contacts import grasp_matrix  # noqa: E402
+from graspjax.force_optimization import GFOStatus, solve_gfo  # noqa: E402
+from graspjax.grasp_optimization import (  # noqa: E402
+    _compiled_solver,
+    build_problem,
+    check_grasps,
+    evaluate_grasp,
+    initial_guesses,
+    settings_from_config,
+    variable_bounds_and_scale,
+)
+from graspjax.outputs import write_json_atomic  # noqa: E402
+
+CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
+PROBLEMS = {"4a": "ch4a_surface_cylinder_4cm.toml", "4b": "ch4b_joint_cylinder_4cm.toml"}
+# name: (scipy method, λ start); "SLSQP-lambda0" starts from exactly graspjax's x0 (λ = 0)
+METHODS = {"SLSQP": ("SLSQP", "gfo"), "SLSQP-lambda0": ("SLSQP", "zero"), "trust-constr": ("trust-constr", "gfo")}
+EQ_AS_INEQ_TOL = 1e-6  # see ScipyProblem.ineq
+FLOOR = 2.0 / (0.8 * math.sqrt(5.0))  # SPEC §5: F >= 1.118 N for five lateral contacts
+
+
+def problem_config(name: str, mode: str):
+    """The configuration of problem "4a"/"4b" in mode "thesis" (point tips, no non-penetration:
+    the reproduction mode) or "physical" (the config as shipped: 10 mm tips, non-penetration)."""
+    cfg = load_config(CONFIGS / PROBLEMS[name])
+    if mode == "thesis":
+        cfg = cfg.replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
+    elif mode != "physical":
+        raise ValueError(f"mode: expected 'thesis' or 'physical', got {mode!r}")
+    return cfg
+
+
+def _cpu():
+    return jax.devices("cpu")[0]
+
+
+def peak_memory() -> dict:
+    """Peak device memory (GPU/TPU memory_stats) and the process' peak RSS, in MiB."""
+    out = {"peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    try:
+        stats = jax.devices()[0].memory_stats()
+    except Exception:  # noqa: BLE001 -- CPU backends may not implement it
+        stats = None
+    if stats:
+        out["device_peak_mib"] = stats.get("peak_bytes_in_use", 0) / 2**20
+        out["device_in_use_mib"] = stats.get("bytes_in_use", 0) / 2**20
+    return out
+
+
+def device_info() -> dict:
+    devs = jax.devices()
+    return {"devices": [str(d) for d in devs], "device_kind": getattr(devs[0], "device_kind", str(devs[0])),
+            "platform": devs[0].platform, "device_count": len(devs)}
+
+
+# --- the SciPy baselines --------------------------------------------------------------------------
+
+
+class ScipyProblem:
+    """Objective, constraints and their exact derivatives in the scaled variables u = x / scale,
+    jitted once on the CPU (float64). Values and Jacobians are cached for the last u, so SLSQP's
+    separate calls for objective, equalities and inequalities at one point cost one evaluation.
+    """
+
+    def __init__(self, prob, hessians: bool):
+        cpu = _cpu()
+        self.prob = jax.device_put(prob, cpu)
+        lower, upper, scale = (np.asarray(a, np.float64) for a in variable_bounds_and_scale(prob))
+        self.scale = scale
+        self.lower_u, self.upper_u = lower / scale, upper / scale
+        scale_j = jax.device_put(jnp.asarray(scale), cpu)
+
+        def parts(u, prob):
+            ev = evaluate_grasp(prob, u * scale_j)
+            return ev.objective, ev.h, ev.g
+
+        def values(u, prob):
+            z, h, g = parts(u, prob)
+            return jnp.concatenate([z[None], h, g])
+
+        def jacobian(u, prob):
+            # forward mode, column by column in a scan (lax.map over the unit vectors): the
+            # n-wide jacfwd batch through IK/clearances costs much more XLA compile time
+            lin = jax.linearize(lambda v: values(v, prob), u)[1]
+            return jax.lax.map(lin, jnp.eye(u.shape[0], dtype=u.dtype)).T
+
+        self._values = jax.jit(values)  # the problem data are committed to the CPU: jit runs there
+        self._jacobian = jax.jit(jacobian)
+        self.hessians = hessians
+        if hessians:
+            def hess_obj(u, prob):
+                return jax.hessian(lambda v: parts(v, prob)[0])(u)
+
+            def hess_con(u, v, prob):
+                return jax.hessian(lambda w: v @ values(w, prob)[1:])(u)
+
+            self._hess_obj = jax.jit(hess_obj)
+            self._hess_con = jax.jit(hess_con)
+        n = scale.shape[0]
+        shapes = jax.eval_shape(lambda x: evaluate_grasp(prob, x), jax.ShapeDtypeStruct((n,), jnp.float64))
+        self.m_eq, self.m_in = int(shapes.h.shape[0]), int(shapes.g.shape[0])
+        self.eq_as_ineq = prob.formulation in ("surface", "bilevel")
+        self._cache_v = (None, None)
+        self._cache_j = (None, None)
+        self.n_eval = self.n_jac = self.n_hess = 0
+
+    def compile(self, u):
+        """Trace and compile every jitted function once (returns seconds)."""
+        t0 = time.perf_counter()
+        jax.block_until_ready(self._values(u, self.prob))
+        jax.block_until_ready(self._jacobian(u, self.prob))
+        if self.hessians:
+            jax.block_until_ready(self._hess_obj(u, self.prob))
+            jax.block_until_ready(self._hess_con(u, np.ones(self.m_eq + self.m_in), self.prob))
+        return time.perf_counter() - t0
+
+    def _vals(self, u):
+        key = u.tobytes()
+        if self._cache_v[0] != key:
+            self._cache_v = (key, np.asarray(self._values(u, self.prob)))
+            self.n_eval += 1
+        return self._cache_v[1]
+
+    def _jac(self, u):
+        key = u.tobytes()
+        if self._cache_j[0] != key:
+            self._cache_j = (key, np.asarray(self._jacobian(u, self.prob)))
+            self.n_jac += 1
+        return self._cache_j[1]
+
+    # SciPy callbacks. SciPy's inequalities are c(u) >= 0, i.e. -g. With ``eq_as_ineq`` (the 4a
+    # "surface" formulation) the equalities h = FK(IK(tips)) - tips, identically zero with a zero
+    # Jacobian wherever the IK reaches, would make SLSQP's LSQ subproblem singular ("Singular
+    # matrix C"): they become the two-sided |h| <= EQ_AS_INEQ_TOL (1e-6 in 1 cm units = 1e-8 m,
+    # a hundredth of check_grasps' tolerance), the same feasible set within the checks.
+    def fun(self, u):
+        return float(self._vals(u)[0])
+
+    def grad(self, u):
+        return self._jac(u)[0]
+
+    def eq(self, u):
+        return self._vals(u)[1: 1 + self.m_eq]
+
+    def eq_jac(self, u):
+        return self._jac(u)[1: 1 + self.m_eq]
+
+    def ineq(self, u):
+        v = self._vals(u)
+        parts = [-v[1 + self.m_eq:]]
+        if self.eq_as_ineq:
+            h = v[1: 1 + self.m_eq]
+            parts += [EQ_AS_INEQ_TOL - h, EQ_AS_INEQ_TOL + h]
+        return np.concatenate(parts)
+
+    def ineq_jac(self, u):
+        J = self._jac(u)
+        parts = [-J[1 + self.m_eq:]]
+        if self.eq_as_ineq:
+            Jh = J[1: 1 + self.m_eq]
+            parts += [-Jh, Jh]
+        return np.concatenate(parts)
+
+    def con(self, u):  # trust-constr: one constraint vector (h, g), see con_bounds
+        return self._vals(u)[1:]
+
+    def con_jac(self, u):
+        return self._jac(u)[1:]
+
+    def con_bounds(self):
+        t = EQ_AS_INEQ_TOL if self.eq_as_ineq else 0.0
+        lb = np.concatenate([np.full(self.m_eq, -t), np.full(self.m_in, -np.inf)])
+        ub = np.concatenate([np.full(self.m_eq, t), np.zeros(self.m_in)])
+        return lb, ub
+
+    def hess(self, u):
+        self.n_hess += 1
+        return np.asarray(self._hess_obj(u, self.prob))
+
+    def con_hess(self, u, v):
+        self.n_hess += 1
+        return np.asarray(self._hess_con(u, v, self.prob))
+
+    def bounds(self):
+        from scipy.optimize import Bounds
+
+        finite = np.isfinite(self.lower_u) | np.isfinite(self.upper_u)
+        return Bounds(self.lower_u, self.upper_u) if finite.any() else None
+
+
+def gfo_lambda_start(prob, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Replace λ in each start by the convex GFO's optimal contact forces f* at the initial
+    contacts (f* = G†(-w) + (I - G†G) f* since G f* = -w: a λ meeting equilibrium and the cones
+    exactly); where the initial grasp has no force closure keep λ = 0.
+
+    Returns (x0 with λ replaced, solved mask, seconds per start).
+    """
+    nc = prob.hand.n_fingers
+    cpu = _cpu()
+    prob_c = jax.device_put(prob, cpu)
+
+    @jax.jit
+    def one(x, prob):
+        ev = evaluate_grasp(prob, x)
+        G = grasp_matrix(ev.p_world_contact, None, prob.obj.position, frames=ev.R_world_contact)
+        res = solve_gfo(G, prob.w_ext, prob.mu)
+        return res.f.reshape(-1), GFOStatus.solved(res.status)
+
+    jax.block_until_ready(one(np.asarray(x0[0]), prob_c))  # compile
+    out = x0.copy()
+    solved = np.zeros(x0.shape[0], bool)
+    t0 = time.perf_counter()
+    for k in range(x0.shape[0]):
+        f, ok = one(np.asarray(x0[k]), prob_c)
+        if bool(ok):
+            out[k, : 3 * nc] = np.asarray(f)
+            solved[k] = True
+    return out, solved, (time.perf_counter() - t0) / max(1, x0.shape[0])
+
+
+def _one_thread():
+    """BLAS/OpenMP pools limited to one thread (the baseline runs on one core), if threadpoolctl exists."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(1)
+
+
+def run_scipy(sp: ScipyProblem, x0: np.ndarray, method: str, maxiter: int) -> list[dict]:
+    """Solve from every row of x0 (unscaled), one at a time; per-restart results (host-side)."""
+    with _one_thread():
+        return _run_scipy(sp, x0, method, maxiter)
+
+
+def _run_scipy(sp: ScipyProblem, x0: np.ndarray, method: str, maxiter: int) -> list[dict]:
+    from scipy.optimize import NonlinearConstraint, minimize
+
+    rows = []
+    for k in range(x0.shape[0]):
+        u0 = x0[k] / sp.scale
+        sp.n_eval = sp.n_jac = sp.n_hess = 0
+        t0, c0 = time.perf_counter(), time.process_time()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if method == "SLSQP":
+                cons = []
+                if sp.m_eq and not sp.eq_as_ineq:
+                    cons.append({"type": "eq", "fun": sp.eq, "jac": sp.eq_jac})
+                cons.append({"type": "ineq", "fun": sp.ineq, "jac": sp.ineq_jac})
+                res = minimize(sp.fun, u0, jac=sp.grad, method="SLSQP", bounds=sp.bounds(), constraints=cons,
+                               options={"maxiter": maxiter, "ftol": 1e-10})
+            else:
+                lb, ub = sp.con_bounds()
+                con = NonlinearConstraint(sp.con, lb, ub, jac=sp.con_jac, hess=sp.con_hess)
+                res = minimize(sp.fun, u0, jac=sp.grad, hess=sp.hess, method="trust-constr", bounds=sp.bounds(),
+                               constraints=[con],
+                               options={"maxiter": maxiter, "gtol": 1e-8, "xtol": 1e-10, "barrier_tol": 1e-10})
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        rows.append({"x": np.asarray(res.x) * sp.scale, "success": bool(res.success), "status": int(res.status),
+                     "message": str(res.message), "nit": int(getattr(res, "nit", -1)), "wall_s": wall, "cpu_s": cpu,
+                     "n_eval": sp.n_eval, "n_jac": sp.n_jac, "n_hess": sp.n_hess})
+    return rows
+
+
+def _has_threadpoolctl() -> bool:
+    try:
+        import threadpoolctl  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# --- checks shared by both solvers ----------------------------------------------------------------
+
+
+def make_checker(prob64):
+    """Jitted batched evaluate + check_grasps (float64) of final decision vectors."""
+
+    @jax.jit
+    def check(prob, x):
+        ev = jax.vmap(lambda xi: evaluate_grasp(prob, xi))(x)
+        return ev.components[:, 0], ev.objective, check_grasps(prob, ev.q, ev.wrist, ev.R_world_contact, ev.f)
+
+    def run(x):
+        F, z, chk = check(prob64, jnp.asarray(x, jnp.float64))
+        return np.asarray(F), np.asarray(z), np.asarray(chk.feasible), {k: np.asarray(v) for k, v in chk._asdict().items()}
+
+    return run
+
+
+def recheck(prob64, q, wrist, R, f):
+    """check_grasps in float64 of grasps from any dtype (float32 solutions are re-checked strictly)."""
+    c = jax.jit(check_grasps)(prob64, *(jnp.asarray(np.asarray(a), jnp.float64) for a in (q, wrist, R, f)))
+    return np.asarray(c.feasible)
+
+
+def summarize(feasible: np.ndarray, F: np.ndarray) -> dict:
+    n = int(feasible.shape[0])
+    k = int(feasible.sum())
+    Ff = F[feasible]
+    return {"restarts": n, "feasible": k, "feasible_fraction": k / n if n else None,
+            "best_F_N": float(Ff.min()) if k else None, "median_F_N": float(np.median(Ff)) if k else None,
+            "at_floor_0.1pct": int(np.sum(Ff <= FLOOR * 1.001)) if k else 0}
+
+
+def scipy_method(sp, x0, method, maxiter, checker, compile_s, gfo_s_per_start) -> dict:
+    """One SciPy method from every row of x0; gfo_s_per_start (the λ start's cost) is added to each
+    restart's time."""
+    rows = run_scipy(sp, x0, method, maxiter)
+    x = np.stack([r["x"] for r in rows])
+    F, z, feasible, chk = checker(x)
+    wall = np.array([r["wall_s"] for r in rows]) + gfo_s_per_start
+    total = float(wall.sum())
+    out = {"method": method, "threads": "BLAS limited to 1 (threadpoolctl)" if _has_threadpoolctl() else "default", **summarize(feasible, F), "compile_s": compile_s,
+           "time_per_restart_median_s": float(np.median(wall)), "time_per_restart_mean_s": float(np.mean(wall)),
+           "solve_s_total": total, "feasible_per_s": float(feasible.sum() / total),
+           "restarts_per_s": float(len(rows) / total),
+           "cpu_per_wall": float(sum(r["cpu_s"] for r in rows) / sum(r["wall_s"] for r in rows)),
+           "scipy_success": int(sum(r["success"] for r in rows)),
+           "median_nit": float(np.median([r["nit"] for r in rows])),
+           "median_evaluations": float(np.median([r["n_eval"] for r in rows])),
+           "median_jacobians": float(np.median([r["n_jac"] for r in rows])),
+           "maxiter": maxiter, "lambda_start_gfo_s_per_restart": gfo_s_per_start,
+           "per_restart": [{"F_N": float(F[k]), "objective": float(z[k]), "feasible": bool(feasible[k]),
+                            "success": r["success"], "status": r["status"], "message": r["message"][:80],
+                            "nit": r["nit"], "wall_s": r["wall_s"],
+                            "worst": {key: float(v[k]) for key, v in chk.items() if key != "feasible"}}
+                           for k, r in enumerate(rows)]}
+    return out
+
+
+# --- graspjax --------------------------------------------------------------------------------------
+
+
+def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: int, min_time: float,
+                 float32_tol: float | None = None) -> dict:
+    """graspjax (AL, every lane at once) on the first ``batch`` starts; compile time separately.
+
+    float32 runs with x64 disabled (as a float32 user would run it; with x64 on, optax's line
+    search meets a float64 cotangent and fails) and the solver tolerance ``float32_tol`` (the
+    configs' 1e-7, in 1 cm units, is below float32's resolution: every lane would end
+    "infeasible"); the results are re-checked in float64 with check_grasps' 1e-6."""
+    import contextlib
+
+    f32 = jnp.dtype(dtype) == jnp.float32
+    if f32 and float32_tol is not None:
+        cfg = cfg.replace(solver={"tol": float32_tol})
+    ctx = jax.enable_x64(False) if f32 else contextlib.nullcontext()
+    with ctx:
+        prob = prob64 if jnp.dtype(dtype) == jnp.float64 else build_problem(cfg, dtype=dtype)
+        out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time)
+    return _graspjax_row(prob64, *out)
+
+
+def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time):
+    settings = settings_from_config(cfg, history=False)
+    xs = jnp.asarray(x0_all[:batch], dtype)
+    t0 = time.perf_counter()
+    compiled = _compiled_solver(prob, settings, xs)
+    compile_s = time.perf_counter() - t0
+    samples, out = [], None
+    t_start = time.perf_counter()
+    while True:
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(compiled(prob, xs))
+        samples.append(time.perf_counter() - t0)
+        if len(samples) >= repeats or time.perf_counter() - t_start + samples[-1] > min_time:
+            break
+    return jax.device_get(out), batch, dtype, settings, compile_s, samples
+
+
+def _graspjax_row(prob64, out, batch, dtype, settings, compile_s, samples) -> dict:
+    res, ev, chk = out
+    status = np.asarray(res.status)
+    solver_ok = np.isin(status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    feasible_native = np.asarray(chk.feasible) & solver_ok
+    checks64 = recheck(prob64, ev.q, ev.wrist, ev.R_world_contact, ev.f)
+    feasible = checks64 & solver_ok
+    F = np.asarray(ev.components[:, 0], np.float64)
+    solve_s = statistics.median(samples)
+    it = np.asarray(res.inner_iterations)
+    return {"batch": batch, "dtype": str(jnp.dtype(dtype)), **summarize(feasible, F),
+            "feasible_in_own_dtype_check": int(feasible_native.sum()),
+            "passing_float64_checks_any_status": int(checks64.sum()), "solver_tol": float(settings.tol),
+            "compile_s": compile_s, "solve_s": solve_s, "solve_samples_s": samples,
+            "restarts_per_s": batch / solve_s, "feasible_per_s": float(feasible.sum()) / solve_s,
+            "median_iterations": float(np.median(it)), "max_iterations": int(it.max()),
+            "iteration_bound": settings.outer_iterations * settings.inner_iterations,
+            "status_counts": {n: int(np.sum(status == k)) for k, n in enumerate(ALStatus.names)},
+            **peak_memory(), "_F": F, "_feasible": feasible}
+
+
+# --- plot ------------------------------------------------------------------------------------------
+
+
+def plot_throughput(payload: dict, path) -> None:
+    from matplotlib.figure import Figure
+
+    from graspjax.outputs import savefig_atomic
+
+    probs = payload["problems"]
+    fig = Figure(figsize=(5.0 * len(probs), 4.0))
+    axes = [fig.add_subplot(1, len(probs), i + 1) for i in range(len(probs))]
+    dev = payload["device"]["device_kind"]
+    for ax, (name, p) in zip(axes, probs.items()):
+        for dt in sorted({r["dtype"] for r in p["graspjax"]}):
+            rows = [r for r in p["graspjax"] if r["dtype"] == dt]
+            ax.plot([r["batch"] for r in rows], [max(r["feasible_per_s"], 1e-6) for r in rows], "o-",
+                    label=f"graspjax {dt} ({dev})")
+        for m, s in p["scipy"].items():
+            if s["feasible_per_s"] > 0:
+                ax.axhline(s["feasible_per_s"], ls="--", color="k" if m == "SLSQP" else "gray",
+                           label=f"SciPy {m}, one restart at a time")
+        ax.set_xscale("log", base=2)
+        ax.set_yscale("log")
+        ax.set_xlabel("batch size (restarts solved at once)")
+        ax.set_ylabel("feasible grasps / s")
+        ax.set_title(f"{name} ({payload['mode']} constraints), {payload['machine']['cpu_count']}-core host")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    savefig_atomic(fig, path, dpi=110)
+
+
+# --- main ------------------------------------------------------------------------------------------
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--problems", default="4a,4b")
+    ap.add_argument("--mode", default="thesis", choices=("thesis", "physical"),
+                    help="thesis = the thesis' constraints (reproduction); physical = with non-penetration")
+    ap.add_argument("--scipy-restarts", type=int, default=10, help="SLSQP restarts per problem (both λ starts)")
+    ap.add_argument("--trust-constr-restarts", type=int, default=4, help="0 skips trust-constr")
+    ap.add_argument("--methods", default=",".join(METHODS), help="SciPy variants: " + ", ".join(METHODS))
+    ap.add_argument("--maxiter", type=int, default=200, help="SciPy iteration limit per restart")
+    ap.add_argument("--batches", default="1,4,16,64,256", help="graspjax batch sizes")
+    ap.add_argument("--max-batch", type=int, default=None, help="drop batch sizes above this")
+    ap.add_argument("--float32", action="store_true", help="also run graspjax in float32")
+    ap.add_argument("--float32-batches", default=None, help="batch sizes for float32 (default: --batches)")
+    ap.add_argument("--float32-tol", type=float, default=1e-5,
+                    help="graspjax solver tolerance in float32 (1 cm units; the configs' 1e-7 is for float64)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed graspjax runs per batch (median) ...")
+    ap.add_argument("--min-time", type=float, default=10.0, help="... while they take less than this [s]")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--quick", action="store_true", help="label the run as a quick check (stored as *_quick.json)")
+    ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/scipy_baseline_<backend>_<mode>.json)")
+    ap.add_argument("--no-plot", action="store_true")
+    args = ap.parse_args(argv)
+
+    batches = [int(b) for b in args.batches.split(",") if b]
+    if args.max_batch:
+        batches = [b for b in batches if b <= args.max_batch]
+    b32 = [int(b) for b in (args.float32_batches or args.batches).split(",") if b] if args.float32 else []
+    if args.max_batch:
+        b32 = [b for b in b32 if b <= args.max_batch]
+    n_all = max(batches + b32 + [args.scipy_restarts, args.trust_constr_restarts])
+    backend = jax.default_backend()
+    suffix = "_quick" if args.quick else ""
+    out = pathlib.Path(args.out) if args.out else RESULTS / f"scipy_baseline_{backend}_{args.mode}{suffix}.json"
+    payload = {"benchmark": "scipy_baseline", "mode": args.mode, "machine": machine_info(), "device": device_info(),
+               "args": vars(args), "floor_N": FLOOR, "problems": {}}
+
+    def log(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    for name in [p for p in args.problems.split(",") if p]:
+        cfg = problem_config(name, args.mode).replace(sweep={"seed": args.seed})
+        prob64 = build_problem(cfg, dtype=jnp.float64)
+        x0_all, _, _ = initial_guesses(prob64, cfg, n_all, args.seed)
+        checker = make_checker(prob64)
+        entry = {"config": PROBLEMS[name], "formulation": cfg.problem.formulation,
+                 "non_penetration": cfg.problem.non_penetration, "n_x": int(x0_all.shape[1]),
+                 "starts": "initial_guesses(prob, cfg, %d, seed=%d); SciPy: the first rows" % (n_all, args.seed),
+                 "scipy": {}, "graspjax": []}
+        # SciPy, one restart at a time, CPU, float64
+        n_sp = max(args.scipy_restarts, args.trust_constr_restarts)
+        if n_sp > 0:
+            log(f"[{name}] λ start from the GFO ...")
+            x0_gfo, solved, gfo_s = gfo_lambda_start(prob64, x0_all[:n_sp])
+            entry["gfo_lambda_start_solved"] = int(solved.sum())
+            sps = {}
+            for label in [m for m in args.methods.split(",") if m]:
+                method, start = METHODS[label]
+                n = args.trust_constr_restarts if method == "trust-constr" else args.scipy_restarts
+                if n <= 0:
+                    continue
+                if method not in sps:
+                    t0 = time.perf_counter()
+                    sps[method] = sp = ScipyProblem(prob64, hessians=(method == "trust-constr"))
+                    compile_s = sp.compile(x0_gfo[0] / sp.scale) + (time.perf_counter() - t0)
+                    sp.compile_s = compile_s
+                sp = sps[method]
+                entry.update(m_eq=sp.m_eq, m_in=sp.m_in)
+                log(f"[{name}] {label}: compiled in {sp.compile_s:.1f} s; {n} restarts ...")
+                starts = x0_gfo[:n] if start == "gfo" else x0_all[:n]
+                r = scipy_method(sp, starts, method, args.maxiter, checker, sp.compile_s, gfo_s if start == "gfo" else 0.0)
+                r["lambda_start"] = "GFO optimum at the initial contacts" if start == "gfo" else "0 (graspjax's start)"
+                r["variant"] = label
+                entry["scipy"][label] = r
+                log(f"[{name}] {label}: feasible {r['feasible']}/{r['restarts']}, best F {r['best_F_N']}, "
+                    f"{r['time_per_restart_median_s']:.2f} s/restart (median), {r['feasible_per_s']:.3g} feasible/s")
+        # graspjax, all lanes at once
+        for dtype, bs in ((jnp.float64, batches), (jnp.float32, b32)):
+            for b in bs:
+                log(f"[{name}] graspjax {jnp.dtype(dtype).name} batch {b} ...")
+                row = run_graspjax(prob64, cfg, x0_all, b, dtype, args.repeats, args.min_time, args.float32_tol)
+                F, feas = row.pop("_F"), row.pop("_feasible")
+                if b >= n_sp > 0:  # quality on exactly the SciPy starts (first rows)
+                    row["on_scipy_starts"] = summarize(feas[:args.scipy_restarts], F[:args.scipy_restarts])
+                entry["graspjax"].append(row)
+                log(f"[{name}]   compile {row['compile_s']:.1f} s, solve {row['solve_s']:.2f} s, feasible "
+                    f"{row['feasible']}/{b}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
+                payload["problems"][name] = entry
+                write_json_atomic(out, payload)
+        entry["ratios"] = ratios(entry)
+        payload["problems"][name] = entry
+        write_json_atomic(out, payload)
+    if not args.no_plot and payload["problems"]:
+        plot_throughput(payload, out.with_suffix(".png"))
+    print_table(payload)
+    print(f"wrote {out}")
+    return payload
+
+
+def ratios(entry: dict) -> dict:
+    """Feasible grasps/s of graspjax (the best batch per dtype, and each batch) over each SciPy method."""
+    out = {}
+    for method, s in entry["scipy"].items():
+        base = s["feasible_per_s"]
+        for dt in sorted({r["dtype"] for r in entry["graspjax"]}):
+            rows = [r for r in entry["graspjax"] if r["dtype"] == dt]
+            best = max(rows, key=lambda r: r["feasible_per_s"])
+            key = f"graspjax_{dt}/{method}"
+            out[key] = {"ratio": best["feasible_per_s"] / base if base > 0 else None, "batch": best["batch"],
+                        "graspjax_feasible_per_s": best["feasible_per_s"], "baseline_feasible_per_s": base,
+                        "per_batch": {str(r["batch"]): (r["feasible_per_s"] / base if base > 0 else None) for r in rows},
+                        "note": None if base > 0 else f"{method} found no feasible grasp: ratio unbounded"}
+    return out
+
+
+def print_table(payload: dict) -> None:
+    m = payload["machine"]
+    print(f"\nmachine: {m['cpu']} ({m['cpu_count']} cores), {payload['device']['device_kind']}, jax {m['jax']}, "
+          f"{m['date']}; mode {payload['mode']}")
+    for name, p in payload["problems"].items():
+        print(f"\n{name} ({p['config']}, n_x = {p['n_x']}, m_eq = {p.get('m_eq')}, m_in = {p.get('m_in')})")
+        print(f"  {'solver':24s} {'N':>5s} {'feas':>6s} {'best F':>8s} {'med F':>8s} {'s/restart':>9s} "
+              f"{'compile':>7s} {'med it':>6s} {'feas/s':>9s}")
+        for meth, s in p["scipy"].items():
+            print(f"  {meth + ' (1 at a time)':24s} {s['restarts']:5d} {s['feasible_fraction']:6.2f} "
+                  f"{_f(s['best_F_N'])} {_f(s['median_F_N'])} {s['time_per_restart_median_s']:9.3f} "
+                  f"{s['compile_s']:7.1f} {s['median_nit']:6.0f} {s['feasible_per_s']:9.3g}")
+        for r in p["graspjax"]:
+            print(f"  {'graspjax ' + r['dtype'] + ' B=' + str(r['batch']):24s} {r['restarts']:5d} "
+                  f"{r['feasible_fraction']:6.2f} {_f(r['best_F_N'])} {_f(r['median_F_N'])} "
+                  f"{r['solve_s'] / r['batch']:9.3f} {r['compile_s']:7.1f} {r['median_iterations']:6.0f} "
+                  f"{r['feasible_per_s']:9.3g}")
+        for k, v in p.get("ratios", {}).items():
+            rv = "n/a" if v["ratio"] is None else f"{v['ratio']:.1f}x"
+            print(f"  ratio {k}: {rv} (graspjax batch {v['batch']})")
+
+
+def _f(v):
+    return f"{v:8.4f}" if v is not None else f"{'-':>8s}"
+
+
+if __name__ == "__main__":
+    main()
