@@ -226,6 +226,18 @@ def table_gfo(path: pathlib.Path, d: dict) -> list[str]:
     return lines + [""]
 
 
+def table_kinematics(path: pathlib.Path, d: dict) -> list[str]:
+    b = d["mujoco_c_baseline"]
+    lines = [f"### {path.name}: kinematics vs MuJoCo C ({d['dtype']})", "", f"Machine: {_machine_line(d['machine'])}. "
+             f"MuJoCo C: mj_kinematics {_n(1e6 * b['mj_kinematics_s'], '{:.3g}')} µs, + mj_jacSite "
+             f"{_n(1e6 * b['mj_kinematics_jacSite_s'], '{:.3g}')} µs per posture, one at a time.", "",
+             "| operation | batch | compile [s] | µs per item | items / s | × MuJoCo C |", "|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        lines.append(f"| {r['op']} | {r['batch']} | {_n(r['compile_s'], '{:.2f}')} | {_n(r['per_item_us'], '{:.3g}')} "
+                     f"| {_n(r['items_per_s'], '{:.3g}')} | {_n(r.get('speedup_vs_mujoco_c'), '{:.3g}')} |")
+    return lines + [""]
+
+
 def table_generic(path: pathlib.Path, d: dict) -> list[str]:
     m = d.get("machine", {})
     return [f"### {path.name}", "", f"Machine: {_machine_line(m)}." if m else "", f"(see the JSON: {len(d.get('rows', []))} rows)", ""]
@@ -266,6 +278,8 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
             lines += table_grasp_sweep(f, d)
         elif f.name.startswith("gfo"):
             lines += table_gfo(f, d)
+        elif f.name.startswith("kinematics"):
+            lines += table_kinematics(f, d)
         else:
             lines += table_generic(f, d)
     path = write_text_atomic(results / "README.md", "\n".join(lines) + "\n")

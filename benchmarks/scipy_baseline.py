@@ -377,7 +377,7 @@ def scipy_method(sp, x0, method, maxiter, checker, compile_s, gfo_s_per_start) -
            "median_evaluations": float(np.median([r["n_eval"] for r in rows])),
            "median_jacobians": float(np.median([r["n_jac"] for r in rows])),
            "maxiter": maxiter, "lambda_start_gfo_s_per_restart": gfo_s_per_start,
-           "per_restart": [{"F_N": float(F[k]), "objective": float(z[k]), "feasible": bool(feasible[k]),
+           "per_restart": [{"x": [float(v) for v in x[k]], "F_N": float(F[k]), "objective": float(z[k]), "feasible": bool(feasible[k]),
                             "success": r["success"], "status": r["status"], "message": r["message"][:80],
                             "nit": r["nit"], "wall_s": r["wall_s"],
                             "worst": {key: float(v[k]) for key, v in chk.items() if key != "feasible"}}
@@ -446,6 +446,47 @@ def _graspjax_row(prob64, out, batch, dtype, settings, compile_s, samples) -> di
             **peak_memory(), "_F": F, "_feasible": feasible}
 
 
+def run_multi_object(cfg, radii: list[float], batch: int, seed: int) -> dict:
+    """One graspjax batch of ``batch`` lanes spread over cylinders of several radii (float64).
+
+    ``sweep``/``solve_grasps`` share one GraspProblem across the lanes; the solver underneath,
+    ``al_solve(..., batched_data=True)``, takes one problem per lane, so the problems are stacked
+    here (the same structure: only the radius differs) and each lane checked against its own.
+    """
+    from graspjax.augmented_lagrangian import al_solve
+    from graspjax.grasp_optimization import _al_fun
+
+    per = batch // len(radii)
+    cfgs = [cfg.replace(object={"radius": float(r)}) for r in radii]
+    probs = [build_problem(c, dtype=jnp.float64) for c in cfgs]
+    x0 = np.concatenate([initial_guesses(p, c, per, seed)[0] for p, c in zip(probs, cfgs)])
+    stacked = jax.tree.map(lambda *leaves: jnp.concatenate([jnp.broadcast_to(a, (per,) + a.shape) for a in leaves]),
+                           *probs)
+    lower, upper, scale = variable_bounds_and_scale(probs[0])
+    settings = settings_from_config(cfg, history=False)
+
+    def run(prob, x0):
+        res = al_solve(_al_fun, x0, prob, lower=lower, upper=upper, scale=scale, settings=settings, batched_data=True)
+        ev = jax.vmap(evaluate_grasp)(prob, res.x)
+        chk = jax.vmap(lambda p, q, w, R, f: check_grasps(p, q[None], w[None], R[None], f[None]).feasible[0])(
+            prob, ev.q, ev.wrist, ev.R_world_contact, ev.f)
+        return res.status, res.inner_iterations, ev.components[:, 0], chk
+
+    xs = jnp.asarray(x0)
+    t0 = time.perf_counter()
+    compiled = jax.jit(run).lower(stacked, xs).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    status, it, F, chk = (np.asarray(a) for a in jax.block_until_ready(compiled(stacked, xs)))
+    solve_s = time.perf_counter() - t0
+    feasible = chk & np.isin(status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    return {"radii_m": [float(r) for r in radii], "batch": per * len(radii), "restarts_per_object": per,
+            "compile_s": compile_s, "solve_s": solve_s, "feasible_per_s": float(feasible.sum()) / solve_s,
+            "median_iterations": float(np.median(it)),
+            "per_object": [summarize(feasible[k * per:(k + 1) * per], F[k * per:(k + 1) * per])
+                           for k in range(len(radii))], **peak_memory()}
+
+
 # --- plot ------------------------------------------------------------------------------------------
 
 
@@ -498,6 +539,9 @@ def main(argv=None) -> dict:
                     help="graspjax solver tolerance in float32 (1 cm units; the configs' 1e-7 is for float64)")
     ap.add_argument("--repeats", type=int, default=3, help="timed graspjax runs per batch (median) ...")
     ap.add_argument("--min-time", type=float, default=10.0, help="... while they take less than this [s]")
+    ap.add_argument("--objects", default=None,
+                    help="cylinder radii [m] for one mixed-object graspjax batch (float64), e.g. 0.02,0.025,0.03")
+    ap.add_argument("--objects-batch", type=int, default=48, help="lanes of the mixed-object batch (all objects)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="label the run as a quick check (stored as *_quick.json)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/scipy_baseline_<backend>_<mode>.json)")
@@ -569,6 +613,13 @@ def main(argv=None) -> dict:
                     f"{row['feasible']}/{b}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
                 payload["problems"][name] = entry
                 write_json_atomic(out, payload)
+        if args.objects:
+            radii = [float(r) for r in args.objects.split(",") if r]
+            log(f"[{name}] graspjax, one batch over cylinders of radii {radii} ...")
+            entry["multi_object"] = mo = run_multi_object(cfg, radii, args.objects_batch, args.seed)
+            log(f"[{name}]   compile {mo['compile_s']:.1f} s, solve {mo['solve_s']:.2f} s, "
+                f"{mo['feasible_per_s']:.3g} feasible/s; per object: "
+                + ", ".join(f"{o['feasible']}/{o['restarts']} best F {o['best_F_N']}" for o in mo["per_object"]))
         entry["ratios"] = ratios(entry)
         payload["problems"][name] = entry
         write_json_atomic(out, payload)

@@ -1,0 +1,84 @@
+"""The benchmark suite's regression check and the SciPy baseline's result format.
+
+No speed is asserted here (benchmarks are not tests, STYLE.md): the check logic runs on
+synthetic payloads, the baseline on one restart of the 4b problem.
+"""
+import copy
+
+import numpy as np
+import pytest
+
+from benchmarks.run import compare
+
+
+def _payload(ratio=100.0, feasible=0.9, best_F=1.118034, slsqp_feasible=0.5, device="cpu"):
+    return {
+        "machine": {"jax_backend": device, "date": "2026-01-01"},
+        "device": {"device_kind": device},
+        "problems": {"4b": {
+            "scipy": {"SLSQP": {"feasible_fraction": slsqp_feasible, "best_F_N": 1.118034}},
+            "graspjax": [{"dtype": "float64", "batch": 16, "feasible_fraction": feasible, "best_F_N": best_F}],
+            "ratios": {"graspjax_float64/SLSQP": {"ratio": ratio, "batch": 16}},
+        }},
+    }
+
+
+def test_check_passes_a_non_regression():
+    base = _payload()
+    cur = _payload(ratio=80.0, feasible=0.85, best_F=1.118035)  # ratio -20 %, fraction -0.05, F +1e-6
+    regressions, notes = compare(base, cur)
+    assert regressions == [] and notes == []
+    assert compare(base, copy.deepcopy(base)) == ([], [])
+
+
+@pytest.mark.parametrize("change, needle", [
+    (dict(ratio=60.0), "ratio"),                      # 40 % lower throughput ratio
+    (dict(feasible=0.7), "feasible fraction"),        # graspjax finds fewer feasible grasps
+    (dict(slsqp_feasible=0.3), "SLSQP: feasible"),    # the baseline's own figures are checked too
+    (dict(best_F=1.2), "best F"),                     # worse quality
+    (dict(best_F=None, feasible=0.0), "best F"),      # no feasible grasp at all
+])
+def test_check_flags_a_regression(change, needle):
+    regressions, _ = compare(_payload(), _payload(**change))
+    assert regressions and any(needle in r for r in regressions), regressions
+
+
+def test_check_skips_ratios_across_devices():
+    regressions, notes = compare(_payload(), _payload(ratio=1.0, device="gpu"))
+    assert regressions == [] and any("different devices" in n for n in notes)
+
+
+def test_check_flags_a_missing_problem():
+    cur = _payload()
+    cur["problems"] = {}
+    regressions, _ = compare(_payload(), cur)
+    assert regressions == ["4b: missing from the current run"]
+
+
+def test_scipy_baseline_one_restart():
+    """SLSQP on one restart of 4b (thesis constraints): the result dict and its feasibility,
+    re-derived here from the returned decision vector with check_grasps."""
+    import jax.numpy as jnp
+
+    from benchmarks import scipy_baseline as sb
+    from graspjax.grasp_optimization import check_grasps, evaluate_grasp
+
+    cfg = sb.problem_config("4b", "thesis")
+    prob = sb.build_problem(cfg, dtype=jnp.float64)
+    x0, _, _ = sb.initial_guesses(prob, cfg, 1, 0)
+    sp = sb.ScipyProblem(prob, hessians=False)
+    assert (sp.m_eq, sp.m_in, sp.eq_as_ineq) == (5, 22, False)
+    compile_s = sp.compile(x0[0] / sp.scale)
+    r = sb.scipy_method(sp, x0, "SLSQP", 100, sb.make_checker(prob), compile_s, 0.0)
+    for key in ("restarts", "feasible", "feasible_fraction", "best_F_N", "median_F_N", "compile_s",
+                "time_per_restart_median_s", "feasible_per_s", "median_nit", "per_restart"):
+        assert key in r
+    assert r["restarts"] == 1 and len(r["per_restart"]) == 1
+    one = r["per_restart"][0]
+    ev = evaluate_grasp(prob, jnp.asarray(one["x"]))
+    chk = check_grasps(prob, ev.q[None], ev.wrist[None], ev.R_world_contact[None], ev.f[None])
+    assert one["feasible"] == bool(chk.feasible[0]) and r["feasible"] == int(one["feasible"])
+    if one["feasible"]:
+        assert r["best_F_N"] == pytest.approx(float(ev.components[0]), rel=1e-12)
+        assert r["best_F_N"] >= sb.FLOOR * (1 - 1e-6)
+    assert np.isfinite(r["time_per_restart_median_s"])
