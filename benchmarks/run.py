@@ -46,11 +46,12 @@ def suite(backend: str) -> dict:
     }
 
 
-QUICK_ARGS = ["--problems", "4a,4b", "--scipy-restarts", "4", "--trust-constr-restarts", "0", "--methods", "SLSQP",
-              "--batches", "16", "--repeats", "1", "--quick", "--no-plot"]
+QUICK_ARGS = ["--problems", "4a,4b", "--scipy-restarts", "6", "--trust-constr-restarts", "0", "--methods", "SLSQP",
+              "--batches", "1,16", "--repeats", "1", "--quick", "--no-plot"]
 
 
 def _backend() -> str:
+    import graspjax  # noqa: F401  (before JAX initializes: graspjax sets its XLA flags)
     import jax
 
     return jax.default_backend()
@@ -133,6 +134,7 @@ def check(args) -> int:
     if args.update_baseline:
         from graspjax.outputs import write_json_atomic
 
+        base_path.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(base_path, current)
         print(f"stored the baseline {base_path}")
         return 0
@@ -190,9 +192,11 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {_n(s['compile_s'], '{:.1f}')} | {_n(s['median_nit'], '{:.0f}')} "
                          f"| {_n(s['feasible_per_s'], '{:.3g}')} |")
         for r in p.get("graspjax", []):
-            lines.append(f"| {name} | graspjax {r['dtype']}, batched | {r['batch']} "
+            how = (f"batch 1, {r['restarts']} starts one after another" if r["batch"] == 1 and r["restarts"] > 1
+                   else "batched")
+            lines.append(f"| {name} | graspjax {r['dtype']}, {how} | {r['restarts']} ({r['batch']}) "
                          f"| {_n(r['feasible_fraction'], '{:.2f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N'])} "
-                         f"| {_n(r['solve_s'] / r['batch'], '{:.3g}')} (batch {_n(r['solve_s'], '{:.3g}')}) "
+                         f"| {_n(r['solve_s'] / r['restarts'], '{:.3g}')} (all {_n(r['solve_s'], '{:.3g}')}) "
                          f"| {_n(r['compile_s'], '{:.1f}')} | {_n(r['median_iterations'], '{:.0f}')} "
                          f"| {_n(r['feasible_per_s'], '{:.3g}')} |")
     ratios = [(name, k, v) for name, p in d["problems"].items() for k, v in p.get("ratios", {}).items()]
@@ -309,9 +313,10 @@ def plot_all(files, path) -> None:
                 continue
             dev = r["device"]["device_kind"]
             for dt in sorted({g["dtype"] for g in p["graspjax"]}):
-                rows = [g for g in p["graspjax"] if g["dtype"] == dt]
-                ax.plot([g["batch"] for g in rows], [max(g["feasible_per_s"], 1e-3) for g in rows], "o-",
-                        label=f"graspjax {dt}, {dev}")
+                rows = [g for g in p["graspjax"] if g["dtype"] == dt and g["feasible_per_s"] > 0]
+                if rows:  # batches without a feasible grasp are left out (see the table)
+                    ax.plot([g["batch"] for g in rows], [g["feasible_per_s"] for g in rows],
+                            "o-" if dt == "float64" else "s--", label=f"graspjax {dt}, {dev}")
             s = p["scipy"].get("SLSQP")
             if s and s["feasible_per_s"] > 0:
                 ax.axhline(s["feasible_per_s"], ls="--", color="k", lw=1,

@@ -389,8 +389,12 @@ def scipy_method(sp, x0, method, maxiter, checker, compile_s, gfo_s_per_start) -
 
 
 def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: int, min_time: float,
-                 float32_tol: float | None = None) -> dict:
+                 float32_tol: float | None = None, sequential: int = 1) -> dict:
     """graspjax (AL, every lane at once) on the first ``batch`` starts; compile time separately.
+
+    With ``batch`` = 1 and ``sequential`` = n > 1 the compiled batch-1 solver runs the first n
+    starts one after another (like the SciPy baselines): a throughput figure over n starts, not
+    over one lucky or unlucky start.
 
     float32 runs with x64 disabled (as a float32 user would run it; with x64 on, optax's line
     search meets a float64 cotangent and fails) and the solver tolerance ``float32_tol`` (the
@@ -404,8 +408,28 @@ def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: in
     ctx = jax.enable_x64(False) if f32 else contextlib.nullcontext()
     with ctx:
         prob = prob64 if jnp.dtype(dtype) == jnp.float64 else build_problem(cfg, dtype=dtype)
-        out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time)
-    return _graspjax_row(prob64, *out)
+        if batch == 1 and sequential > 1:
+            out = _run_graspjax_sequential(prob, cfg, x0_all, sequential, dtype)
+        else:
+            out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time)
+    row = _graspjax_row(prob64, *out)
+    if batch == 1 and sequential > 1:
+        row["sequential_starts"] = sequential
+    return row
+
+
+def _run_graspjax_sequential(prob, cfg, x0_all, n, dtype):
+    settings = settings_from_config(cfg, history=False)
+    t0 = time.perf_counter()
+    compiled = _compiled_solver(prob, settings, jnp.asarray(x0_all[:1], dtype))
+    compile_s = time.perf_counter() - t0
+    outs = []
+    t0 = time.perf_counter()
+    for k in range(n):
+        outs.append(jax.device_get(jax.block_until_ready(compiled(prob, jnp.asarray(x0_all[k:k + 1], dtype)))))
+    total = time.perf_counter() - t0
+    out = jax.tree.map(lambda *a: np.concatenate(a), *outs)
+    return out, 1, dtype, settings, compile_s, [total]
 
 
 def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time):
@@ -436,10 +460,11 @@ def _graspjax_row(prob64, out, batch, dtype, settings, compile_s, samples) -> di
     solve_s = statistics.median(samples)
     it = np.asarray(res.inner_iterations)
     return {"batch": batch, "dtype": str(jnp.dtype(dtype)), **summarize(feasible, F),
+            "time_per_restart_s": solve_s / len(F),
             "feasible_in_own_dtype_check": int(feasible_native.sum()),
             "passing_float64_checks_any_status": int(checks64.sum()), "solver_tol": float(settings.tol),
             "compile_s": compile_s, "solve_s": solve_s, "solve_samples_s": samples,
-            "restarts_per_s": batch / solve_s, "feasible_per_s": float(feasible.sum()) / solve_s,
+            "restarts_per_s": len(F) / solve_s, "feasible_per_s": float(feasible.sum()) / solve_s,
             "median_iterations": float(np.median(it)), "max_iterations": int(it.max()),
             "iteration_bound": settings.outer_iterations * settings.inner_iterations,
             "status_counts": {n: int(np.sum(status == k)) for k, n in enumerate(ALStatus.names)},
@@ -499,15 +524,22 @@ def plot_throughput(payload: dict, path) -> None:
     fig = Figure(figsize=(5.0 * len(probs), 4.0))
     axes = [fig.add_subplot(1, len(probs), i + 1) for i in range(len(probs))]
     dev = payload["device"]["device_kind"]
+    styles = {"SLSQP": ("k", "--"), "SLSQP-lambda0": ("k", ":"), "trust-constr": ("tab:gray", "-.")}
     for ax, (name, p) in zip(axes, probs.items()):
-        for dt in sorted({r["dtype"] for r in p["graspjax"]}):
-            rows = [r for r in p["graspjax"] if r["dtype"] == dt]
-            ax.plot([r["batch"] for r in rows], [max(r["feasible_per_s"], 1e-6) for r in rows], "o-",
-                    label=f"graspjax {dt} ({dev})")
+        for dt, marker in (("float64", "o-"), ("float32", "s--")):
+            rows = [r for r in p["graspjax"] if r["dtype"] == dt and r["feasible_per_s"] > 0]
+            if rows:
+                ax.plot([r["batch"] for r in rows], [r["feasible_per_s"] for r in rows], marker,
+                        label=f"graspjax {dt} ({dev}), batched")
+            zero = [r["batch"] for r in p["graspjax"] if r["dtype"] == dt and r["feasible_per_s"] == 0]
+            if zero:
+                ax.plot(zero, [ax.get_ylim()[0]] * len(zero) if rows else [1e-2] * len(zero), "rx",
+                        label=f"graspjax {dt}: no feasible grasp")
         for m, s in p["scipy"].items():
             if s["feasible_per_s"] > 0:
-                ax.axhline(s["feasible_per_s"], ls="--", color="k" if m == "SLSQP" else "gray",
-                           label=f"SciPy {m}, one restart at a time")
+                color, ls = styles.get(m, ("gray", "--"))
+                ax.axhline(s["feasible_per_s"], ls=ls, color=color, lw=1,
+                           label=f"SciPy {m}, one restart at a time (CPU)")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xlabel("batch size (restarts solved at once)")
@@ -604,13 +636,14 @@ def main(argv=None) -> dict:
         for dtype, bs in ((jnp.float64, batches), (jnp.float32, b32)):
             for b in bs:
                 log(f"[{name}] graspjax {jnp.dtype(dtype).name} batch {b} ...")
-                row = run_graspjax(prob64, cfg, x0_all, b, dtype, args.repeats, args.min_time, args.float32_tol)
+                row = run_graspjax(prob64, cfg, x0_all, b, dtype, args.repeats, args.min_time, args.float32_tol,
+                                   sequential=max(1, args.scipy_restarts) if b == 1 else 1)
                 F, feas = row.pop("_F"), row.pop("_feasible")
-                if b >= n_sp > 0:  # quality on exactly the SciPy starts (first rows)
+                if row["restarts"] >= args.scipy_restarts > 0:  # quality on exactly the SciPy starts (first rows)
                     row["on_scipy_starts"] = summarize(feas[:args.scipy_restarts], F[:args.scipy_restarts])
                 entry["graspjax"].append(row)
                 log(f"[{name}]   compile {row['compile_s']:.1f} s, solve {row['solve_s']:.2f} s, feasible "
-                    f"{row['feasible']}/{b}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
+                    f"{row['feasible']}/{row['restarts']}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
                 payload["problems"][name] = entry
                 write_json_atomic(out, payload)
         if args.objects:
@@ -631,17 +664,22 @@ def main(argv=None) -> dict:
 
 
 def ratios(entry: dict) -> dict:
-    """Feasible grasps/s of graspjax (the best batch per dtype, and each batch) over each SciPy method."""
+    """Feasible grasps/s of graspjax over each SciPy method, per batch and for the best batch per
+    dtype; "best" counts only graspjax rows over at least as many restarts as the baseline's (a
+    batch-1 row over one start says nothing about throughput)."""
     out = {}
     for method, s in entry["scipy"].items():
         base = s["feasible_per_s"]
         for dt in sorted({r["dtype"] for r in entry["graspjax"]}):
             rows = [r for r in entry["graspjax"] if r["dtype"] == dt]
-            best = max(rows, key=lambda r: r["feasible_per_s"])
+            eligible = [r for r in rows if r["restarts"] >= s["restarts"]] or rows
+            best = max(eligible, key=lambda r: r["feasible_per_s"])
             key = f"graspjax_{dt}/{method}"
             out[key] = {"ratio": best["feasible_per_s"] / base if base > 0 else None, "batch": best["batch"],
+                        "graspjax_restarts": best["restarts"],
                         "graspjax_feasible_per_s": best["feasible_per_s"], "baseline_feasible_per_s": base,
-                        "per_batch": {str(r["batch"]): (r["feasible_per_s"] / base if base > 0 else None) for r in rows},
+                        "per_batch": {f"{r['batch']} ({r['restarts']} restarts)":
+                                      (r["feasible_per_s"] / base if base > 0 else None) for r in rows},
                         "note": None if base > 0 else f"{method} found no feasible grasp: ratio unbounded"}
     return out
 
@@ -661,7 +699,7 @@ def print_table(payload: dict) -> None:
         for r in p["graspjax"]:
             print(f"  {'graspjax ' + r['dtype'] + ' B=' + str(r['batch']):24s} {r['restarts']:5d} "
                   f"{r['feasible_fraction']:6.2f} {_f(r['best_F_N'])} {_f(r['median_F_N'])} "
-                  f"{r['solve_s'] / r['batch']:9.3f} {r['compile_s']:7.1f} {r['median_iterations']:6.0f} "
+                  f"{r['solve_s'] / r['restarts']:9.3f} {r['compile_s']:7.1f} {r['median_iterations']:6.0f} "
                   f"{r['feasible_per_s']:9.3g}")
         for k, v in p.get("ratios", {}).items():
             rv = "n/a" if v["ratio"] is None else f"{v['ratio']:.1f}x"
