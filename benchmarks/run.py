@@ -269,6 +269,8 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
                                     f"| {_n(r['baseline_feasible_per_s'], '{:.3g}')} |")
     if headline:
         lines += ["## Headline: feasible grasps per second, graspjax (batched) / SciPy SLSQP (one restart at a time)",
+                  "", "Issue 6's goal: ≥ 100× on the 2-core CPU, ≥ 10 000× on one GPU (SLSQP on one CPU core). The best "
+                  "batch per dtype is shown, among rows over at least as many restarts as SLSQP's.",
                   "", "| run | device | problem | ratio | value | graspjax batch | graspjax feasible/s | SLSQP feasible/s |",
                   "|---|---|---|---|---|---|---|---|", *headline, ""]
     if (results / "throughput_vs_batch.png").exists() or sb:

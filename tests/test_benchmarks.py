@@ -4,6 +4,7 @@ No speed is asserted here (benchmarks are not tests, STYLE.md): the check logic 
 synthetic payloads, the baseline on one restart of the 4b problem.
 """
 import copy
+import os
 
 import numpy as np
 import pytest
@@ -55,6 +56,9 @@ def test_check_flags_a_missing_problem():
     assert regressions == ["4b: missing from the current run"]
 
 
+@pytest.mark.skipif(not os.environ.get("GRASPJAX_BENCH_TESTS"),
+                    reason="~22 s on the 2-core CPU (JAX compile of the Jacobian and the checks), over CI's "
+                           "budget for this file; set GRASPJAX_BENCH_TESTS=1 to run it")
 def test_scipy_baseline_one_restart():
     """SLSQP on one restart of 4b (thesis constraints): the result dict and its feasibility,
     re-derived here from the returned decision vector with check_grasps."""
