@@ -19,3 +19,16 @@ def hand():
 @pytest.fixture
 def rng():
     return np.random.default_rng(20131)
+
+
+# Test files that run the same compiled sweep solver (the collision-free 4b problem on the ⌀4 cm
+# cylinder, 6 restarts) share one pytest-xdist worker, so that graspjax's compiled-function cache
+# compiles it once; every other file is its own group (pytest-xdist's "loadfile", which keeps the
+# module-scoped fixtures in one process).
+_SHARED_WORKER = {"test_readme.py": "test_grasp_optimization.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group(_SHARED_WORKER.get(name, name)))
