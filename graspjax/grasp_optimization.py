@@ -39,6 +39,7 @@ grasp independently in SI units.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 import time
@@ -708,10 +709,24 @@ def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
     return _COMPILED[key]
 
 
+def _float64(fn):
+    """Run a host-level job in float64 whatever the caller's ``jax_enable_x64``: the solver's
+    tolerances (1e-7 in 1 cm units) and the 1e-6 checks need it; in float32 every lane would end
+    infeasible. Results are NumPy arrays, so nothing float64 leaks into the caller's JAX code."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with jax.enable_x64(True):
+            return fn(*args, **kwargs)
+
+    return wrapper
+
+
 def _print_progress(done: int, total: int, feasible: int, best: float) -> None:
     print(f"graspjax sweep: {done}/{total} restarts, {feasible} feasible, best z {best:.6g}", file=sys.stderr, flush=True)
 
 
+@_float64
 def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
           history: bool = True, chunk: int | None = None, progress: Callable | bool | None = None,
           synergies=None) -> SweepResult:
@@ -727,7 +742,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         each chunk; ``True`` prints one line per chunk to stderr, ``False``/``None`` nothing.
       synergies: optional (W, q_mean) for the "synergy" formulation.
     Returns:
-      :class:`SweepResult`.
+      :class:`SweepResult` (NumPy arrays). The sweep always runs in float64 (``jax.enable_x64``
+      inside the call), whatever the caller's setting.
     """
     cfg = SweepConfig() if config is None else config
     if progress is True:
@@ -800,6 +816,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
 # --- the MJX contact check of a sweep (stage "checks") -----------------------------------------------
 
 
+@_float64
 def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
     """Pass a sweep's grasps through the MJX contact check (:func:`graspjax.check_contacts`).
 

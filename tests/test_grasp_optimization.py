@@ -143,6 +143,18 @@ def surface_sweep():
     return cfg, sweep(cfg)
 
 
+def test_sweep_runs_in_float64_when_the_caller_has_x64_off(surface_sweep):
+    """A library user with JAX's default float32 gets the same float64 sweep (the compiled solver is
+    reused), not a batch of lanes that all end infeasible at float32 rounding."""
+    cfg, res = surface_sweep
+    with jax.enable_x64(False):
+        again = sweep(cfg)
+        assert not jax.config.jax_enable_x64  # the caller's setting is restored
+    assert again.x.dtype == np.float64
+    np.testing.assert_array_equal(again.x, res.x)
+    np.testing.assert_array_equal(again.feasible, res.feasible)
+
+
 def test_surface_formulation_reaches_the_floor(surface_sweep):
     """4a under the thesis' constraints (a reproduction): feasible restarts at or near 1.118 N."""
     cfg, res = surface_sweep

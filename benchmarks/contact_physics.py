@@ -1,0 +1,112 @@
+"""Issue 5's study: how many analytically feasible grasps also pass the MJX contact check and the
+MuJoCo physics test, with and without the optimizer's non-penetration constraints.
+
+    python -m benchmarks.contact_physics [--restarts 1024] [--objects cyl4,cyl6,sph4]
+                                         [--modes penalty,no_penalty] [--chunk N] [--out PATH]
+
+For each object (⌀4 cm and ⌀6 cm cylinders, ⌀4 cm sphere; 4b joint-angle formulation, F alone,
+10 mm fingertip spheres) and mode ("penalty" = non-penetration constraints on, the default;
+"no_penalty" = the thesis' constraints with the same fingertip spheres): a sweep, the MJX check of
+every restart (:func:`graspjax.grasp_optimization.apply_contact_check`) and the physics validation
+(:func:`graspjax.physics.validate_grasps`, C MuJoCo, six pushes) of every analytically feasible
+restart. Reported: the fractions of analytically feasible grasps that pass MJX, physics and both,
+and the same for the best k (by objective; the issue's goal: >= 90 % of the best k pass both).
+JSON with machine and versions in benchmarks/results/contact_physics_<backend>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import time
+
+import jax
+import numpy as np
+
+from benchmarks._common import RESULTS, machine_info
+from graspjax.outputs import write_json_atomic
+from graspjax import physics
+from graspjax.config import load_config
+from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep
+
+CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
+OBJECTS = {
+    "cyl4": ("ch4b_joint_cylinder_4cm.toml", {}),
+    "cyl6": ("ch4b_joint_cylinder_6cm.toml", {}),
+    "sph4": ("ch4b_joint_cylinder_4cm.toml", {"type": "sphere", "radius": 0.02}),
+}
+
+
+def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) -> dict:
+    fname, obj = OBJECTS[key]
+    cfg = load_config(CONFIGS / fname)
+    tables = {"sweep": {"restarts": restarts, "seed": seed}, "hand": {"fingertip_radius": 0.010},
+              "problem": {"non_penetration": mode == "penalty"}}
+    if obj:
+        tables["object"] = obj
+    cfg = cfg.replace(**tables)
+    t0 = time.perf_counter()
+    res = sweep(cfg, history=False, chunk=chunk)
+    t_sweep = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = apply_contact_check(res)
+    t_check = time.perf_counter() - t0
+    cc = res.contact_check
+    feas = cc["feasible_analytic"]
+    mjx_ok = ~cc["collision"]
+    row = {"object": key, "config": fname, "object_override": obj, "mode": mode, "restarts": restarts, "seed": seed,
+           "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
+           "sweep_s": t_sweep, "mjx_check_s": t_check, "analytic_pairs": cc["analytic_pairs"]}
+    idx = np.flatnonzero(feas)
+    if idx.size:
+        prob = build_problem(cfg)
+        t0 = time.perf_counter()
+        rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[idx], res.wrist[idx], cfg.physics)
+        t_phys = time.perf_counter() - t0
+        both = mjx_ok[idx] & rep.success
+        order = np.argsort(res.objective[idx], kind="stable")
+        k = min(cfg.physics.best_k, idx.size)
+        F = res.components[idx, 0]
+        row.update({
+            "mjx_pass_of_feasible": float(mjx_ok[idx].mean()), "physics_pass_of_feasible": float(rep.success.mean()),
+            "both_pass_of_feasible": float(both.mean()), "best_k": k, "best_k_both_pass": float(both[order[:k]].mean()),
+            "best_F_N": float(F.min()), "best_F_N_both_pass": float(F[both].min()) if both.any() else None,
+            "median_F_N_feasible": float(np.median(F)),
+            "physics_failures_per_direction": {d: int((~rep.direction_ok[:, j]).sum()) for j, d in enumerate(physics.DIRECTIONS)},
+            "max_initial_penetration_m": float(np.max(rep.initial_penetration)),
+            "physics_s": t_phys, "physics_grasps_per_s": idx.size / t_phys,
+        })
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--restarts", type=int, default=1024)
+    ap.add_argument("--objects", default="cyl4,cyl6,sph4")
+    ap.add_argument("--modes", default="penalty,no_penalty")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chunk", type=int, default=None)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    out = pathlib.Path(args.out) if args.out else RESULTS / f"contact_physics_{jax.default_backend()}.json"
+    rows, info = [], machine_info()
+    for key in args.objects.split(","):
+        for mode in args.modes.split(","):
+            row = run_one(key, mode, args.restarts, args.seed, args.chunk)
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            write_json_atomic(out, {"machine": info, "rows": rows})
+    print(f"\n{'object':6s} {'mode':10s} {'N':>5s} {'feasible':>8s} {'MJX ok':>7s} {'phys ok':>7s} {'both':>6s} "
+          f"{'best-k':>6s} {'best F':>7s}")
+    for r in rows:
+        g = lambda k: r.get(k, float("nan"))  # noqa: E731
+        print(f"{r['object']:6s} {r['mode']:10s} {r['restarts']:5d} {r['analytically_feasible_fraction']:8.3f} "
+              f"{g('mjx_pass_of_feasible'):7.3f} {g('physics_pass_of_feasible'):7.3f} {g('both_pass_of_feasible'):6.3f} "
+              f"{g('best_k_both_pass'):6.3f} {g('best_F_N'):7.4f}")
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
