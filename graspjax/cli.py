@@ -262,7 +262,10 @@ def _parser() -> argparse.ArgumentParser:
                     "default sweep (DLR/HIT II, ⌀4 cm cylinder, joint-angle formulation, non-penetration on)")
     sw.add_argument("--restarts", type=int, help="number of random restarts (overrides sweep.restarts)")
     sw.add_argument("--seed", type=int, help="random seed (overrides sweep.seed)")
-    sw.add_argument("--out", default="sweep_out", help="output directory (default: sweep_out)")
+    sw.add_argument("--out", help="output directory (default: sweep_out)")
+    sw.add_argument("--resume", metavar="DIR", help="continue an interrupted sweep in DIR (its configuration, "
+                    "restarts, seed and chunk size are the stored ones); ends with the same results as an "
+                    "uninterrupted run")
     sw.add_argument("--chunk", type=int, help="restarts per compiled batch (default min(restarts, 256))")
     sw.add_argument("--no-history", action="store_true", help="do not record the per-iteration history")
     sw.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -329,6 +332,13 @@ def main(argv: list[str] | None = None) -> int:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         print(f"graspjax: error: {msg}", file=sys.stderr)
         return 2
+    except Exception as exc:  # noqa: BLE001 - a bug, not bad input: one line, exit 1, --debug for the traceback
+        if args.debug:
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else ""
+        print(f"graspjax: internal error: {type(exc).__name__}: {msg} (please report it; --debug shows the traceback)",
+              file=sys.stderr)
+        return 1
 
 
 
@@ -401,46 +411,101 @@ def _print_sweep_table(result, paths) -> None:
         print(f"view: python -m mujoco.viewer --mjcf={paths['best_scene']}")
 
 
+def _resume_settings(args):
+    """(config, chunk, history, out) of ``graspjax sweep --resume DIR`` from DIR/checkpoint."""
+    import pathlib
+
+    from graspjax.checkpoint import CheckpointError, ChunkStore
+    from graspjax.config import config_from_dict
+
+    given = [flag for flag, v in (("CONFIG", args.config), ("--restarts", args.restarts), ("--seed", args.seed),
+                                  ("--chunk", args.chunk), ("--out", args.out)) if v is not None]
+    given += [flag for flag, v in (("--thesis-constraints", args.thesis_constraints), ("--no-history", args.no_history)) if v]
+    if given:
+        raise UsageError(f"--resume uses the configuration, restarts, seed and chunk size stored in {args.resume}; "
+                         f"drop {', '.join(given)}")
+    out = pathlib.Path(args.resume)
+    if not out.is_dir():
+        raise UsageError(f"--resume {out}: no such directory")
+    manifest = ChunkStore.read_manifest(out / "checkpoint")
+    if manifest is None:
+        try:
+            done = json.loads((out / "summary.json").read_text()).get("complete") is not False
+        except (OSError, ValueError, AttributeError):
+            done = False
+        raise UsageError(f"--resume {out}: nothing to resume, the sweep there is complete" if done else
+                         f"--resume {out}: no interrupted sweep there (no checkpoint/manifest.json)")
+    fp = manifest["fingerprint"]
+    where = str(out / "checkpoint" / "manifest.json")
+    chunk, history = fp.get("chunk"), fp.get("history")
+    if not (isinstance(chunk, int) and not isinstance(chunk, bool) and chunk >= 1 and isinstance(history, bool)):
+        raise CheckpointError(f"{where}: corrupt fingerprint (chunk {chunk!r}, history {history!r})")
+    cfg = config_from_dict(fp.get("config"), where)
+    return cfg, chunk, history, out
+
+
 def _cmd_sweep(args) -> int:
+    import pathlib
+
     from graspjax.config import config_to_toml, load_config
 
-    cfg = load_config(args.config)
-    over = {}
-    if args.restarts is not None:
-        if args.restarts < 1:
-            raise UsageError(f"--restarts must be >= 1, got {args.restarts}")
-        over["restarts"] = args.restarts
-    if args.seed is not None:
-        if args.seed < 0:
-            raise UsageError(f"--seed must be >= 0, got {args.seed}")
-        over["seed"] = args.seed
-    if args.chunk is not None and args.chunk < 1:
-        raise UsageError(f"--chunk must be >= 1, got {args.chunk}")
-    if over:
-        cfg = cfg.replace(sweep=over)
-    if args.thesis_constraints:
-        cfg = cfg.replace(problem={"non_penetration": False, "label": (cfg.problem.label or cfg.problem.formulation)
-                                   + " [thesis constraints]"}, hand={"fingertip_radius": 0.0})
+    if args.resume is not None:
+        cfg, chunk, history, out = _resume_settings(args)
+    else:
+        cfg = load_config(args.config)
+        over = {}
+        if args.restarts is not None:
+            if args.restarts < 1:
+                raise UsageError(f"--restarts must be >= 1, got {args.restarts}")
+            over["restarts"] = args.restarts
+        if args.seed is not None:
+            if args.seed < 0:
+                raise UsageError(f"--seed must be >= 0, got {args.seed}")
+            over["seed"] = args.seed
+        if args.chunk is not None and args.chunk < 1:
+            raise UsageError(f"--chunk must be >= 1, got {args.chunk}")
+        if over:
+            cfg = cfg.replace(sweep=over)
+        if args.thesis_constraints:
+            cfg = cfg.replace(problem={"non_penetration": False, "label": (cfg.problem.label or cfg.problem.formulation)
+                                       + " [thesis constraints]"}, hand={"fingertip_radius": 0.0})
+        chunk, history = args.chunk, not args.no_history
+        out = pathlib.Path("sweep_out" if args.out is None else args.out)
     if args.print_config:
         print(config_to_toml(cfg))
         return 0
-    import pathlib
-
-    out = pathlib.Path(args.out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
+    from graspjax.checkpoint import ChunkStore, StopOnSignals
     from graspjax.grasp_optimization import sweep
-    from graspjax.outputs import write_sweep_outputs
+    from graspjax.outputs import sweep_summary, write_json_atomic, write_sweep_outputs
 
-    print(f"graspjax sweep: {cfg.sweep.restarts} restarts of {args.config or 'the built-in default'} "
-          "(the first batch includes JAX compilation)", file=sys.stderr)
-    result = sweep(cfg, history=not args.no_history, chunk=args.chunk, progress=_Progress())
+    if args.resume is None and (out / "checkpoint" / "manifest.json").exists():
+        raise UsageError(f"--out {out}: holds an interrupted sweep; continue it with graspjax sweep --resume {out}, "
+                         f"or remove {out / 'checkpoint'} to start over")
+    # SIGINT/SIGTERM during the sweep: finish the chunk in flight (it is saved), write the summary
+    # of the restarts done, exit 128 + signal; graspjax sweep --resume DIR continues
+    with StopOnSignals() as stop:
+        what = f"the sweep in {out}" if args.resume is not None else (args.config or "the built-in default")
+        print(f"graspjax sweep: {cfg.sweep.restarts} restarts of {what} "
+              "(the first batch includes JAX compilation)", file=sys.stderr, flush=True)
+        result = sweep(cfg, history=history, chunk=chunk, progress=_Progress(), checkpoint=out / "checkpoint",
+                       stop=stop)
+    if not result.complete:
+        summary = sweep_summary(result)
+        summary["resume"] = f"graspjax sweep --resume {out}"
+        path = write_json_atomic(out / "summary.json", summary)
+        print(f"graspjax sweep: stopped by {stop.name} after {len(result.objective)} of {cfg.sweep.restarts} restarts "
+              f"(saved in {out / 'checkpoint'}, summary of those in {path}); continue with: graspjax sweep --resume {out}",
+              file=sys.stderr)
+        return stop.exit_code
     if cfg.contact_check.enabled and not args.no_contact_check and cfg.hand.fingertip_radius > 0:
         from graspjax.grasp_optimization import apply_contact_check
 
         print("graspjax sweep: MJX contact check of every restart (includes its compilation)", file=sys.stderr)
         result = apply_contact_check(result)
     paths = write_sweep_outputs(out, result, plots=not args.no_plots)
+    ChunkStore(out / "checkpoint", {}, 0).clear()  # the chunks are in grasps.npz now
     _print_sweep_table(result, paths)
     if result.contact_check is not None:
         cc = result.contact_check
@@ -464,16 +529,10 @@ def _cmd_improve(args) -> int:
     import graspjax as gj
     from graspjax.config import config_from_dict
     from graspjax.grasp_optimization import build_problem
-    from graspjax.outputs import write_json_atomic
+    from graspjax.outputs import load_sweep_outputs, write_json_atomic
 
     d = pathlib.Path(args.dir)
-    try:
-        with open(d / "summary.json") as fh:
-            summary = json.load(fh)
-    except FileNotFoundError:
-        raise UsageError(f"{d}: no summary.json (run graspjax sweep --out {d} first)") from None
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{d / 'summary.json'}: not valid JSON ({exc})") from None
+    summary, _ = load_sweep_outputs(d)
     if not summary.get("best"):
         raise UsageError(f"{d}: the sweep found no feasible grasp to improve")
     if args.steps < 1:
@@ -511,17 +570,13 @@ def _cmd_evaluate(args) -> int:
     from graspjax import physics
     from graspjax.config import config_from_dict
     from graspjax.grasp_optimization import build_problem
-    from graspjax.outputs import render_scene_png, savez_atomic, to_jsonable, write_json_atomic
+    from graspjax.outputs import load_sweep_outputs, render_scene_png, savez_atomic, to_jsonable, write_json_atomic
 
     d = pathlib.Path(args.dir)
-    try:
-        with open(d / "summary.json") as fh:
-            summary = json.load(fh)
-        grasps = dict(np.load(d / "grasps.npz"))
-    except FileNotFoundError as exc:
-        raise UsageError(f"{d}: no {pathlib.Path(exc.filename).name} (run graspjax sweep --out {d} first)") from None
-    except (json.JSONDecodeError, ValueError) as exc:
-        raise UsageError(f"{d}: unreadable sweep output ({exc})") from None
+    summary, grasps = load_sweep_outputs(d)
+    missing = [k for k in ("feasible", "q", "wrist", "objective") if k not in grasps]
+    if missing:
+        raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (no {', '.join(missing)})")
     cfg = config_from_dict(summary["config"], str(d / "summary.json"))
     prob = build_problem(cfg)
     feasible_analytic = np.asarray(grasps.get("feasible_analytic", grasps["feasible"]), bool)

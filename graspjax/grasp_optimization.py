@@ -657,6 +657,8 @@ class SweepResult(NamedTuple):
         :class:`graspjax.mjx_check.ContactReport` (NumPy), ``collision`` (B,) bool (lanes that
         fail it: status "collision"), ``feasible_analytic`` (B,) (``feasible`` before the check),
         ``analytic_pairs`` and ``timings``.
+      complete: False when the sweep was stopped (``sweep(stop=...)``): the arrays then hold
+        the first restarts only, ``config.sweep.restarts`` the number asked for.
     """
 
     config: SweepConfig
@@ -683,6 +685,7 @@ class SweepResult(NamedTuple):
     history_length: np.ndarray | None
     timings: dict
     contact_check: dict | None = None
+    complete: bool = True
 
     @property
     def reproduction_only(self) -> bool:
@@ -712,9 +715,21 @@ def _print_progress(done: int, total: int, feasible: int, best: float) -> None:
     print(f"graspjax sweep: {done}/{total} restarts, {feasible} feasible, best z {best:.6g}", file=sys.stderr, flush=True)
 
 
+def _chunk_arrays(out) -> dict[str, np.ndarray]:
+    """One chunk's solver, grasp and check outputs as flat NumPy arrays (the chunk-file format)."""
+    res, ev, chk = out
+    arrays = {k: np.asarray(getattr(res, k)) for k in (
+        "x", "objective", "components", "violation", "status", "outer_iterations", "inner_iterations")}
+    arrays.update({f"ev_{k}": np.asarray(getattr(ev, k)) for k in ("q", "wrist", "p_world_contact", "R_world_contact", "f")})
+    arrays.update({f"check_{k}": np.asarray(v) for k, v in chk._asdict().items()})
+    if res.history is not None:
+        arrays.update({f"history_{k}": np.asarray(v) for k, v in res.history._asdict().items()})
+    return arrays
+
+
 def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
           history: bool = True, chunk: int | None = None, progress: Callable | bool | None = None,
-          synergies=None) -> SweepResult:
+          synergies=None, checkpoint=None, stop: Callable[[], bool] | None = None) -> SweepResult:
     """Run a batched random-restart grasp optimization (the ``graspjax sweep`` job).
 
     Args:
@@ -726,16 +741,36 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
       progress: optional callback ``progress(done, total, feasible, best_objective)`` after
         each chunk; ``True`` prints one line per chunk to stderr, ``False``/``None`` nothing.
       synergies: optional (W, q_mean) for the "synergy" formulation.
+      checkpoint: optional directory (:class:`graspjax.checkpoint.ChunkStore`): every finished
+        chunk is written there atomically, and chunks already recorded there by the same sweep
+        (same configuration, restarts, chunk size, history switch and starts) are loaded, after
+        their checksums are verified, instead of recomputed -- an interrupted sweep resumes.
+      stop: optional callable polled after each chunk (e.g.
+        :class:`graspjax.checkpoint.StopOnSignals`); when it returns True the sweep returns the
+        restarts finished so far with ``complete=False``.
     Returns:
-      :class:`SweepResult`.
+      :class:`SweepResult`. The starts depend only on (config, restarts, seed) and are drawn all
+      at once; with the same device and versions the result is bit-identical run to run, and
+      with or without an interruption and resume.
     """
     cfg = SweepConfig() if config is None else config
+    if not isinstance(cfg, SweepConfig):
+        raise ValueError(f"config: expected a SweepConfig (graspjax.load_config), got {type(cfg).__name__}")
     if progress is True:
         progress = _print_progress
     elif progress is False:
         progress = None
     elif progress is not None and not callable(progress):
         raise ValueError(f"progress: expected a callable, True, False or None, got {type(progress).__name__}")
+    if stop is not None and not callable(stop):
+        raise ValueError(f"stop: expected a callable or None, got {type(stop).__name__}")
+    if not isinstance(history, (bool, np.bool_)):
+        raise ValueError(f"history: expected True or False, got {type(history).__name__}")
+    for name, v in (("restarts", restarts), ("seed", seed), ("chunk", chunk)):
+        if v is not None and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer))):
+            raise ValueError(f"{name}: expected an integer, got {type(v).__name__}")
+    if chunk is not None and chunk < 1:
+        raise ValueError(f"chunk: must be >= 1, got {chunk}")
     if restarts is not None or seed is not None:
         cfg = cfg.replace(sweep={"restarts": cfg.sweep.restarts if restarts is None else int(restarts),
                                  "seed": cfg.sweep.seed if seed is None else int(seed)})
@@ -744,56 +779,73 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     n = cfg.sweep.restarts
     x0, q0, wrist0 = initial_guesses(prob, cfg, n, cfg.sweep.seed)
     settings = settings_from_config(cfg, history)
-    chunk = min(n, 256) if chunk is None else max(1, min(int(chunk), n))
+    chunk = min(n, 256) if chunk is None else min(int(chunk), n)
     n_chunks = math.ceil(n / chunk)
     pad = n_chunks * chunk - n
     x0_padded = np.concatenate([x0, np.repeat(x0[-1:], pad, axis=0)]) if pad else x0
+    store, loaded = None, {}
+    if checkpoint is not None:
+        from graspjax.checkpoint import ChunkStore, array_digest
+        from graspjax.config import config_to_dict
+
+        fingerprint = {"config": config_to_dict(cfg), "restarts": n, "chunk": chunk, "history": bool(history),
+                       "problem_sha256": array_digest(*jax.tree.leaves(prob)),
+                       "x0_sha256": array_digest(x0, q0, wrist0)}
+        store = ChunkStore(checkpoint, fingerprint, n_chunks)
+        loaded = store.load()
+        store.begin()
     outputs = []
-    t_compile = 0.0
+    compiled, t_compile = None, 0.0
     feasible_so_far, best_so_far = 0, math.inf
     for k in range(n_chunks):
-        xs = jnp.asarray(x0_padded[k * chunk:(k + 1) * chunk], prob.mu.dtype)
-        t0 = time.perf_counter()
-        if k == 0:
-            compiled = _compiled_solver(prob, settings, xs)
-            t_compile = time.perf_counter() - t0
-        out = jax.device_get(compiled(prob, xs))
-        outputs.append(out)
+        if k in loaded:
+            arrays = loaded[k]
+        else:
+            xs = jnp.asarray(x0_padded[k * chunk:(k + 1) * chunk], prob.mu.dtype)
+            if compiled is None:
+                t0 = time.perf_counter()
+                compiled = _compiled_solver(prob, settings, xs)
+                t_compile = time.perf_counter() - t0
+            arrays = _chunk_arrays(jax.device_get(compiled(prob, xs)))
+            if store is not None:
+                store.save(k, arrays)
+        outputs.append(arrays)
         valid = slice(0, chunk - (pad if k == n_chunks - 1 else 0))
-        res, ev, chk = out
-        ok = np.asarray(chk.feasible)[valid] & np.isin(np.asarray(res.status)[valid],
-                                                        (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+        ok = arrays["check_feasible"][valid] & np.isin(arrays["status"][valid], (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
         feasible_so_far += int(ok.sum())
         if ok.any():
-            best_so_far = min(best_so_far, float(np.min(np.asarray(res.objective)[valid][ok])))
+            best_so_far = min(best_so_far, float(np.min(arrays["objective"][valid][ok])))
         if progress is not None:
             progress(min((k + 1) * chunk, n), n, feasible_so_far, best_so_far)
+        if stop is not None and k < n_chunks - 1 and stop():
+            break
     t_total = time.perf_counter() - t_start
+    n_done = min(len(outputs) * chunk, n)
 
-    def cat(get):
-        return np.concatenate([np.asarray(get(o)) for o in outputs])[:n]
+    def cat(key):
+        return np.concatenate([o[key] for o in outputs])[:n_done]
 
-    res_status = cat(lambda o: o[0].status)
-    checks = GraspChecks(*(cat(lambda o, i=i: o[2][i]) for i in range(len(GraspChecks._fields))))
+    res_status = cat("status")
+    checks = GraspChecks(*(cat(f"check_{k}") for k in GraspChecks._fields))
     feasible = checks.feasible & np.isin(res_status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
-    objective = cat(lambda o: o[0].objective)
+    objective = cat("objective")
     best = int(np.argmin(np.where(feasible, objective, np.inf))) if feasible.any() else -1
-    R_c = cat(lambda o: o[1].R_world_contact)
-    f = cat(lambda o: o[1].f)
+    R_c = cat("ev_R_world_contact")
+    f = cat("ev_f")
     hist, hist_len = None, None
     if history:
-        comps = cat(lambda o: o[0].history.components)
-        hist = {"objective": cat(lambda o: o[0].history.objective), "violation": cat(lambda o: o[0].history.violation)}
+        comps = cat("history_components")
+        hist = {"objective": cat("history_objective"), "violation": cat("history_violation")}
         hist.update({name: comps[..., i] for i, name in enumerate(COMPONENTS)})
-        hist_len = cat(lambda o: o[0].history.length)
+        hist_len = cat("history_length")
     return SweepResult(
-        config=cfg, x=cat(lambda o: o[0].x), x0=x0, q=cat(lambda o: o[1].q), wrist=cat(lambda o: o[1].wrist),
-        q0=q0, wrist0=wrist0, p_world_contact=cat(lambda o: o[1].p_world_contact), R_world_contact=R_c, f=f,
-        f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat(lambda o: o[0].components),
-        violation=cat(lambda o: o[0].violation), status=res_status,
-        outer_iterations=cat(lambda o: o[0].outer_iterations), inner_iterations=cat(lambda o: o[0].inner_iterations),
-        checks=checks, feasible=feasible, best=best, history=hist, history_length=hist_len,
-        timings={"compile_s": t_compile, "solve_s": t_total - t_compile, "total_s": t_total},
+        config=cfg, x=cat("x"), x0=x0[:n_done], q=cat("ev_q"), wrist=cat("ev_wrist"), q0=q0[:n_done],
+        wrist0=wrist0[:n_done], p_world_contact=cat("ev_p_world_contact"), R_world_contact=R_c, f=f,
+        f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat("components"),
+        violation=cat("violation"), status=res_status, outer_iterations=cat("outer_iterations"),
+        inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
+        history_length=hist_len, timings={"compile_s": t_compile, "solve_s": t_total - t_compile, "total_s": t_total},
+        complete=n_done == n,
     )
 
 

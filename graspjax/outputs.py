@@ -52,6 +52,7 @@ __all__ = [
     "environment_info",
     "sweep_summary",
     "write_sweep_outputs",
+    "load_sweep_outputs",
     "contact_check_summary",
     "render_scene_png",
 ]
@@ -182,12 +183,31 @@ def write_json_atomic(path, obj, *, indent: int | None = 2, sort_keys: bool = Fa
     return write_text_atomic(path, text + "\n")
 
 
+_ZIP_EPOCH = (1980, 1, 1, 0, 0, 0)  # the earliest ZIP timestamp: entries carry no write time
+
+
+def _write_npz(f, arrays: Mapping[str, np.ndarray]) -> None:
+    """The ``numpy.savez`` format (an uncompressed ZIP of ``.npy`` entries), byte-reproducible:
+    ``np.savez`` stamps every entry with the current time, so the same arrays written twice
+    would give different bytes (and checksums); here every entry has a fixed timestamp."""
+    import zipfile
+
+    with zipfile.ZipFile(f, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for key, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_EPOCH)
+            info.external_attr = 0o644 << 16
+            with zf.open(info, "w", force_zip64=True) as entry:
+                np.lib.format.write_array(entry, arr, allow_pickle=False)
+
+
 def savez_atomic(path, **arrays) -> pathlib.Path:
-    """``numpy.savez`` to exactly ``path`` (no ".npz" appended), atomically.
+    """``numpy.savez`` to exactly ``path`` (no ".npz" appended), atomically and reproducibly.
 
     Every value is converted with ``np.asarray`` first (JAX arrays included). Object arrays
     are refused (``ValueError`` naming the key): they would be pickled and need
-    ``allow_pickle=True`` to load. Read back with ``np.load(path)``. Returns the path.
+    ``allow_pickle=True`` to load. The same arrays always give the same bytes (no timestamps
+    in the ZIP entries), so a file's SHA-256 identifies its content. Read back with
+    ``np.load(path)``. Returns the path.
     """
     converted = {}
     for key, value in arrays.items():
@@ -195,7 +215,7 @@ def savez_atomic(path, **arrays) -> pathlib.Path:
         if arr.dtype == object:
             raise ValueError(f"{key}: object arrays are not written (they would need pickle); convert to a numeric array")
         converted[key] = arr
-    return _write_atomic(path, lambda f: np.savez(f, **converted))
+    return _write_atomic(path, lambda f: _write_npz(f, converted))
 
 
 def savefig_atomic(fig, path, **savefig_kwargs) -> pathlib.Path:
@@ -624,6 +644,8 @@ def sweep_summary(result) -> dict:
         "config": config_to_dict(cfg),
         **environment_info(),
         "timings_s": result.timings,
+        "complete": bool(getattr(result, "complete", True)),
+        "restarts_requested": int(cfg.sweep.restarts),
         "restarts": n,
         "feasible": int(feas.sum()),
         "feasible_fraction": float(feas.mean()) if n else 0.0,
@@ -744,8 +766,55 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
             out / "grasp_3d.png", prob.hand, prob.obj, result.q[b], result.wrist[b], q_initial=result.q0[b],
             wrist_initial=result.wrist0[b], contacts=result.p_world_contact[b], forces=result.f_world[b],
             title=f"{label}: restart {b}, F = {result.components[b, 0]:.4f} N{tag}")
-    paths["summary"] = write_json_atomic(out / "summary.json", sweep_summary(result))
+    summary = sweep_summary(result)
+    # checksums of the array file: a reader (graspjax evaluate, load_sweep_outputs) detects a
+    # corrupt or truncated grasps.npz, or one that does not belong to this summary
+    from graspjax.checkpoint import file_digest
+
+    summary["files"] = {"grasps.npz": file_digest(paths["grasps"])}
+    paths["summary"] = write_json_atomic(out / "summary.json", summary)
     return paths
+
+
+def load_sweep_outputs(out_dir) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a complete sweep's ``summary.json`` and ``grasps.npz``, verifying the array file.
+
+    Returns:
+      (summary dict, {name: array}).
+    Raises:
+      graspjax.checkpoint.CheckpointError (a ``ValueError``) naming the file: a missing file,
+      a summary that is not valid JSON or not a sweep summary, an interrupted sweep (resume it
+      with ``graspjax sweep --resume DIR``), or a ``grasps.npz`` whose size or SHA-256 differs
+      from the one recorded in ``summary.json`` (corrupt, truncated or from another run).
+    """
+    from graspjax.checkpoint import CheckpointError, verify_file
+
+    d = pathlib.Path(out_dir)
+    path = d / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{d}: no summary.json (run graspjax sweep --out {d} first)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: unreadable ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: corrupt or truncated (not valid JSON: {exc})") from None
+    if not isinstance(summary, dict) or not isinstance(summary.get("config"), dict):
+        raise CheckpointError(f"{path}: not a graspjax sweep summary (no [config] table)")
+    if summary.get("complete") is False:
+        raise CheckpointError(f"{d}: the sweep there was interrupted ({summary.get('restarts')} of "
+                              f"{summary.get('restarts_requested')} restarts); finish it with graspjax sweep --resume {d}")
+    digest = (summary.get("files") or {}).get("grasps.npz")
+    if isinstance(digest, dict):
+        verify_file(d / "grasps.npz", digest, "grasps.npz (recorded in summary.json)")
+    try:
+        with np.load(d / "grasps.npz", allow_pickle=False) as z:
+            grasps = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise CheckpointError(f"{d}: no grasps.npz (run graspjax sweep --out {d} first)") from None
+    except Exception as exc:  # noqa: BLE001 - zipfile/format errors of a file without a recorded checksum
+        raise CheckpointError(f"{d / 'grasps.npz'}: unreadable ({type(exc).__name__}: {exc})") from None
+    return summary, grasps
 
 
 # --- MuJoCo off-screen rendering ------------------------------------------------------------------

@@ -242,11 +242,11 @@ def test_failed_writes_keep_the_previous_file(tmp_path, monkeypatch):
     outputs.savez_atomic(npz, q=np.zeros(3))
     npz_before = npz.read_bytes()
 
-    def half_then_fail(f, **arrays):
+    def half_then_fail(f, arrays):
         f.write(b"PK\x03\x04 partial")
         raise OSError("disk full")
 
-    monkeypatch.setattr(np, "savez", half_then_fail)
+    monkeypatch.setattr(outputs, "_write_npz", half_then_fail)
     with pytest.raises(OSError, match="disk full"):
         outputs.savez_atomic(npz, q=np.ones(3))
     monkeypatch.undo()
