@@ -19,6 +19,7 @@ _xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see
 
 from graspjax import (  # noqa: E402
     augmented_lagrangian,
+    checkpoint,
     clearance,
     cli,
     config,
@@ -39,7 +40,8 @@ from graspjax import (  # noqa: E402
 from graspjax.clearance import *  # noqa: F403, E402
 from graspjax.contacts import *  # noqa: F403, E402
 from graspjax.augmented_lagrangian import ALResult, ALSettings, ALStatus, al_solve  # noqa: E402
-from graspjax.config import ConfigError, SweepConfig, config_from_dict, load_config  # noqa: E402
+from graspjax.checkpoint import CheckpointError, StopOnSignals  # noqa: E402
+from graspjax.config import ConfigError, SweepConfig, config_from_dict, config_to_toml, load_config  # noqa: E402
 from graspjax.force_optimization import GFOResult, GFOStatus, solve_gfo  # noqa: E402
 from graspjax.grasp_optimization import (  # noqa: E402
     GraspChecks,
@@ -63,7 +65,7 @@ from graspjax.grasp_improvement import (  # noqa: E402
     kkt_sensitivities,
     sgi_objective,
 )
-from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, make_hand, validate_transform
+from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, finger_reach, largest_span, make_hand, validate_transform
 from graspjax.kinematics import (
     CONTACT_MODELS,
     IKSolution,
@@ -80,6 +82,7 @@ from graspjax.kinematics import (
 )
 from graspjax.metrics import *  # noqa: F403
 from graspjax.mjcf import hand_mjcf, scene_mjcf, write_hand_mjcf, write_scene_mjcf
+from graspjax.outputs import load_sweep_outputs, write_sweep_outputs  # noqa: E402
 from graspjax.mjx_check import ContactReport, ContactStatus, HandMJX, check_contacts, make_hand_mjx  # noqa: E402
 from graspjax.physics import PhysicsReport, validate_grasps  # noqa: E402
 from graspjax.objects import *  # noqa: F403

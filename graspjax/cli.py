@@ -117,8 +117,10 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
     obj = field(getattr(gj, kind), "object", *sizes, position=o["position"], orientation=o["orientation"], mass=o["mass"])
     c = cfg["contact"]
     mu = c["mu"]
-    if not mu > 0:
-        raise UsageError(f"{source}: contact.mu must be > 0, got {mu}")
+    from graspjax.config import MAX_MU
+
+    if not 0 < mu <= MAX_MU:
+        raise UsageError(f"{source}: contact.mu must be > 0 and <= {MAX_MU:g}, got {mu}")
     if c["model"] not in gj.CONTACT_MODELS:
         raise UsageError(f"{source}: contact.model must be one of {', '.join(gj.CONTACT_MODELS)}, got {c['model']!r}")
     if c["cone_edges"] < 3:
@@ -128,6 +130,16 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
     if q.ndim != 1 or wrist.ndim != 1:
         raise UsageError(f"{source}: grasp.q and grasp.wrist must be flat lists of 15 and 6 numbers")
     gravity = field(lambda: gj.weight_wrench(obj, c["gravity"]), "contact.gravity")
+    # the object within the hand's reach: no finger whose base is farther from the surface than
+    # the finger is long (a cheap bound; catches wrong units and misplaced objects)
+    p_wrist_base, reach = gj.finger_reach(hand)
+    T = np.asarray(gj.kinematics.wrist_transform(wrist))
+    sd_base = np.asarray(gj.signed_distance(obj, p_wrist_base @ T[:3, :3].T + T[:3, 3]))
+    for name, sd, rch in zip(hand.finger_names, sd_base, reach):
+        if sd > rch:
+            raise UsageError(f"{source}: object.position: out of the hand's reach: the {name} finger's base is "
+                             f"{sd:.3f} m from the object's surface and reaches {rch:.3f} m (check grasp.wrist and "
+                             "object.position, in metres)")
 
     p_tip = np.asarray(gj.fingertip_positions(hand, q, wrist))
     r_tip = float(hand.fingertip_radius)
@@ -300,9 +312,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "mjcf":
             import graspjax as gj
 
-            if args.fingertip_radius < 0:
+            if not args.fingertip_radius >= 0:
                 raise UsageError(f"--fingertip-radius must be >= 0, got {args.fingertip_radius}")
-            path = gj.write_hand_mjcf(args.out, gj.dlr_hit2(args.fingertip_radius))
+            import pathlib
+
+            target = pathlib.Path(args.out)
+            if not args.out or target.is_dir():
+                raise UsageError(f"--out {args.out!r}: expected a file path (.xml)")
+            if not target.parent.is_dir():
+                raise UsageError(f"--out {args.out}: no such directory {target.parent}")
+            hand = gj.dlr_hit2(args.fingertip_radius)
+            path = gj.write_hand_mjcf(target, hand)
             print(f"wrote {path}  (view: python -m mujoco.viewer --mjcf={path})")
             return 0
         if args.cmd == "sweep":
@@ -455,8 +475,12 @@ def _cmd_sweep(args) -> int:
         cfg = load_config(args.config)
         over = {}
         if args.restarts is not None:
+            from graspjax.config import MAX_RESTARTS
+
             if args.restarts < 1:
                 raise UsageError(f"--restarts must be >= 1, got {args.restarts}")
+            if args.restarts > MAX_RESTARTS:
+                raise UsageError(f"--restarts must be <= {MAX_RESTARTS:,} (split larger sweeps over seeds), got {args.restarts}")
             over["restarts"] = args.restarts
         if args.seed is not None:
             if args.seed < 0:
@@ -542,9 +566,19 @@ def _cmd_improve(args) -> int:
         raise UsageError(f"object.type {cfg.object.type!r}: SGI needs surface coordinates (cylinder, sphere, ellipsoid)")
     prob = build_problem(cfg)
     best = summary["best"]
-    contacts = np.asarray(best["p_world_contact_m"])
+    try:
+        restart = int(best["restart"])
+        contacts = np.asarray(best["p_world_contact_m"], dtype=np.float64)
+        wrist = np.asarray(best["wrist"], dtype=np.float64)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"{d / 'summary.json'}: best: not a grasp ({type(exc).__name__}: {exc})") from None
+    if contacts.shape != (prob.hand.n_fingers, 3) or wrist.shape != (6,) or not (
+            np.all(np.isfinite(contacts)) and np.all(np.isfinite(wrist))):
+        raise UsageError(f"{d / 'summary.json'}: best: expected finite p_world_contact_m (5, 3) and wrist (6,), got "
+                         f"shapes {contacts.shape} and {wrist.shape}")
+    best["restart"] = restart
     coords = np.asarray(gj.surface_coordinates(prob.obj, contacts))
-    p0 = np.concatenate([coords[:, 0], coords[:, 1], np.asarray(best["wrist"])])
+    p0 = np.concatenate([coords[:, 0], coords[:, 1], wrist])
     res = gj.improve(prob.hand, prob.obj, p0, mu=cfg.contact.mu, weights=(1.0, 0.3, 0.3), method=args.method,
                      max_iterations=args.steps, gravity=cfg.contact.gravity)
     h = res.history
@@ -577,6 +611,10 @@ def _cmd_evaluate(args) -> int:
     missing = [k for k in ("feasible", "q", "wrist", "objective") if k not in grasps]
     if missing:
         raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (no {', '.join(missing)})")
+    n = len(grasps["objective"])
+    if grasps["q"].shape != (n, 15) or grasps["wrist"].shape != (n, 6) or grasps["feasible"].shape != (n,):
+        raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (q {grasps['q'].shape}, wrist "
+                         f"{grasps['wrist'].shape}, feasible {grasps['feasible'].shape} for {n} restarts)")
     cfg = config_from_dict(summary["config"], str(d / "summary.json"))
     prob = build_problem(cfg)
     feasible_analytic = np.asarray(grasps.get("feasible_analytic", grasps["feasible"]), bool)

@@ -46,6 +46,7 @@ table                     keys
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import pathlib
 import tomllib
@@ -256,9 +257,59 @@ _LIST_SHAPES = {
 def _number(value, where: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{where}: expected a number, got {type(value).__name__}")
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ConfigError(f"{where}: too large, got an integer of {len(str(value))} digits") from None
     if not math.isfinite(value):
         raise ConfigError(f"{where}: must be finite, got {value}")
-    return float(value)
+    return value
+
+
+MAX_RESTARTS = 10_000_000  # x0 alone is ~3 GB at this size; split larger sweeps by seed
+MAX_ITERATION_BOUND = 1_000_000  # outer x inner: int32 counters; the history keeps that many values per restart
+MAX_MU = 1e3
+
+
+@functools.cache
+def _dlr_reach(fingertip_radius: float) -> tuple[float, float, float, float]:
+    """(largest thumb-finger span, farthest fingertip reach along the palm normal x and along the
+    fingers z of {W}, x of the palm's front face) of the DLR/HIT II [m] (host-side, cached)."""
+    import numpy as np
+
+    from graspjax import hand_model as hm
+
+    # NumPy float64 from the hand's parameters (graspjax.finger_reach of dlr_hit2 gives the same
+    # numbers, but in JAX's default precision)
+    p = hm.dlr_base_transforms()[:, :3, 3]
+    reach = np.full(len(p), hm._DLR_DH_A[2] + hm._DLR_DH_A[3] + hm._DLR_DH_D[4] + fingertip_radius)
+    span = float(np.max(np.linalg.norm(p[1:] - p[0], axis=1) + reach[0] + reach[1:]))
+    front = float(hm._DLR_PALM_CENTER[0] + hm._DLR_PALM_HALF_EXTENTS[0])
+    return span, float(np.max(p[:, 0] + reach)), float(np.max(p[:, 2] + reach)), front
+
+
+def _check_reach(cfg: "SweepConfig", fail) -> None:
+    """The object out of the hand's reach (cheap, conservative bounds from the finger lengths):
+    wider than any thumb-finger span, or placed by [sweep] beyond every fingertip at the start."""
+    o = cfg.object
+    r = cfg.hand.fingertip_radius
+    if r >= 0.105:  # dlr_hit2 itself rejects it with the finger length in the message
+        fail("hand.fingertip_radius", "must be smaller than the fingers (0.105 m long)")
+    span, max_x, max_z, front = _dlr_reach(r)
+    key, width = {"cylinder": ("radius", 2 * o.radius), "sphere": ("radius", 2 * o.radius),
+                  "box": ("half_extents", 2 * min(o.half_extents)), "ellipsoid": ("semi_axes", 2 * min(o.semi_axes))}[o.type]
+    if width > span:
+        fail(f"object.{key}", f"the {o.type} is out of the hand's reach: its smallest width {width:.4g} m exceeds "
+             f"the largest thumb-finger span of the DLR/HIT II ({span:.3f} m; metres, not millimetres?)")
+    lo_standoff, lo_reach = cfg.sweep.standoff[0], cfg.sweep.reach[0]
+    if front + lo_standoff > max_x:
+        fail("sweep.standoff", f"every start puts the object's surface {lo_standoff} m or more in front of the palm, "
+             f"beyond every fingertip (they reach {max_x - front:.3f} m in front of it)")
+    size = width / 2 if o.type in ("cylinder", "sphere") else \
+        max(o.half_extents if o.type == "box" else o.semi_axes)
+    if lo_reach - size > max_z:
+        fail("sweep.reach", f"every start puts the object's centre {lo_reach} m along the fingers, beyond every "
+             f"fingertip (they reach {max_z:.3f} m)")
 
 
 def _convert(table: str, key: str, value, default, where: str):
@@ -340,21 +391,27 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
     for key in ("half_extents", "semi_axes"):
         if any(v <= 0 for v in getattr(o, key)):
             fail(f"object.{key}", "entries must be > 0")
-    if cfg.contact.mu <= 0:
-        fail("contact.mu", "must be > 0")
-    if math.fsum(v * v for v in cfg.contact.gravity) <= 0:
+    if not 0 < cfg.contact.mu <= MAX_MU:
+        fail("contact.mu", f"must be > 0 and <= {MAX_MU:g} (a friction coefficient; larger is a typing mistake)")
+    g2 = math.fsum(v * v for v in cfg.contact.gravity)
+    if g2 <= 0:
         fail("contact.gravity", "must be non-zero (the weight is the external wrench)")
+    if not math.isfinite(o.mass * math.sqrt(g2)) or o.mass * math.sqrt(g2) > 1e6:
+        fail("object.mass", "the weight (mass × |gravity|) must be below 1e6 N")
     if cfg.constraints.finger_gap < 0:
         fail("constraints.finger_gap", "must be >= 0")
     s = cfg.solver
     if s.outer_iterations < 1 or s.inner_iterations < 1:
         fail("solver.outer_iterations" if s.outer_iterations < 1 else "solver.inner_iterations", "must be >= 1")
+    if s.outer_iterations * s.inner_iterations > MAX_ITERATION_BOUND:
+        fail("solver.inner_iterations", f"outer_iterations × inner_iterations must be <= {MAX_ITERATION_BOUND:,} "
+             "(int32 iteration counters; the history keeps that many values per restart)")
     if s.tol <= 0 or s.penalty <= 0 or s.growth <= 1:
         fail("solver.tol" if s.tol <= 0 else "solver.penalty" if s.penalty <= 0 else "solver.growth",
              "tol and penalty must be > 0, growth > 1")
     w = cfg.sweep
-    if w.restarts < 1:
-        fail("sweep.restarts", "must be >= 1")
+    if not 1 <= w.restarts <= MAX_RESTARTS:
+        fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")
     if w.seed < 0:
         fail("sweep.seed", "must be >= 0")
     for key in ("standoff", "reach"):
@@ -363,6 +420,7 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
             fail(f"sweep.{key}", "must be [min, max] with 0 <= min <= max")
     if w.tilt < 0:
         fail("sweep.tilt", "must be >= 0")
+    _check_reach(cfg, fail)
     try:
         cfg.contact_check.validate(f"{source}: contact_check")
         cfg.physics.validate(f"{source}: physics")

@@ -26,6 +26,8 @@ import numpy as np
 __all__ = [
     "HandModel",
     "FINGER_NAMES",
+    "finger_reach",
+    "largest_span",
     "make_hand",
     "dlr_hit2",
     "validate_transform",
@@ -304,6 +306,10 @@ def make_hand(
     r_tip = _as_float_array("fingertip_radius", fingertip_radius, ())
     if r_tip < 0:
         raise ValueError(f"fingertip_radius: must be >= 0 m, got {float(r_tip)}")
+    finger_length = float(np.min(a[:, 2] + a[:, 3] + d[:, 4]))
+    if r_tip >= finger_length:
+        raise ValueError(f"fingertip_radius: must be smaller than the fingers ({finger_length:.3f} m long), got "
+                         f"{float(r_tip)} m (metres, not millimetres?)")
     radii = _as_float_array("link_radii", link_radii, (3,))
     if np.any(radii <= 0):
         raise ValueError(f"link_radii: must be > 0 m, got {radii}")
@@ -375,3 +381,27 @@ def dlr_hit2(fingertip_radius: float = 0.0, *, dtype=None) -> HandModel:
         fingertip_radius=fingertip_radius,
         dtype=dtype,
     )
+
+
+def finger_reach(hand: HandModel) -> tuple[np.ndarray, np.ndarray]:
+    """Where the fingertips can be, as balls in the wrist frame (host-side, NumPy).
+
+    Joints 0 and 1 of every finger intersect at its base origin and the chain a2, a3, d_E
+    follows, so the fingertip centre E_i lies within ``a2 + a3 + d_E`` of the base b_i, and a
+    contact point within that plus the fingertip radius. A cheap, conservative reach test:
+    an object farther than this from a base cannot be touched by that finger.
+
+    Returns:
+      (p_wrist_base (nf, 3) [m], reach (nf,) [m]: the largest distance from b_i to a contact).
+    """
+    p_wrist_base = np.asarray(hand.T_wrist_base, np.float64)[:, :3, 3]
+    a, d = np.asarray(hand.dh_a, np.float64), np.asarray(hand.dh_d, np.float64)
+    reach = a[:, 2] + a[:, 3] + d[:, 4] + float(hand.fingertip_radius)
+    return p_wrist_base, reach
+
+
+def largest_span(hand: HandModel) -> float:
+    """Upper bound [m] on the distance between the thumb's contact and any other finger's:
+    max_k |b_0 - b_k| + reach_0 + reach_k (see :func:`finger_reach`)."""
+    p, reach = finger_reach(hand)
+    return float(np.max(np.linalg.norm(p[1:] - p[0], axis=1) + reach[0] + reach[1:]))

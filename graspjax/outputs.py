@@ -808,10 +808,15 @@ def load_sweep_outputs(out_dir) -> tuple[dict, dict[str, np.ndarray]]:
     if isinstance(digest, dict):
         verify_file(d / "grasps.npz", digest, "grasps.npz (recorded in summary.json)")
     try:
+        with open(d / "grasps.npz", "rb") as fh:
+            if fh.read(4) != b"PK\x03\x04":
+                raise CheckpointError(f"{d / 'grasps.npz'}: not an .npz file (corrupt, or not written by graspjax)")
         with np.load(d / "grasps.npz", allow_pickle=False) as z:
             grasps = {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise CheckpointError(f"{d}: no grasps.npz (run graspjax sweep --out {d} first)") from None
+    except CheckpointError:
+        raise
     except Exception as exc:  # noqa: BLE001 - zipfile/format errors of a file without a recorded checksum
         raise CheckpointError(f"{d / 'grasps.npz'}: unreadable ({type(exc).__name__}: {exc})") from None
     return summary, grasps

@@ -204,6 +204,12 @@ def load_postures(source="builtin", n_q: int = 15) -> np.ndarray:
         lines = path.read_text().splitlines()
     except FileNotFoundError:
         raise ValueError(f"hand.synergies: {path}: no such file") from None
+    except IsADirectoryError:
+        raise ValueError(f"hand.synergies: {path}: is a directory, not a CSV file") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"hand.synergies: {path}: not a text (UTF-8) CSV file") from None
+    except OSError as exc:
+        raise ValueError(f"hand.synergies: {path}: unreadable ({exc.strerror or exc})") from None
     rows = []
     for k, line in enumerate(lines, 1):
         s = line.strip()
@@ -218,10 +224,16 @@ def load_postures(source="builtin", n_q: int = 15) -> np.ndarray:
             raise ValueError(f"hand.synergies: {path}:{k}: not a number in {s[:60]!r}") from None
         if len(vals) != n_q or not all(np.isfinite(vals)):
             raise ValueError(f"hand.synergies: {path}:{k}: expected {n_q} finite joint angles, got {len(vals)} values")
+        if max(abs(v) for v in vals) > np.pi:
+            raise ValueError(f"hand.synergies: {path}:{k}: joint angles must be radians in [-pi, pi], got "
+                             f"{max(vals, key=abs):g} (degrees?)")
         rows.append(vals)
     if len(rows) < 2:
         raise ValueError(f"hand.synergies: {path}: needs at least 2 postures, found {len(rows)}")
-    return np.asarray(rows, dtype=np.float64)
+    X = np.asarray(rows, dtype=np.float64)
+    if not np.any(np.ptp(X, axis=0) > 0):
+        raise ValueError(f"hand.synergies: {path}: every posture is the same: no synergies to fit")
+    return X
 
 
 def load_synergies(source="builtin", ns: int = 5) -> tuple[np.ndarray, np.ndarray]:
