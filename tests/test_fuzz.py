@@ -65,16 +65,7 @@ def run(argv):
     return code, out.getvalue(), err.getvalue()
 
 
-FAILURES = []
-
-
 def check_outcome(argv, code, out, err):
-    if FAILURES is not None and __import__("os").environ.get("FUZZ_COLLECT"):
-        bad = "Traceback" in err or code not in (0, 2) or (code == 2 and not err.strip().splitlines()[-1:][0:1])
-        if bad or (code == 2 and not err.strip().splitlines()[-1].startswith("graspjax: error: ")):
-            FAILURES.append((argv, code, err.strip().splitlines()[-3:]))
-            print("FAIL", argv, code, err.strip().splitlines()[-3:], file=__import__("sys").__stdout__)
-        return
     where = f"{argv!r}\nstderr: {err[-2000:]}"
     assert "Traceback" not in err and "Traceback" not in out, where
     assert code in (0, 2), where
