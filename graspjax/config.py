@@ -491,7 +491,9 @@ def config_to_toml(cfg: SweepConfig) -> str:
             if isinstance(v, bool):
                 lines.append(f"{k} = {'true' if v else 'false'}")
             else:
-                lines.append(f"{k} = {json.dumps(v)}")
+                # JSON numbers, lists and strings are TOML, except ASCII-only JSON's surrogate-pair
+                # escapes of characters beyond U+FFFF and a literal DEL (found by tests/test_properties.py)
+                lines.append(f"{k} = " + json.dumps(v, ensure_ascii=False).replace("\x7f", "\\u007f"))
         lines.append("")
     return "\n".join(lines)
 

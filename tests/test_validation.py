@@ -99,7 +99,9 @@ def test_reach_bound_is_conservative(rng):
     hand = gj.dlr_hit2(0.01)
     p_base, reach = gj.finger_reach(hand)
     q = rng.uniform(np.asarray(hand.q_min), np.asarray(hand.q_max), size=(2000, 15))
-    tips = np.asarray(gj.fingertip_positions(hand, q, np.zeros(6)))  # wrist frame = world
+    import jax
+
+    tips = np.asarray(jax.jit(gj.fingertip_positions)(hand, q, np.zeros(6)))  # wrist frame = world
     dist = np.linalg.norm(tips - p_base[None], axis=-1) + float(hand.fingertip_radius)
     assert np.all(dist <= reach[None] + 1e-12)
     assert dist.max() > 0.9 * reach.max()  # and not vacuous
