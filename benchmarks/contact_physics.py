@@ -22,13 +22,16 @@ import pathlib
 import time
 
 import jax
-import numpy as np
 
-from benchmarks._common import RESULTS, machine_info
-from graspjax.outputs import write_json_atomic
-from graspjax import physics
-from graspjax.config import load_config
-from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep
+jax.config.update("jax_enable_x64", True)  # as every benchmark (graspjax.sweep runs in float64 anyway)
+
+import numpy as np  # noqa: E402
+
+from benchmarks._common import RESULTS, machine_info  # noqa: E402
+from graspjax.outputs import write_json_atomic  # noqa: E402
+from graspjax import physics  # noqa: E402
+from graspjax.config import load_config  # noqa: E402
+from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep  # noqa: E402
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 OBJECTS = {
