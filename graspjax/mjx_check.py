@@ -80,6 +80,17 @@ __all__ = [
     "DEFAULT_TIP_GAP_TOL",
 ]
 
+
+def _import_mjx():
+    """``mujoco.mjx``, imported without the line it prints to stdout when the optional ``warp``
+    package is absent ("Failed to import warp: ..."): the CLI's stdout stays the report."""
+    import contextlib
+    import io
+
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
 DEFAULT_REPORT_RANGE = 0.02  # [m] C MuJoCo reports pairs closer than this (geom margins), probes measure this far
 DEFAULT_PENETRATION_TOL = 5e-4  # [m] allowed overlap (MJX's SDF colliders are approximate to ~0.2 mm at contact)
 DEFAULT_TIP_GAP_TOL = 1e-3  # [m] a fingertip farther than this from the surface does not touch
@@ -271,7 +282,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
     Raises:
       ValueError naming the field for bad values, or naming the geom pair MJX lacks.
     """
-    from mujoco import mjx
+    mjx = _import_mjx()
     from mujoco.mjx._src import collision_driver
 
     if not isinstance(hand, HandModel):
@@ -405,7 +416,7 @@ def _segment_min(values: jax.Array, segment_ids: np.ndarray, n: int) -> jax.Arra
 
 
 def _check_one(hm: HandMJX, data0, mjx_model, obj, q: jax.Array, wrist: jax.Array):
-    from mujoco import mjx
+    mjx = _import_mjx()
 
     t = hm._tables
     d = mjx.kinematics(mjx_model, data0.replace(qpos=_qpos(hm, q, wrist)))
@@ -444,7 +455,7 @@ def _check_one(hm: HandMJX, data0, mjx_model, obj, q: jax.Array, wrist: jax.Arra
 
 
 def _compiled(hm: HandMJX, obj, q, wrist):
-    from mujoco import mjx
+    mjx = _import_mjx()
 
     key = (q.shape, str(q.dtype))
     if key not in hm._compiled:
