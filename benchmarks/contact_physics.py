@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
 from graspjax.outputs import write_json_atomic  # noqa: E402
 from graspjax import physics  # noqa: E402
-from graspjax.config import load_config  # noqa: E402
+from graspjax.config import ConfigError, load_config  # noqa: E402
 from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep  # noqa: E402
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
@@ -48,7 +48,11 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) ->
               "problem": {"non_penetration": mode == "penalty"}}
     if obj:
         tables["object"] = obj
-    cfg = cfg.replace(**tables)
+    try:
+        cfg = cfg.replace(**tables)
+    except ConfigError as exc:  # the ⌀4 cm sphere: the finger succession (eq. 4.5) does not fit on it
+        return {"object": key, "config": fname, "object_override": obj, "mode": mode, "restarts": restarts,
+                "seed": seed, "skipped": str(exc)}
     t0 = time.perf_counter()
     res = sweep(cfg, history=False, chunk=chunk)
     t_sweep = time.perf_counter() - t0
@@ -103,6 +107,9 @@ def main(argv=None) -> int:
     print(f"\n{'object':6s} {'mode':10s} {'N':>5s} {'feasible':>8s} {'MJX ok':>7s} {'phys ok':>7s} {'both':>6s} "
           f"{'best-k':>6s} {'best F':>7s}")
     for r in rows:
+        if "skipped" in r:
+            print(f"{r['object']:6s} {r['mode']:10s} skipped: {r['skipped']}")
+            continue
         g = lambda k: r.get(k, float("nan"))  # noqa: E731
         print(f"{r['object']:6s} {r['mode']:10s} {r['restarts']:5d} {r['analytically_feasible_fraction']:8.3f} "
               f"{g('mjx_pass_of_feasible'):7.3f} {g('physics_pass_of_feasible'):7.3f} {g('both_pass_of_feasible'):6.3f} "

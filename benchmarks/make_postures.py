@@ -21,7 +21,7 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import graspjax  # noqa: E402
-from graspjax.config import SweepConfig  # noqa: E402
+from graspjax.config import ConfigError, SweepConfig  # noqa: E402
 from graspjax.outputs import write_text_atomic  # noqa: E402
 
 ROOT = pathlib.Path(__file__).parents[1]
@@ -36,9 +36,14 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     rows, counts = [], []
     for k, (kind, radius) in enumerate(OBJECTS):
-        cfg = SweepConfig().replace(problem={"formulation": "joint", "non_penetration": True, "label": "postures"},
-                                    object={"type": kind, "radius": radius},
-                                    sweep={"restarts": args.restarts, "seed": args.seed + k})
+        try:
+            cfg = SweepConfig().replace(problem={"formulation": "joint", "non_penetration": True, "label": "postures"},
+                                        object={"type": kind, "radius": radius},
+                                        sweep={"restarts": args.restarts, "seed": args.seed + k})
+        except ConfigError as exc:  # e.g. the r = 20 mm sphere: the finger succession does not fit on it
+            counts.append(f"{kind} r={radius:.3f} m: skipped ({exc})")
+            print(counts[-1], flush=True)
+            continue
         res = graspjax.sweep(cfg, history=False)
         q = res.q[res.feasible]
         rows.append(q)
