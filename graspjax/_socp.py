@@ -24,6 +24,8 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from graspjax import _linalg
+
 _REFINEMENT_STEPS = 3
 
 
@@ -237,14 +239,14 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
         K = K.at[n + p :, n + p :].set(-jnp.eye(m, dtype=dtype))
         K_true = K
         K = K.at[:n, :n].add(reg * jnp.eye(n, dtype=dtype)).at[n : n + p, n : n + p].add(-reg * jnp.eye(p, dtype=dtype))
-        lu = jax.scipy.linalg.lu_factor(K)
+        lu = _linalg.lu_factor(K)
 
         def kkt(r1, r2, r3):
             """K [dx; dy; dz] = [r1; r2; r3], K = [[0, Aᵀ, Gcᵀ], [A, 0, 0], [Gc, 0, -W²]]."""
             rhs = jnp.concatenate([r1, r2, W_inv @ r3])
-            sol = jax.scipy.linalg.lu_solve(lu, rhs)
+            sol = _linalg.lu_solve(lu, rhs)
             for _ in range(_REFINEMENT_STEPS):
-                sol = sol + jax.scipy.linalg.lu_solve(lu, rhs - K_true @ sol)
+                sol = sol + _linalg.lu_solve(lu, rhs - K_true @ sol)
             dx, dy, dzt = sol[:n], sol[n : n + p], sol[n + p :]
             return dx, dy, W_inv @ dzt
 

@@ -35,6 +35,8 @@ from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
+
+from graspjax import _linalg
 import optax
 
 __all__ = ["ALSettings", "ALStatus", "ALResult", "ALHistory", "al_solve", "constraint_violation"]
@@ -297,7 +299,7 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
         AAt = A @ A.T
         delta = jnp.maximum(1e3 * finfo.eps * jnp.max(jnp.abs(jnp.diagonal(AAt))), finfo.tiny)
         M = AAt + delta * jnp.eye(AAt.shape[0], dtype=dtype) + jnp.diag(jnp.where(active, 0.0, 1.0))
-        u_new = u - A.T @ jnp.linalg.solve(M, r)
+        u_new = u - A.T @ _linalg.solve(M, r)
         u_next = jnp.where(stop | ~jnp.all(jnp.isfinite(u_new)), u, u_new)
         return (u_next, u_best, viol_best, stop)
 

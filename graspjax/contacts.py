@@ -20,6 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax import _linalg
 from graspjax._validation import as_array, broadcast_batch, check_choice, check_rotations, is_concrete
 from graspjax.kinematics import CONTACT_MODELS
 
@@ -203,14 +204,14 @@ def _qr_of_transpose(G: jax.Array):
 
     Also returns whether G has full row rank 6 numerically: min |R_kk| > sqrt(eps) max |R_kk|.
     """
-    Q, R = jnp.linalg.qr(jnp.swapaxes(G, -1, -2), mode="reduced")
+    Q, R = _linalg.qr(jnp.swapaxes(G, -1, -2))
     d = jnp.abs(jnp.diagonal(R, axis1=-2, axis2=-1))
     full_rank = jnp.min(d, axis=-1) > jnp.sqrt(jnp.finfo(G.dtype).eps) * jnp.max(d, axis=-1)
     return Q, R, full_rank
 
 
 def _solve_upper(R: jax.Array, B: jax.Array) -> jax.Array:
-    return jax.scipy.linalg.solve_triangular(R, B, lower=False)
+    return _linalg.solve_triangular(R, B, lower=False)
 
 
 def _check_G(G) -> jax.Array:

@@ -42,6 +42,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from graspjax import _linalg
 from graspjax import _socp
 from graspjax._validation import as_array, broadcast_batch, check_positive
 
@@ -161,11 +162,11 @@ def _rcond_estimate(K, lu):
     """1-norm reciprocal condition estimate of K from its LU (one Hager/Higham step)."""
     N = K.shape[0]
     e = jnp.where(jnp.arange(N) % 2 == 0, 1.0, -1.0).astype(K.dtype) / N
-    x = jax.scipy.linalg.lu_solve(lu, e)
+    x = _linalg.lu_solve(lu, e)
     xi = jnp.sign(x)
-    v = jax.scipy.linalg.lu_solve(lu, xi, trans=1)
+    v = _linalg.lu_solve(lu, xi, trans=1)
     j = jnp.argmax(jnp.abs(v))
-    x2 = jax.scipy.linalg.lu_solve(lu, jnp.zeros(N, K.dtype).at[j].set(1.0))
+    x2 = _linalg.lu_solve(lu, jnp.zeros(N, K.dtype).at[j].set(1.0))
     inv_norm = jnp.maximum(jnp.sum(jnp.abs(x)) / jnp.sum(jnp.abs(e)), jnp.sum(jnp.abs(x2)))
     K_norm = jnp.max(jnp.sum(jnp.abs(K), axis=0))
     return 1.0 / (K_norm * inv_norm)
@@ -206,7 +207,7 @@ def _polish(G, w, mu, x, y, z, cones, steps: int):
     r = residual(x, y, z)
     for _ in range(steps):  # static, small
         K, _ = _kkt_matrix(G, mu, -Gc @ x, z, cones, D=D)
-        d = jnp.linalg.solve(K, -r)
+        d = _linalg.solve(K, -r)
         x1, y1, z1 = x + d[:n], y + d[n : n + 6], z + d[n + 6 :]
         r1 = residual(x1, y1, z1)
         better = jnp.all(jnp.isfinite(r1)) & (jnp.linalg.norm(r1) < jnp.linalg.norm(r))
@@ -243,10 +244,10 @@ def _attach_derivatives_jvp(primals, tangents):
     r2 = -dw - dG @ f
     r3 = jnp.concatenate([jnp.zeros((nc + 1,), dtype), jnp.stack([dmu * fn, zeros_nc, zeros_nc], axis=1).reshape(-1)])
     rhs = r_eq * jnp.concatenate([r1, r2, -Lz @ r3])  # K sol = rhs  <=>  Ke (sol / c) = r rhs
-    u = jax.scipy.linalg.lu_solve(lu_small, rhs)
+    u = _linalg.lu_solve(lu_small, rhs)
     for _ in range(2):  # refinement toward the unregularized matrix
-        u = u + jax.scipy.linalg.lu_solve(lu_small, rhs - Ke @ u)
-    u = jnp.where(damped > 0, jax.scipy.linalg.lu_solve(lu_dls, Ke.T @ rhs), u)
+        u = u + _linalg.lu_solve(lu_small, rhs - Ke @ u)
+    u = jnp.where(damped > 0, _linalg.lu_solve(lu_dls, Ke.T @ rhs), u)
     sol = c_eq * u
     dx, dy, dz = sol[:n], sol[n : n + p], sol[n + p :]
     ds = r3 - _socp.cone_matrix(nc, mu, dtype) @ dx
@@ -279,13 +280,13 @@ def _solve_one(G, w, mu, max_iterations: int, tol):
     r_eq, c_eq = _equilibrate(K)
     Ke = r_eq[:, None] * K * c_eq[None, :]
     reg_diag = jnp.concatenate([jnp.ones(n, dtype), -jnp.ones(6, dtype), jnp.ones(cones.m, dtype)])
-    lu_small = jax.scipy.linalg.lu_factor(Ke + (1e2 * eps) * jnp.diag(reg_diag))
+    lu_small = _linalg.lu_factor(Ke + (1e2 * eps) * jnp.diag(reg_diag))
     rcond = _rcond_estimate(Ke, lu_small)
     margin = _complementarity_margin(s_k, z_k, cones)
     degenerate = (margin < jnp.sqrt(tol)) | (rcond < _RCOND_DEGENERATE * eps) | ~jnp.isfinite(rcond)
     # degenerate lanes: damped least squares (Keᵀ Ke + δ² I)⁻¹ Keᵀ, δ = √eps -- a finite,
     # min-norm-like generalized derivative where the exact one does not exist
-    lu_dls = jax.scipy.linalg.lu_factor(Ke.T @ Ke + eps * jnp.eye(Ke.shape[0], dtype=dtype))
+    lu_dls = _linalg.lu_factor(Ke.T @ Ke + eps * jnp.eye(Ke.shape[0], dtype=dtype))
     damped = degenerate.astype(dtype)
     lu_small, lu_dls, Ke, Lz, r_eq, c_eq = (jax.lax.stop_gradient(v) for v in (lu_small, lu_dls, Ke, Lz, r_eq, c_eq))
     x, y, z, s = _attach_derivatives(G, w, mu, x_k, y_k, z_k, s_k, (lu_small, lu_dls, Ke, r_eq, c_eq), Lz, damped)

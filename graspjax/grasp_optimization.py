@@ -49,6 +49,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax import _linalg
 from graspjax.augmented_lagrangian import ALResult, ALSettings, ALStatus, al_solve
 from graspjax.config import SweepConfig
 from graspjax.contacts import contact_frames, grasp_matrix, hand_object_jacobian
@@ -222,7 +223,7 @@ def _safe_norm(v, axis=-1):
 def _pinv_forces(G, w_ext, lam):
     """f = G†(-w_ext) + (I - G†G) λ (eq. 4.1) with G† = Gᵀ(GGᵀ)⁻¹."""
     GGt = G @ G.T
-    Gp = jnp.linalg.solve(GGt, G).T  # (3nc, 6)
+    Gp = _linalg.solve(GGt, G).T  # (3nc, 6)
     return Gp @ (-w_ext) + lam - Gp @ (G @ lam)
 
 

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from graspjax import _linalg
 from graspjax._validation import as_array, broadcast_batch, check_choice, check_positive, is_concrete
 from graspjax.contacts import CONTACT_DIMENSIONS, _resolve_frames
 from graspjax.kinematics import CONTACT_MODELS
@@ -84,8 +85,8 @@ def log_manipulability(J: jax.Array) -> jax.Array:
     if r > n:
         return jnp.full(J.shape[:-2], -jnp.inf, dtype=J.dtype)
     if r == n:
-        return jnp.linalg.slogdet(J)[1]
-    R = jnp.linalg.qr(jnp.swapaxes(J, -1, -2), mode="r")
+        return jnp.vectorize(lambda J_: _linalg.slogdet(J_)[1], signature="(n,n)->()")(J)
+    R = jnp.vectorize(lambda Jt: _linalg.qr(Jt)[1], signature="(n,r)->(r,r)")(jnp.swapaxes(J, -1, -2))
     return jnp.sum(jnp.log(jnp.abs(jnp.diagonal(R, axis1=-2, axis2=-1))), axis=-1)
 
 
@@ -163,10 +164,10 @@ def _inverse_squared_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, ja
     """
     eta_hat = eta / jnp.linalg.norm(eta, axis=-1, keepdims=True)  # (k, 6)
     force = H.T @ eta_hat.T  # (nq, k)
-    R = jnp.linalg.qr(H.T, mode="r")  # (6, 6)
+    R = _linalg.qr(H.T)[1]  # (6, 6)
     d = jnp.abs(jnp.diagonal(R))
     full_rank = jnp.min(d) > jnp.sqrt(jnp.finfo(H.dtype).eps) * jnp.max(d)  # else NaN: no 6-D ellipsoid
-    velocity = jax.scipy.linalg.solve_triangular(R.T, eta_hat.T, lower=True)  # (6, k)
+    velocity = _linalg.solve_triangular(R.T, eta_hat.T, lower=True)  # (6, k)
     return jnp.sum(force * force, axis=0), jnp.where(full_rank, jnp.sum(velocity * velocity, axis=0), jnp.nan)
 
 

@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax import _linalg
 from graspjax._validation import as_array, is_concrete
 
 __all__ = [
@@ -132,7 +133,7 @@ def k_weighted_pinv(G, K=1e5):
     Km = _check_K(K, G.shape[-1], G.dtype)
     KGt = Km @ jnp.swapaxes(G, -1, -2)
     GKGt = G @ KGt
-    return jnp.swapaxes(jnp.linalg.solve(GKGt, jnp.swapaxes(KGt, -1, -2)), -1, -2)  # (GKGᵀ symmetric)
+    return jnp.swapaxes(jnp.vectorize(_linalg.solve, signature="(m,m),(m,n)->(m,n)")(GKGt, jnp.swapaxes(KGt, -1, -2)), -1, -2)  # (GKGᵀ symmetric)
 
 
 def synergy_force_basis(G, J, W, K=1e5):

@@ -1,0 +1,191 @@
+"""Small dense linear algebra in plain JAX operations (no LAPACK/cuSOLVER custom calls).
+
+Why: on the CPU, jaxlib 0.10's LAPACK kernels fan a batched factorization out over XLA's
+intra-op thread pool and block until the pieces are done (``ParallelBatchMap``). When every
+pool thread is itself inside such a kernel -- which happens as soon as several CPU devices run
+their shard of a sweep at once (``graspjax sweep --devices``, or the fake devices of
+``--xla_force_host_platform_device_count``) -- nobody is left to run the pieces and the process
+hangs (seen with a 2-device mesh on the 2-core CI machine: both ``tf_XLAEigen`` threads in
+``lapack_dgetrf_ffi`` → ``BlockingCounter::Wait``). The grasp problems only need solves with
+matrices of a few dozen rows, so they are done here with partial-pivoting LU in a
+``fori_loop`` (one vectorized elimination step per column), which is as exact as LAPACK's
+``getrf`` for these sizes, batches under ``vmap`` without custom calls, and runs the same on
+CPU and GPU.
+
+Derivatives: :func:`solve` goes through :func:`jax.lax.custom_linear_solve`, so its JVP and
+VJP are the usual ``A⁻¹(db - dA x)`` and ``-A⁻ᵀ x̄ xᵀ`` (no differentiation through the
+elimination); :func:`slogdet` has the JVP ``tr(A⁻¹ dA)``.
+"""
+
+from __future__ import annotations
+
+
+import jax
+import jax.numpy as jnp
+
+
+def lu_factor(A: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """PA = LU with partial pivoting (row swaps), like LAPACK ``getrf``.
+
+    Args:
+      A: (n, n).
+    Returns:
+      (lu, perm): ``lu`` holds L below the diagonal (unit diagonal implied) and U on and above
+      it; ``perm`` (n,) int32 with ``A[perm] = L U``. A zero pivot is left in U (singular A)
+      and its column of L is zero, as LAPACK does.
+    """
+    A = jnp.asarray(A)
+    n = A.shape[-1]
+    idx = jnp.arange(n)
+
+    def step(k, carry):
+        a, perm = carry
+        p = jnp.argmax(jnp.where(idx >= k, jnp.abs(a[:, k]), -1.0))
+        row_k, row_p = a[k], a[p]
+        a = a.at[k].set(row_p).at[p].set(row_k)
+        perm_k, perm_p = perm[k], perm[p]
+        perm = perm.at[k].set(perm_p).at[p].set(perm_k)
+        pivot = a[k, k]
+        below = idx > k
+        safe = jnp.where(pivot != 0, pivot, 1.0)
+        l = jnp.where(below & (pivot != 0), a[:, k] / safe, 0.0)
+        a = a - l[:, None] * jnp.where(below, a[k], 0.0)[None, :]
+        a = a.at[:, k].set(jnp.where(below, l, a[:, k]))
+        return a, perm
+
+    return jax.lax.fori_loop(0, n, step, (A, jnp.arange(n, dtype=jnp.int32)))
+
+
+def _forward(L, b, unit: bool):
+    """Solve L x = b for lower-triangular L (b: (n,) or (n, k))."""
+    n = L.shape[-1]
+    idx = jnp.arange(n)
+
+    def step(i, x):
+        row = jnp.where(idx < i, L[i], 0.0)
+        r = b[i] - row @ x
+        return x.at[i].set(r if unit else r / L[i, i])
+
+    return jax.lax.fori_loop(0, n, step, jnp.zeros_like(b))
+
+
+def _backward(U, b, unit: bool = False):
+    """Solve U x = b for upper-triangular U."""
+    n = U.shape[-1]
+    idx = jnp.arange(n)
+
+    def step(j, x):
+        i = n - 1 - j
+        row = jnp.where(idx > i, U[i], 0.0)
+        r = b[i] - row @ x
+        return x.at[i].set(r if unit else r / U[i, i])
+
+    return jax.lax.fori_loop(0, n, step, jnp.zeros_like(b))
+
+
+def lu_solve(lu_and_perm, b: jax.Array, trans: int = 0) -> jax.Array:
+    """Solve A x = b (``trans=0``) or Aᵀ x = b (``trans=1``) from :func:`lu_factor`."""
+    lu, perm = lu_and_perm
+    b = jnp.asarray(b, lu.dtype)
+    if trans == 0:
+        return _backward(lu, _forward(lu, b[perm], unit=True))
+    y = _forward(lu.T, b, unit=False)  # Uᵀ y = b
+    z = _backward(lu.T, y, unit=True)  # Lᵀ z = y
+    return jnp.zeros_like(z).at[perm].set(z)  # x = Pᵀ z
+
+
+def solve_triangular(T: jax.Array, b: jax.Array, *, lower: bool) -> jax.Array:
+    """Solve T x = b for triangular T (b: (n,) or (n, k)); differentiable by autodiff."""
+    T = jnp.asarray(T)
+    b = jnp.asarray(b, T.dtype)
+    return _forward(T, b, unit=False) if lower else _backward(T, b)
+
+
+def _solve_one(A, b):
+    lu = lu_factor(jax.lax.stop_gradient(A))
+    return jax.lax.custom_linear_solve(
+        lambda x: A @ x, b, solve=lambda _, r: lu_solve(lu, r), transpose_solve=lambda _, r: lu_solve(lu, r, trans=1))
+
+
+def solve(A: jax.Array, b: jax.Array) -> jax.Array:
+    """x = A⁻¹ b for square A (b: (n,) or (n, k)), like :func:`jax.numpy.linalg.solve`
+    without a batch axis (use ``vmap``). Singular A gives inf/NaN, as LAPACK does."""
+    A = jnp.asarray(A)
+    b = jnp.asarray(b, A.dtype)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or b.shape[0] != A.shape[0] or b.ndim > 2:
+        raise ValueError(f"solve: expected A (n, n) and b (n,) or (n, k), got {A.shape} and {b.shape}")
+    if b.ndim == 1:
+        return _solve_one(A, b)
+    return jax.vmap(lambda col: _solve_one(A, col), in_axes=1, out_axes=1)(b)
+
+
+@jax.custom_jvp
+def slogdet(A: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(sign, log|det A|) of a square A from its LU factors; log|det| = -inf when A is singular."""
+    lu, perm = lu_factor(A)
+    d = jnp.diagonal(lu)
+    n = A.shape[-1]
+    # parity of the permutation: count its cycles (n - cycles transpositions)
+    swaps = _permutation_parity(perm, n)
+    sign = jnp.prod(jnp.sign(d)) * jnp.where(swaps % 2 == 0, 1.0, -1.0).astype(A.dtype)
+    return sign, jnp.sum(jnp.log(jnp.abs(d)))
+
+
+def _permutation_parity(perm, n):
+    visited = jnp.zeros((n,), bool)
+
+    def outer(i, carry):
+        visited, transpositions = carry
+
+        def walk(_, c):
+            v, j, length = c
+            new = ~v[j]
+            return v.at[j].set(True), jnp.where(new, perm[j], j), length + new.astype(jnp.int32)
+
+        v, _, length = jax.lax.fori_loop(0, n, walk, (visited, jnp.asarray(i, perm.dtype), jnp.zeros((), jnp.int32)))
+        return v, transpositions + jnp.maximum(length - 1, 0)
+
+    return jax.lax.fori_loop(0, n, outer, (visited, jnp.zeros((), jnp.int32)))[1]
+
+
+@slogdet.defjvp
+def _slogdet_jvp(primals, tangents):
+    (A,), (dA,) = primals, tangents
+    sign, logdet = slogdet(A)
+    # d log|det A| = tr(A⁻¹ dA); the sign is locally constant
+    return (sign, logdet), (jnp.zeros_like(sign), jnp.trace(solve(A, dA)))
+
+
+def det(A: jax.Array) -> jax.Array:
+    """det A = sign · exp(log|det A|); its derivative det(A) tr(A⁻¹ dA) at regular A."""
+    sign, logdet = slogdet(A)
+    return sign * jnp.exp(logdet)
+
+
+def qr(A: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Reduced QR of a tall A (m, n), m >= n, by Householder reflections (LAPACK ``geqrf`` +
+    ``orgqr``'s convention: R_kk = -sign(a_kk) |a_k|). Returns Q (m, n) with QᵀQ = I and upper
+    triangular R (n, n), A = Q R. Differentiable by autodiff (a zero column gives a zero R row)."""
+    A = jnp.asarray(A)
+    m, n = A.shape
+    if m < n:
+        raise ValueError(f"qr: expected a tall matrix (m >= n), got {A.shape}")
+    rows = jnp.arange(m)
+    tiny = jnp.finfo(A.dtype).tiny
+    R = A
+    vs = []
+    for k in range(n):
+        x = jnp.where(rows >= k, R[:, k], 0.0)
+        norm_x = jnp.sqrt(jnp.sum(x * x) + tiny)
+        alpha = -jnp.where(x[k] >= 0, 1.0, -1.0) * norm_x
+        v = x - alpha * (rows == k)
+        v = v / jnp.sqrt(jnp.sum(v * v) + tiny)
+        R = R - 2.0 * v[:, None] * (v @ R)[None, :]
+        vs.append(v)
+    Q = jnp.eye(m, n, dtype=A.dtype)
+    for v in reversed(vs):
+        Q = Q - 2.0 * v[:, None] * (v @ Q)[None, :]
+    return Q, jnp.triu(R[:n])
+
+
+__all__ = ["qr", "lu_factor", "lu_solve", "solve", "solve_triangular", "slogdet", "det"]

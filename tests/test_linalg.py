@@ -1,0 +1,90 @@
+"""graspjax._linalg (plain-JAX LU/QR/triangular solves) against NumPy's LAPACK and central
+finite differences, and the sweep program free of LAPACK custom calls (the multi-device CPU
+deadlock of jaxlib 0.10's batched LAPACK kernels; see the module docstring)."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from graspjax import _linalg as L
+
+jax.config.update("jax_enable_x64", True)
+RNG = np.random.default_rng(7)
+
+
+@pytest.mark.parametrize("n", [1, 3, 6, 15, 31])
+def test_solve_slogdet_match_lapack(n):
+    A = RNG.normal(size=(n, n))
+    b, B = RNG.normal(size=n), RNG.normal(size=(n, 3))
+    np.testing.assert_allclose(L.solve(A, b), np.linalg.solve(A, b), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(L.solve(A, B), np.linalg.solve(A, B), rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(L.lu_solve(L.lu_factor(A), b, trans=1), np.linalg.solve(A.T, b), rtol=1e-10, atol=1e-10)
+    sign, logdet = L.slogdet(A)
+    ref = np.linalg.slogdet(A)
+    assert float(sign) == ref.sign
+    np.testing.assert_allclose(logdet, ref.logabsdet, rtol=1e-12, atol=1e-12)
+    T = np.triu(A) + n * np.eye(n)
+    np.testing.assert_allclose(L.solve_triangular(T, B, lower=False), np.linalg.solve(T, B), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(L.solve_triangular(T.T, B, lower=True), np.linalg.solve(T.T, B), rtol=1e-12, atol=1e-12)
+
+
+def test_qr_and_singular():
+    M = RNG.normal(size=(15, 6))
+    Q, R = L.qr(M)
+    np.testing.assert_allclose(Q @ R, M, atol=1e-13)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=1e-13)
+    np.testing.assert_allclose(np.abs(R), np.abs(np.linalg.qr(M)[1]), atol=1e-12)
+    assert np.allclose(R, np.triu(R))
+    sign, logdet = L.slogdet(np.ones((3, 3)))
+    assert float(sign) == 0.0 and float(logdet) == -np.inf
+    assert not np.all(np.isfinite(L.solve(np.ones((3, 3)), np.ones(3))))
+    with pytest.raises(ValueError, match="tall"):
+        L.qr(np.ones((2, 3)))
+
+
+def _fd_grad(f, X, eps=1e-6):
+    f = jax.jit(f)
+    g = np.zeros_like(X)
+    for idx in np.ndindex(X.shape):
+        E = np.zeros_like(X)
+        E[idx] = eps
+        g[idx] = (f(X + E) - f(X - E)) / (2 * eps)
+    return g
+
+
+def test_derivatives_match_central_differences():
+    A = RNG.normal(size=(5, 5)) + 3 * np.eye(5)
+    b = RNG.normal(size=5)
+    f = lambda A_: jnp.sum(jnp.sin(L.solve(A_, b))) + L.slogdet(A_)[1]  # noqa: E731
+    np.testing.assert_allclose(jax.jit(jax.grad(f))(A), _fd_grad(f, A), rtol=1e-6, atol=1e-7)
+    fb = lambda b_: jnp.sum(L.solve(A, b_) ** 3)  # noqa: E731
+    np.testing.assert_allclose(jax.grad(fb)(b), _fd_grad(fb, b), rtol=1e-6, atol=1e-7)
+    M = RNG.normal(size=(9, 4))
+    fq = lambda M_: jnp.sum(jnp.sin(L.qr(M_)[1])) + jnp.sum(L.qr(M_)[0] ** 3)  # noqa: E731
+    np.testing.assert_allclose(jax.jit(jax.grad(fq))(M), _fd_grad(fq, M), rtol=1e-6, atol=1e-7)
+    T = np.triu(A)
+    ft = lambda T_: jnp.sum(jnp.sin(L.solve_triangular(T_, b, lower=False)))  # noqa: E731
+    np.testing.assert_allclose(np.triu(jax.grad(ft)(T)), np.triu(_fd_grad(ft, T)), rtol=1e-6, atol=1e-7)
+    # forward mode too (the sweep's polish linearizes)
+    d = RNG.normal(size=A.shape)
+    np.testing.assert_allclose(jax.jvp(f, (A,), (d,))[1], (f(A + 1e-6 * d) - f(A - 1e-6 * d)) / 2e-6, rtol=1e-6)
+
+
+def test_jit_vmap_loop_agree():
+    As = RNG.normal(size=(4, 6, 6)) + 2 * np.eye(6)
+    bs = RNG.normal(size=(4, 6))
+    batched = jax.jit(jax.vmap(L.solve))(As, bs)
+    loop = np.stack([np.asarray(L.solve(a, b)) for a, b in zip(As, bs)])
+    np.testing.assert_array_equal(np.asarray(batched), loop)
+
+
+def test_sweep_program_has_no_lapack_calls():
+    from graspjax import grasp_optimization as go
+
+    cfg = go.SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
+    prob = go.build_problem(cfg)
+    x0, _, _ = go.initial_guesses(prob, cfg, 2, 0)
+    st = go.settings_from_config(cfg, False)
+    text = jax.jit(lambda p, x: go._solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
+    assert "custom_call" not in text or "lapack" not in text.lower()
