@@ -28,6 +28,7 @@ from graspjax import (  # noqa: E402
     grasp_improvement,
     grasp_optimization,
     hand_model,
+    sharding,
     kinematics,
     metrics,
     mjcf,
@@ -87,5 +88,6 @@ from graspjax.mjx_check import ContactReport, ContactStatus, HandMJX, check_cont
 from graspjax.physics import PhysicsReport, validate_grasps  # noqa: E402
 from graspjax.objects import *  # noqa: F403
 from graspjax.synergies import *  # noqa: F403
+from graspjax.sharding import initialize_distributed, resolve_devices  # noqa: E402
 
 __version__ = "0.1.0"

@@ -279,6 +279,14 @@ def _parser() -> argparse.ArgumentParser:
                     "restarts, seed and chunk size are the stored ones); ends with the same results as an "
                     "uninterrupted run")
     sw.add_argument("--chunk", type=int, help="restarts per compiled batch (default min(restarts, 256))")
+    sw.add_argument("--devices", metavar="all|N", help="spread the chunks over N devices (or all) of a 1-D mesh, "
+                    "one chunk per device per step; on a CPU, N devices are made with jax_num_cpu_devices")
+    sw.add_argument("--sharding", choices=("replicas", "spmd"), default="replicas",
+                    help="replicas (default): the one-device program on every device, bit-identical results "
+                    "whatever the device count; spmd: one shard_map program")
+    sw.add_argument("--distributed", action="store_true",
+                    help="several hosts: jax.distributed.initialize from JAX_COORDINATOR_ADDRESS, "
+                    "JAX_NUM_PROCESSES and JAX_PROCESS_ID (one command per host; process 0 writes --out)")
     sw.add_argument("--no-history", action="store_true", help="do not record the per-iteration history")
     sw.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     sw.add_argument("--thesis-constraints", action="store_true",
@@ -308,6 +316,12 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the command line works in float64 throughout
+    if getattr(args, "cmd", None) == "sweep":
+        try:
+            _setup_devices(args)
+        except (ValueError, RuntimeError) as e:
+            print(f"graspjax: error: {e}", file=sys.stderr)
+            return 2
     try:
         if args.cmd == "mjcf":
             import graspjax as gj
@@ -464,6 +478,30 @@ def _resume_settings(args):
     return cfg, chunk, history, out
 
 
+def _setup_devices(args) -> None:
+    """--distributed and --devices, before JAX starts its backends."""
+    import os
+
+    import jax
+
+    if args.devices is not None and args.devices != "all":
+        try:
+            n = int(args.devices)
+        except ValueError:
+            raise UsageError(f"--devices: expected 'all' or a positive integer, got {args.devices!r}") from None
+        if n < 1:
+            raise UsageError(f"--devices must be >= 1, got {n}")
+    if args.distributed:
+        from graspjax.sharding import initialize_distributed
+
+        initialize_distributed()
+    if args.devices is not None and "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+        # a CPU has one JAX device unless told otherwise: make one per requested device (per core
+        # for "all"); only the CPU backend reads this, GPUs are unaffected
+        want = (os.cpu_count() or 1) if args.devices == "all" else int(args.devices)
+        jax.config.update("jax_num_cpu_devices", max(want, 1))
+
+
 def _cmd_sweep(args) -> int:
     import pathlib
 
@@ -514,7 +552,11 @@ def _cmd_sweep(args) -> int:
         print(f"graspjax sweep: {cfg.sweep.restarts} restarts of {what} "
               "(the first batch includes JAX compilation)", file=sys.stderr, flush=True)
         result = sweep(cfg, history=history, chunk=chunk, progress=_Progress(), checkpoint=out / "checkpoint",
-                       stop=stop)
+                       stop=stop, devices=args.devices, sharding=args.sharding)
+    import jax
+
+    if jax.process_index() != 0:  # several hosts: process 0 writes the outputs
+        return 0
     if not result.complete:
         summary = sweep_summary(result)
         summary["resume"] = f"graspjax sweep --resume {out}"

@@ -661,6 +661,7 @@ class SweepResult(NamedTuple):
         ``analytic_pairs`` and ``timings``.
       complete: False when the sweep was stopped (``sweep(stop=...)``): the arrays then hold
         the first restarts only, ``config.sweep.restarts`` the number asked for.
+      devices: the devices the chunks ran on (names); sharding: "replicas" or "spmd".
     """
 
     config: SweepConfig
@@ -688,6 +689,8 @@ class SweepResult(NamedTuple):
     timings: dict
     contact_check: dict | None = None
     complete: bool = True
+    devices: tuple = ()
+    sharding: str = "replicas"
 
     @property
     def reproduction_only(self) -> bool:
@@ -701,16 +704,18 @@ _COMPILED: dict = {}
 def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
     """The compiled solve + check for this problem structure, settings and batch shape (cached:
     every sweep of the same formulation, switches and chunk size reuses one compilation)."""
-    key = (jax.tree.structure(prob), settings, x0.shape, str(x0.dtype),
+    key = (jax.tree.structure(prob), settings, x0.shape, str(x0.dtype), tuple(sorted(d.id for d in x0.devices())),
            tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(prob)))
     if key not in _COMPILED:
-        def run(prob_, x0_):
-            res, ev = solve_grasps(prob_, x0_, settings)
-            checks = check_grasps(prob_, ev.q, ev.wrist, ev.R_world_contact, ev.f)
-            return res, ev, checks
-
-        _COMPILED[key] = jax.jit(run).lower(prob, x0).compile()
+        _COMPILED[key] = jax.jit(functools.partial(_solve_and_check, settings=settings)).lower(prob, x0).compile()
     return _COMPILED[key]
+
+
+def _solve_and_check(prob: GraspProblem, x0, settings: ALSettings):
+    """One chunk's program: solve from every start, evaluate and check the grasps."""
+    res, ev = solve_grasps(prob, x0, settings)
+    checks = check_grasps(prob, ev.q, ev.wrist, ev.R_world_contact, ev.f)
+    return res, ev, checks
 
 
 def _float64(fn):
@@ -745,15 +750,16 @@ def _chunk_arrays(out) -> dict[str, np.ndarray]:
 @_float64
 def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
           history: bool = True, chunk: int | None = None, progress: Callable | bool | None = None,
-          synergies=None, checkpoint=None, stop: Callable[[], bool] | None = None) -> SweepResult:
+          synergies=None, checkpoint=None, stop: Callable[[], bool] | None = None, devices=None,
+          sharding: str = "replicas") -> SweepResult:
     """Run a batched random-restart grasp optimization (the ``graspjax sweep`` job).
 
     Args:
       config: a :class:`SweepConfig` (default: the built-in default sweep).
       restarts, seed: override ``config.sweep``.
       history: keep the per-iteration history (objective, components, violation).
-      chunk: restarts per compiled batch (default min(restarts, 256)); the last chunk is padded
-        so that every chunk reuses one compilation.
+      chunk: restarts per compiled batch and device (default min(restarts, 256)); the last
+        chunk is padded so that every chunk reuses one compilation.
       progress: optional callback ``progress(done, total, feasible, best_objective)`` after
         each chunk; ``True`` prints one line per chunk to stderr, ``False``/``None`` nothing.
       synergies: optional (W, q_mean) for the "synergy" formulation.
@@ -764,6 +770,12 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
       stop: optional callable polled after each chunk (e.g.
         :class:`graspjax.checkpoint.StopOnSignals`); when it returns True the sweep returns the
         restarts finished so far with ``complete=False``.
+      devices: None (one device), "all", a device count N or a list of :class:`jax.Device`: the
+        chunks are spread over a 1-D mesh of these devices, D chunks per step
+        (:mod:`graspjax.sharding`; several hosts after :func:`graspjax.initialize_distributed`).
+      sharding: "replicas" (default: the one-device program on every device -- bit-identical
+        results whatever the device count) or "spmd" (one ``shard_map`` program; identical for
+        every device count >= 2, not bitwise equal to a one-device run).
     Returns:
       :class:`SweepResult` (NumPy arrays). The sweep always runs in float64 (``jax.enable_x64``
         inside the call), whatever the caller's setting. The starts depend only on (config,
@@ -788,6 +800,11 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
             raise ValueError(f"{name}: expected an integer, got {type(v).__name__}")
     if chunk is not None and chunk < 1:
         raise ValueError(f"chunk: must be >= 1, got {chunk}")
+    from graspjax.sharding import MODES, StepRunner, resolve_devices
+
+    if sharding not in MODES:
+        raise ValueError(f"sharding: expected one of {', '.join(MODES)}, got {sharding!r}")
+    devs = resolve_devices(devices)
     if restarts is not None or seed is not None:
         cfg = cfg.replace(sweep={"restarts": cfg.sweep.restarts if restarts is None else int(restarts),
                                  "seed": cfg.sweep.seed if seed is None else int(seed)})
@@ -808,34 +825,53 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         fingerprint = {"config": config_to_dict(cfg), "restarts": n, "chunk": chunk, "history": bool(history),
                        "problem_sha256": array_digest(*jax.tree.leaves(prob)),
                        "x0_sha256": array_digest(x0, q0, wrist0)}
+        if sharding == "spmd" and len(devs) > 1:  # its chunks differ from one-device chunks
+            fingerprint["spmd"] = True
         store = ChunkStore(checkpoint, fingerprint, n_chunks)
         loaded = store.load()
-        store.begin()
-    outputs = []
-    compiled, t_compile = None, 0.0
+        if jax.process_index() == 0:
+            store.begin()
+    results = dict(loaded)
+    runner, t_compile = None, 0.0
     feasible_so_far, best_so_far = 0, math.inf
-    for k in range(n_chunks):
-        if k in loaded:
-            arrays = loaded[k]
-        else:
-            xs = jnp.asarray(x0_padded[k * chunk:(k + 1) * chunk], prob.mu.dtype)
-            if compiled is None:
-                t0 = time.perf_counter()
-                compiled = _compiled_solver(prob, settings, xs)
-                t_compile = time.perf_counter() - t0
-            arrays = _chunk_arrays(jax.device_get(compiled(prob, xs)))
-            if store is not None:
-                store.save(k, arrays)
-        outputs.append(arrays)
+
+    def tally(k, arrays):
+        nonlocal feasible_so_far, best_so_far
         valid = slice(0, chunk - (pad if k == n_chunks - 1 else 0))
         ok = arrays["check_feasible"][valid] & np.isin(arrays["status"][valid], (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
         feasible_so_far += int(ok.sum())
         if ok.any():
             best_so_far = min(best_so_far, float(np.min(arrays["objective"][valid][ok])))
+
+    for k in sorted(loaded):
+        tally(k, loaded[k])
+    pending = [k for k in range(n_chunks) if k not in loaded]
+    D = len(devs)
+    for s in range(0, len(pending), D):
+        ks = pending[s:s + D]
+        slots = ks + [ks[-1]] * (D - len(ks))  # a short last step repeats its last chunk (discarded)
+        x_step = np.concatenate([x0_padded[k * chunk:(k + 1) * chunk] for k in slots]).astype(prob.mu.dtype)
+        if runner is None:
+            t0 = time.perf_counter()
+            runner = StepRunner(functools.partial(_solve_and_check, settings=settings),
+                                lambda p, x: _compiled_solver(p, settings, x), devs, sharding)
+            runner.compile(prob, jnp.asarray(x_step[:chunk]))
+            t_compile = time.perf_counter() - t0
+        for k, out in zip(ks, runner(x_step)):
+            arrays = _chunk_arrays(out)
+            if store is not None and jax.process_index() == 0:  # several hosts: process 0 writes
+                store.save(k, arrays)
+            results[k] = arrays
+            tally(k, arrays)
         if progress is not None:
-            progress(min((k + 1) * chunk, n), n, feasible_so_far, best_so_far)
-        if stop is not None and k < n_chunks - 1 and stop():
+            progress(min(len(results) * chunk, n), n, feasible_so_far, best_so_far)
+        if stop is not None and s + D < len(pending) and stop():
             break
+    outputs = []
+    for k in range(n_chunks):  # the finished chunks from the first on
+        if k not in results:
+            break
+        outputs.append(results[k])
     t_total = time.perf_counter() - t_start
     n_done = min(len(outputs) * chunk, n)
 
@@ -862,7 +898,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         violation=cat("violation"), status=res_status, outer_iterations=cat("outer_iterations"),
         inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
         history_length=hist_len, timings={"compile_s": t_compile, "solve_s": t_total - t_compile, "total_s": t_total},
-        complete=n_done == n,
+        complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=sharding,
     )
 
 

@@ -644,6 +644,7 @@ def sweep_summary(result) -> dict:
         "config": config_to_dict(cfg),
         **environment_info(),
         "timings_s": result.timings,
+        "sweep_devices": {"devices": list(result.devices), "sharding": result.sharding},
         "complete": bool(getattr(result, "complete", True)),
         "restarts_requested": int(cfg.sweep.restarts),
         "restarts": n,

@@ -1,0 +1,73 @@
+"""Restarts over several devices (issue 8): 4 fake CPU devices in a subprocess (the device
+count is fixed before JAX starts), results compared bit for bit with a one-device run."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+import graspjax as gj
+
+HERE = pathlib.Path(__file__).parent
+
+
+@pytest.fixture(scope="module")
+def driver():
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
+    proc = subprocess.run([sys.executable, str(HERE / "_sharding_driver.py")], env=env, capture_output=True,
+                          text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
+def test_fake_devices_seen(driver):
+    assert driver["n_devices_seen"] == 4
+    assert driver["devices_ref"] == ["cpu:0"]
+
+
+@pytest.mark.parametrize("D", [2, 3, 4])
+def test_replicas_bit_identical_to_one_device(driver, D):
+    # 7 restarts in chunks of 2: 4 chunks, the last padded; 3 devices leave two idle slots
+    assert driver["restarts"] == 7
+    assert driver[f"replicas_{D}_devices"] == D
+    assert driver[f"replicas_{D}_equal"] is True
+
+
+def test_spmd_same_for_every_device_count(driver):
+    assert driver["spmd_finite"] is True
+    assert driver["spmd_2_vs_4_equal"] is True
+
+
+def test_stop_and_resume_across_device_counts(driver):
+    # 15 restarts in 8 chunks, stopped after the first step of 4 devices (4 chunks = 8 restarts),
+    # resumed from the checkpoint on 2 devices: the one-device result, bit for bit
+    assert driver["stopped_complete"] is False
+    assert driver["stopped_restarts"] == 8
+    assert driver["stopped_prefix_equal"] is True
+    assert driver["resumed_equal"] is True
+
+
+@pytest.mark.parametrize("bad", [0, -1, "x", 10**6, 2.5, [object()]])
+def test_bad_devices_rejected(bad):
+    with pytest.raises(ValueError, match="devices"):
+        gj.resolve_devices(bad)
+
+
+def test_resolve_devices_forms():
+    import jax
+
+    assert gj.resolve_devices(None) == [jax.devices()[0]]
+    assert gj.resolve_devices("all") == list(jax.devices())
+    assert gj.resolve_devices(1) == [jax.devices()[0]]
+    assert gj.resolve_devices("1") == [jax.devices()[0]]
+    with pytest.raises(ValueError, match="twice"):
+        gj.resolve_devices([jax.devices()[0]] * 2)
+
+
+def test_sweep_rejects_bad_sharding_before_work():
+    with pytest.raises(ValueError, match="sharding"):
+        gj.sweep(restarts=1, sharding="mpi")
