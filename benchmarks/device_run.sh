@@ -4,7 +4,7 @@
 # (not in git; `pip download --no-deps -d .whl mujoco==3.17.0 mujoco-mjx==3.17.0 trimesh optax chex
 # toolz clarabel absl-py etils glfw pyopengl` for the machine's Python). Each step has its own time
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
-#   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of table,contact,baseline,rest
+#   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of table,sharded,contact,baseline,rest
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -18,6 +18,11 @@ run() { local limit=$1; shift; echo "== $* (limit ${limit}s)"; timeout "$limit" 
 case ",$STEPS," in *,table,*)
   run 240 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 4b,4b6,4a --modes thesis,physical \
       --bilevel-restarts 0 --out "$OUT/grasp_sweep_gpu_main.json" ;; esac
+case ",$STEPS," in *,sharded,*)
+  echo "== graspjax sweep --devices all (the sharded path on this host's GPUs; limit 150s)"
+  timeout 150 python3 -m graspjax sweep --restarts 4096 --chunk 4096 --devices all --no-plots --no-history \
+      --out "$OUT/sharded_sweep" 2>&1 | grep -v -i warn | tail -12
+  rm -f "$OUT"/sharded_sweep/grasps.npz ;; esac
 case ",$STEPS," in *,contact,*)
   run 200 -m benchmarks.contact_physics --restarts 1024 --chunk 1024 --out "$OUT/contact_physics_gpu.json" ;; esac
 case ",$STEPS," in *,baseline,*)
