@@ -7,10 +7,12 @@ their shard of a sweep at once (``graspjax sweep --devices``, or the fake device
 ``--xla_force_host_platform_device_count``) -- nobody is left to run the pieces and the process
 hangs (seen with a 2-device mesh on the 2-core CI machine: both ``tf_XLAEigen`` threads in
 ``lapack_dgetrf_ffi`` → ``BlockingCounter::Wait``). The grasp problems only need solves with
-matrices of a few dozen rows, so they are done here with partial-pivoting LU in a
-``fori_loop`` (one vectorized elimination step per column), which is as exact as LAPACK's
-``getrf`` for these sizes, batches under ``vmap`` without custom calls, and runs the same on
-CPU and GPU.
+matrices of a few dozen rows, so where that can happen (:func:`use_plain`: the CPU backend with
+several devices) they are done with the ``plain_*`` functions here -- partial-pivoting LU,
+Householder QR and triangular solves in ``fori_loop`` steps (one vectorized elimination step per
+column), batched under ``vmap`` without custom calls. Everywhere else (one CPU device, GPUs) the
+same names call LAPACK/cuSOLVER through ``jax.numpy.linalg``/``jax.scipy.linalg``, which are
+faster there and keep the results of a one-device run as they were.
 
 Derivatives: :func:`solve` goes through :func:`jax.lax.custom_linear_solve`, so its JVP and
 VJP are the usual ``A⁻¹(db - dA x)`` and ``-A⁻ᵀ x̄ xᵀ`` (no differentiation through the
@@ -20,11 +22,13 @@ elimination); :func:`slogdet` has the JVP ``tr(A⁻¹ dA)``.
 from __future__ import annotations
 
 
+import os
+
 import jax
 import jax.numpy as jnp
 
 
-def lu_factor(A: jax.Array) -> tuple[jax.Array, jax.Array]:
+def plain_lu_factor(A: jax.Array) -> tuple[jax.Array, jax.Array]:
     """PA = LU with partial pivoting (row swaps), like LAPACK ``getrf``.
 
     Args:
@@ -83,7 +87,7 @@ def _backward(U, b, unit: bool = False):
     return jax.lax.fori_loop(0, n, step, jnp.zeros_like(b))
 
 
-def lu_solve(lu_and_perm, b: jax.Array, trans: int = 0) -> jax.Array:
+def plain_lu_solve(lu_and_perm, b: jax.Array, trans: int = 0) -> jax.Array:
     """Solve A x = b (``trans=0``) or Aᵀ x = b (``trans=1``) from :func:`lu_factor`."""
     lu, perm = lu_and_perm
     b = jnp.asarray(b, lu.dtype)
@@ -94,7 +98,7 @@ def lu_solve(lu_and_perm, b: jax.Array, trans: int = 0) -> jax.Array:
     return jnp.zeros_like(z).at[perm].set(z)  # x = Pᵀ z
 
 
-def solve_triangular(T: jax.Array, b: jax.Array, *, lower: bool) -> jax.Array:
+def plain_solve_triangular(T: jax.Array, b: jax.Array, *, lower: bool) -> jax.Array:
     """Solve T x = b for triangular T (b: (n,) or (n, k)); differentiable by autodiff."""
     T = jnp.asarray(T)
     b = jnp.asarray(b, T.dtype)
@@ -102,12 +106,12 @@ def solve_triangular(T: jax.Array, b: jax.Array, *, lower: bool) -> jax.Array:
 
 
 def _solve_one(A, b):
-    lu = lu_factor(jax.lax.stop_gradient(A))
+    lu = plain_lu_factor(jax.lax.stop_gradient(A))
     return jax.lax.custom_linear_solve(
-        lambda x: A @ x, b, solve=lambda _, r: lu_solve(lu, r), transpose_solve=lambda _, r: lu_solve(lu, r, trans=1))
+        lambda x: A @ x, b, solve=lambda _, r: plain_lu_solve(lu, r), transpose_solve=lambda _, r: plain_lu_solve(lu, r, trans=1))
 
 
-def solve(A: jax.Array, b: jax.Array) -> jax.Array:
+def plain_solve(A: jax.Array, b: jax.Array) -> jax.Array:
     """x = A⁻¹ b for square A (b: (n,) or (n, k)), like :func:`jax.numpy.linalg.solve`
     without a batch axis (use ``vmap``). Singular A gives inf/NaN, as LAPACK does."""
     A = jnp.asarray(A)
@@ -120,9 +124,9 @@ def solve(A: jax.Array, b: jax.Array) -> jax.Array:
 
 
 @jax.custom_jvp
-def slogdet(A: jax.Array) -> tuple[jax.Array, jax.Array]:
+def plain_slogdet(A: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(sign, log|det A|) of a square A from its LU factors; log|det| = -inf when A is singular."""
-    lu, perm = lu_factor(A)
+    lu, perm = plain_lu_factor(A)
     d = jnp.diagonal(lu)
     n = A.shape[-1]
     # parity of the permutation: count its cycles (n - cycles transpositions)
@@ -148,21 +152,21 @@ def _permutation_parity(perm, n):
     return jax.lax.fori_loop(0, n, outer, (visited, jnp.zeros((), jnp.int32)))[1]
 
 
-@slogdet.defjvp
+@plain_slogdet.defjvp
 def _slogdet_jvp(primals, tangents):
     (A,), (dA,) = primals, tangents
-    sign, logdet = slogdet(A)
+    sign, logdet = plain_slogdet(A)
     # d log|det A| = tr(A⁻¹ dA); the sign is locally constant
-    return (sign, logdet), (jnp.zeros_like(sign), jnp.trace(solve(A, dA)))
+    return (sign, logdet), (jnp.zeros_like(sign), jnp.trace(plain_solve(A, dA)))
 
 
-def det(A: jax.Array) -> jax.Array:
+def plain_det(A: jax.Array) -> jax.Array:
     """det A = sign · exp(log|det A|); its derivative det(A) tr(A⁻¹ dA) at regular A."""
-    sign, logdet = slogdet(A)
+    sign, logdet = plain_slogdet(A)
     return sign * jnp.exp(logdet)
 
 
-def qr(A: jax.Array) -> tuple[jax.Array, jax.Array]:
+def plain_qr(A: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Reduced QR of a tall A (m, n), m >= n, by Householder reflections (LAPACK ``geqrf`` +
     ``orgqr``'s convention: R_kk = -sign(a_kk) |a_k|). Returns Q (m, n) with QᵀQ = I and upper
     triangular R (n, n), A = Q R. Differentiable by autodiff (a zero column gives a zero R row)."""
@@ -187,5 +191,54 @@ def qr(A: jax.Array) -> tuple[jax.Array, jax.Array]:
         Q = Q - 2.0 * v[:, None] * (v @ Q)[None, :]
     return Q, jnp.triu(R[:n])
 
+# --- the functions the grasp code calls: LAPACK/cuSOLVER by default, plain JAX where it hangs ----
 
-__all__ = ["qr", "lu_factor", "lu_solve", "solve", "solve_triangular", "slogdet", "det"]
+
+def use_plain() -> bool:
+    """True when the plain-JAX versions are used: the CPU backend with more than one device in
+    this process (several CPU devices may run LAPACK kernels at once: the deadlock above), or
+    ``GRASPJAX_PLAIN_LINALG=1``. Decided when a function is traced; constant for a process."""
+    flag = os.environ.get("GRASPJAX_PLAIN_LINALG", "")
+    if flag in ("0", "1"):
+        return flag == "1"
+    return jax.default_backend() == "cpu" and jax.device_count() > 1
+
+
+def lu_factor(A):
+    return plain_lu_factor(A) if use_plain() else jax.scipy.linalg.lu_factor(A)
+
+
+def lu_solve(lu_and_piv, b, trans: int = 0):
+    return plain_lu_solve(lu_and_piv, b, trans) if use_plain() else jax.scipy.linalg.lu_solve(lu_and_piv, b, trans=trans)
+
+
+def solve(A, b):
+    return plain_solve(A, b) if use_plain() else jnp.linalg.solve(A, b)
+
+
+def solve_triangular(T, b, *, lower: bool):
+    return plain_solve_triangular(T, b, lower=lower) if use_plain() else jax.scipy.linalg.solve_triangular(T, b, lower=lower)
+
+
+def slogdet(A):
+    return plain_slogdet(A) if use_plain() else tuple(jnp.linalg.slogdet(A))
+
+
+def qr(A):
+    if use_plain():
+        return plain_qr(A)
+    A = jnp.asarray(A)
+    if A.shape[-2] < A.shape[-1]:
+        raise ValueError(f"qr: expected a tall matrix (m >= n), got {A.shape}")
+    return jnp.linalg.qr(A, mode="reduced")
+
+
+def qr_r(A):
+    """Only the R of :func:`qr` (LAPACK: ``mode="r"``, no Q formed)."""
+    if use_plain():
+        return plain_qr(A)[1]
+    return jnp.linalg.qr(A, mode="r")
+
+
+__all__ = ["qr_r", "det", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular", "use_plain"] + [
+    f"plain_{n}" for n in ("det", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular")]

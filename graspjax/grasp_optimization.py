@@ -705,6 +705,7 @@ def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
     """The compiled solve + check for this problem structure, settings and batch shape (cached:
     every sweep of the same formulation, switches and chunk size reuses one compilation)."""
     key = (jax.tree.structure(prob), settings, x0.shape, str(x0.dtype), tuple(sorted(d.id for d in x0.devices())),
+           _linalg.use_plain(),
            tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(prob)))
     if key not in _COMPILED:
         _COMPILED[key] = jax.jit(functools.partial(_solve_and_check, settings=settings)).lower(prob, x0).compile()

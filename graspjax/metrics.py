@@ -86,7 +86,7 @@ def log_manipulability(J: jax.Array) -> jax.Array:
         return jnp.full(J.shape[:-2], -jnp.inf, dtype=J.dtype)
     if r == n:
         return jnp.vectorize(lambda J_: _linalg.slogdet(J_)[1], signature="(n,n)->()")(J)
-    R = jnp.vectorize(lambda Jt: _linalg.qr(Jt)[1], signature="(n,r)->(r,r)")(jnp.swapaxes(J, -1, -2))
+    R = jnp.vectorize(_linalg.qr_r, signature="(n,r)->(r,r)")(jnp.swapaxes(J, -1, -2))
     return jnp.sum(jnp.log(jnp.abs(jnp.diagonal(R, axis1=-2, axis2=-1))), axis=-1)
 
 
@@ -164,7 +164,7 @@ def _inverse_squared_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, ja
     """
     eta_hat = eta / jnp.linalg.norm(eta, axis=-1, keepdims=True)  # (k, 6)
     force = H.T @ eta_hat.T  # (nq, k)
-    R = _linalg.qr(H.T)[1]  # (6, 6)
+    R = _linalg.qr_r(H.T)  # (6, 6)
     d = jnp.abs(jnp.diagonal(R))
     full_rank = jnp.min(d) > jnp.sqrt(jnp.finfo(H.dtype).eps) * jnp.max(d)  # else NaN: no 6-D ellipsoid
     velocity = _linalg.solve_triangular(R.T, eta_hat.T, lower=True)  # (6, k)

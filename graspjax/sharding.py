@@ -117,9 +117,16 @@ class StepRunner:
 
             self._problems = {i: jax.device_put(problem, self.devices[i]) for i in self.local}
             xs = {i: jax.device_put(x_chunk, self.devices[i]) for i in self.local}
-            # the same program compiled for each device (XLA compiles release the GIL: in parallel)
+            # the same program compiled for each device (XLA compiles release the GIL: in parallel);
+            # the worker threads must trace under the caller's x64 setting, which is thread-local
+            x64 = bool(jax.config.jax_enable_x64)
+
+            def compile_on(i):
+                with jax.enable_x64(x64):
+                    return self.compile_one(self._problems[i], xs[i])
+
             with ThreadPoolExecutor(max_workers=len(self.local)) as pool:
-                futures = {i: pool.submit(self.compile_one, self._problems[i], xs[i]) for i in self.local}
+                futures = {i: pool.submit(compile_on, i) for i in self.local}
                 self._exes = {i: f.result() for i, f in futures.items()}
         else:
             from jax.sharding import PartitionSpec as P

@@ -21,7 +21,7 @@ def same(a, b):
 def main():
     out = {"n_devices_seen": jax.device_count()}
     # the default problem under the thesis' constraints (no clearance terms: a quick compile)
-    cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 25},
+    cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 12},
                                    problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
     kw = dict(restarts=7, seed=3, chunk=2, history=False)
     ref = gj.sweep(cfg, **kw)  # one device: 4 chunks, the last padded

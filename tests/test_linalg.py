@@ -7,7 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from graspjax import _linalg as L
+from graspjax import _linalg
+
+# the plain-JAX versions (used where several CPU devices run at once), checked directly
+L = type("Plain", (), {n: staticmethod(getattr(_linalg, f"plain_{n}"))
+                       for n in ("lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular")})
 
 jax.config.update("jax_enable_x64", True)
 RNG = np.random.default_rng(7)
@@ -79,12 +83,17 @@ def test_jit_vmap_loop_agree():
     np.testing.assert_array_equal(np.asarray(batched), loop)
 
 
-def test_sweep_program_has_no_lapack_calls():
+def test_sweep_program_has_no_lapack_calls(monkeypatch):
     from graspjax import grasp_optimization as go
+
+    monkeypatch.setenv("GRASPJAX_PLAIN_LINALG", "1")  # as on a CPU with several devices
 
     cfg = go.SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
     prob = go.build_problem(cfg)
     x0, _, _ = go.initial_guesses(prob, cfg, 2, 0)
     st = go.settings_from_config(cfg, False)
     text = jax.jit(lambda p, x: go._solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
-    assert "custom_call" not in text or "lapack" not in text.lower()
+    assert "lapack" not in text.lower()
+    monkeypatch.setenv("GRASPJAX_PLAIN_LINALG", "0")  # one CPU device: LAPACK, as before
+    text = jax.jit(lambda p, x: go._solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
+    assert "lapack" in text.lower()
