@@ -71,3 +71,32 @@ def test_resolve_devices_forms():
 def test_sweep_rejects_bad_sharding_before_work():
     with pytest.raises(ValueError, match="sharding"):
         gj.sweep(restarts=1, sharding="mpi")
+
+
+@pytest.mark.skipif(os.environ.get("GRASPJAX_MULTIHOST_TESTS") != "1",
+                    reason="~1.5 min on the 2-core CPU (three processes compile), over CI's budget; set GRASPJAX_MULTIHOST_TESTS=1")
+def test_two_hosts_on_localhost(tmp_path):
+    """jax.distributed over two local processes of 2 CPU devices each (gloo): both processes
+    get the one-process 4-device result, bit for bit."""
+    import socket
+
+    import numpy as np
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = str(sock.getsockname()[1])
+    script = str(HERE / "_multihost_driver.py")
+    outs = [tmp_path / f"p{i}.npz" for i in (0, 1)]
+    procs = [subprocess.Popen([sys.executable, script, str(i), port, str(outs[i])], stderr=subprocess.PIPE, text=True)
+             for i in (0, 1)]
+    for proc in procs:
+        _, err = proc.communicate(timeout=900)
+        assert proc.returncode == 0, err[-3000:]
+    ref_out = tmp_path / "ref.npz"
+    subprocess.run([sys.executable, script, "-1", port, str(ref_out)], check=True, timeout=900, capture_output=True)
+    ref = np.load(ref_out)
+    for out in outs:
+        got = np.load(out)
+        assert int(got["n_devices"]) == 4
+        for key in ("x", "objective", "status"):
+            np.testing.assert_array_equal(got[key], ref[key])
