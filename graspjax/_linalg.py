@@ -160,12 +160,6 @@ def _slogdet_jvp(primals, tangents):
     return (sign, logdet), (jnp.zeros_like(sign), jnp.trace(plain_solve(A, dA)))
 
 
-def plain_det(A: jax.Array) -> jax.Array:
-    """det A = sign · exp(log|det A|); its derivative det(A) tr(A⁻¹ dA) at regular A."""
-    sign, logdet = plain_slogdet(A)
-    return sign * jnp.exp(logdet)
-
-
 def plain_qr(A: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Reduced QR of a tall A (m, n), m >= n, by Householder reflections (LAPACK ``geqrf`` +
     ``orgqr``'s convention: R_kk = -sign(a_kk) |a_k|). Returns Q (m, n) with QᵀQ = I and upper
@@ -240,5 +234,5 @@ def qr_r(A):
     return jnp.linalg.qr(A, mode="r")
 
 
-__all__ = ["qr_r", "det", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular", "use_plain"] + [
-    f"plain_{n}" for n in ("det", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular")]
+__all__ = ["qr_r", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular", "use_plain"] + [
+    f"plain_{n}" for n in ("lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular")]

@@ -129,9 +129,8 @@ class StepRunner:
                 futures = {i: pool.submit(compile_on, i) for i in self.local}
                 self._exes = {i: f.result() for i, f in futures.items()}
         else:
-            from jax.sharding import PartitionSpec as P
-
-            smap = jax.shard_map(self.fn, mesh=self.mesh, in_specs=(P(), P(AXIS)), out_specs=P(AXIS), check_vma=False)
+            smap = jax.shard_map(self.fn, mesh=self.mesh, in_specs=(PartitionSpec(), PartitionSpec(AXIS)),
+                                 out_specs=PartitionSpec(AXIS), check_vma=False)
             x_global = self._global(np.concatenate([np.asarray(x_chunk)] * self.n_devices))
             self._spmd = jax.jit(smap).lower(problem, x_global).compile()
             self._problems = problem
