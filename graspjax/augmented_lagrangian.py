@@ -11,7 +11,8 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
 
     L(x; λ, ν, ρ) = z + Σ λ_k h_k + ½ Σ ρ_k h_k² + Σ (max(0, ν_j + ρ_j g_j)² - ν_j²) / (2 ρ_j)
 
-by L-BFGS (optax's ``scale_by_lbfgs`` with a step cap and a backtracking Armijo line search) in the variables u = x / scale, then
+by L-BFGS (optax's ``scale_by_lbfgs`` direction with a step cap, and an Armijo backtracking line
+search whose trials evaluate L only; the accepted point is differentiated once) in the variables u = x / scale, then
 updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the penalty of every constraint whose
 violation did not shrink by ``reduction`` by ``growth``. Finite box bounds become inequality
 rows of the same Lagrangian.
@@ -172,14 +173,40 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
         return L, (z, comps, constraint_violation(h, g))
 
     value_and_grad = jax.value_and_grad(lagrangian, has_aux=True)
-    # optax.lbfgs with the search direction capped at max_step (2-norm in u) before the line
-    # search: a trust region on every step
-    opt = optax.chain(
+    # the search direction: optax's L-BFGS, capped at max_step (2-norm in u), a trust region on
+    # every step; the step length: the Armijo backtracking of optax.scale_by_backtracking_linesearch
+    # (same rule and constants), written here so that a trial costs one forward evaluation of L and
+    # only the accepted point is differentiated. optax's version linearizes L at every trial and,
+    # under vmap, its lax.cond turns into a select that transposes every trial as well.
+    direction = optax.chain(
         optax.scale_by_lbfgs(memory_size=settings.memory),
         optax.scale(-1.0),
         optax.clip_by_global_norm(settings.max_step),
-        optax.scale_by_backtracking_linesearch(settings.linesearch_steps, decrease_factor=0.5, store_grad=True),
     )
+    slope_rtol, decrease_factor, increase_factor = 1e-4, 0.5, 1.5
+
+    def line_search(u, d, L, grad, lr_prev, lam, nu, rho_e, rho_i):
+        """Armijo backtracking from min(1.5 lr_prev, 1): at most linesearch_steps + 1 trials."""
+        slope = jnp.vdot(d, grad)
+
+        def decrease_error(lr, L_new):
+            err = L_new - L - lr * slope_rtol * slope
+            return jnp.maximum(jnp.where(jnp.isnan(err), jnp.inf, err), 0.0)
+
+        def cond(c):
+            _, err, k = c
+            return ~(err <= 0.0) & (k <= settings.linesearch_steps)
+
+        def body(c):
+            lr, _, k = c
+            lr = jnp.where(k > 0, decrease_factor * lr, lr)
+            L_new = lagrangian(u + lr * d, lam, nu, rho_e, rho_i)[0]
+            return lr, decrease_error(lr, L_new), k + 1
+
+        lr0 = jnp.minimum(increase_factor * lr_prev, 1.0)
+        lr, err, _ = jax.lax.while_loop(cond, body, (lr0, jnp.asarray(jnp.inf, dtype), jnp.zeros((), jnp.int32)))
+        # every trial non-finite: no step, and the caller freezes the lane (status NAN)
+        return jnp.where(jnp.isinf(err), 0.0, lr), jnp.isinf(err)
 
     class Outer(NamedTuple):
         u: jax.Array
@@ -201,6 +228,7 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
         class Inner(NamedTuple):
             u: jax.Array
             state: optax.OptState
+            lr: jax.Array  # the last accepted step length (the next search starts at 1.5x it)
             L: jax.Array
             g: jax.Array
             aux: tuple
@@ -215,32 +243,26 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
             return (s.i < n_inner) & ~s.converged & ~s.bad
 
         def body(s: Inner):
-            def value_fn(u):
-                return lagrangian(u, o.lam, o.nu, o.rho_e, o.rho_i)[0]
-
-            # the line search evaluates L and ∇L at the accepted point and keeps them in its
-            # state (store_grad): one traced value_and_grad per step, not two
-            updates, state = opt.update(s.g, s.state, s.u, value=s.L, grad=s.g, value_fn=value_fn)
-            u_new = optax.apply_updates(s.u, updates)
-            L_new, g_new = optax.tree.get(state, "value"), optax.tree.get(state, "grad")
-            finite = jnp.isfinite(L_new) & jnp.all(jnp.isfinite(g_new)) & jnp.all(jnp.isfinite(u_new))
+            d, state = direction.update(s.g, s.state, s.u)
+            lr, failed = line_search(s.u, d, s.L, s.g, s.lr, o.lam, o.nu, o.rho_e, o.rho_i)
+            u_new = s.u + lr * d
+            (L_new, aux_new), g_new = value_and_grad(u_new, o.lam, o.nu, o.rho_e, o.rho_i)
+            finite = ~failed & jnp.isfinite(L_new) & jnp.all(jnp.isfinite(g_new)) & jnp.all(jnp.isfinite(u_new))
             small_grad = jnp.max(jnp.abs(g_new)) <= settings.gtol
             stalled = jnp.abs(s.L - L_new) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_new))
             keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
+            aux_new = keep(aux_new, s.aux)
             hist = s.hist
             if settings.history:
-                aux_new = lagrangian(u_new, o.lam, o.nu, o.rho_e, o.rho_i)[1]  # forward only
                 idx = jnp.minimum(o.inner_total + s.i, T - 1)
-                z_r, c_r, v_r = keep(aux_new, s.aux)
+                z_r, c_r, v_r = aux_new
                 hist = ALHistory(hist.objective.at[idx].set(z_r), hist.components.at[idx].set(c_r),
                                  hist.violation.at[idx].set(v_r), idx + 1)
-                aux_new = (z_r, c_r, v_r)
-            else:
-                aux_new = s.aux
-            return Inner(keep(u_new, s.u), keep(state, s.state), jnp.where(finite, L_new, s.L), keep(g_new, s.g),
-                         aux_new, s.i + 1, finite & (small_grad | stalled), ~finite, hist)
+            return Inner(keep(u_new, s.u), keep(state, s.state), jnp.where(finite, lr, s.lr),
+                         jnp.where(finite, L_new, s.L), keep(g_new, s.g), aux_new, s.i + 1,
+                         finite & (small_grad | stalled), ~finite, hist)
 
-        s0 = Inner(o.u, opt.init(o.u), L0, grad0, aux0, jnp.zeros((), jnp.int32),
+        s0 = Inner(o.u, direction.init(o.u), jnp.ones((), dtype), L0, grad0, aux0, jnp.zeros((), jnp.int32),
                    jnp.max(jnp.abs(grad0)) <= settings.gtol, ~jnp.isfinite(L0), o.hist)
         s = jax.lax.while_loop(cond, body, s0)
         return s
