@@ -35,24 +35,27 @@ from graspjax.grasp_optimization import apply_contact_check, build_problem, swee
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 OBJECTS = {
-    "cyl4": ("ch4b_joint_cylinder_4cm.toml", {}),
-    "cyl6": ("ch4b_joint_cylinder_6cm.toml", {}),
-    "sph4": ("ch4b_joint_cylinder_4cm.toml", {"type": "sphere", "radius": 0.02}),
+    "cyl4": ("ch4b_joint_cylinder_4cm.toml", {}, {}),
+    "cyl6": ("ch4b_joint_cylinder_6cm.toml", {}, {}),
+    # the ⌀4 cm sphere: the default 16 mm finger succession (eq. 4.5) spans 48 mm, more than the
+    # sphere; 12 mm (36 mm in all) fits, as in the ch. 7 sphere experiment
+    "sph4": ("ch4b_joint_cylinder_4cm.toml", {"type": "sphere", "radius": 0.02}, {"constraints": {"finger_gap": 0.012}}),
 }
 
 
 def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) -> dict:
-    fname, obj = OBJECTS[key]
+    fname, obj, extra = OBJECTS[key]
     cfg = load_config(CONFIGS / fname)
     tables = {"sweep": {"restarts": restarts, "seed": seed}, "hand": {"fingertip_radius": 0.010},
               "problem": {"non_penetration": mode == "penalty"}}
     if obj:
         tables["object"] = obj
+    tables.update(extra)
     try:
         cfg = cfg.replace(**tables)
     except ConfigError as exc:  # the ⌀4 cm sphere: the finger succession (eq. 4.5) does not fit on it
-        return {"object": key, "config": fname, "object_override": obj, "mode": mode, "restarts": restarts,
-                "seed": seed, "skipped": str(exc)}
+        return {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
+                "restarts": restarts, "seed": seed, "skipped": str(exc)}
     t0 = time.perf_counter()
     res = sweep(cfg, history=False, chunk=chunk)
     t_sweep = time.perf_counter() - t0
@@ -62,7 +65,8 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) ->
     cc = res.contact_check
     feas = cc["feasible_analytic"]
     mjx_ok = ~cc["collision"]
-    row = {"object": key, "config": fname, "object_override": obj, "mode": mode, "restarts": restarts, "seed": seed,
+    row = {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
+           "restarts": restarts, "seed": seed,
            "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
            "sweep_s": t_sweep, "mjx_check_s": t_check, "analytic_pairs": cc["analytic_pairs"]}
     idx = np.flatnonzero(feas)
