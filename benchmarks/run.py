@@ -209,13 +209,17 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
 def table_grasp_sweep(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: the reproduction table (graspjax sweep)", "",
              f"Machine: {_machine_line(d['machine'])}.", "",
-             "| experiment | mode | thesis figure | restarts | feasible | best F [N] | median F [N] | median it "
-             "| compile [s] | solve [s] |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "Mode *thesis* = the thesis' constraints only (a reproduction: links may pass through the object); "
+             "*physical* = non-penetration on (the shipped configs). At floor: fraction of restarts feasible with F "
+             "within 0.1 % of the 1.118 N floor (F-only problems).", "",
+             "| experiment | mode | thesis figure | restarts | feasible | at floor | best F [N] | median F [N] | median it "
+             "| compile [s] | solve [s] | restarts / s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         lines.append(f"| {r['experiment']} ({r['config']}) | {r['mode']} | {r.get('thesis_figure', '')} | {r['restarts']} "
-                     f"| {_n(r['feasible_fraction'], '{:.3f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N_feasible'])} "
+                     f"| {_n(r['feasible_fraction'], '{:.3f}')} | {_n(r.get('fraction_at_floor_0.1pct'), '{:.3f}')} "
+                     f"| {_n(r['best_F_N'])} | {_n(r['median_F_N_feasible'])} "
                      f"| {_n(r['median_iterations'], '{:.0f}')} | {_n(r['compile_s'], '{:.1f}')} "
-                     f"| {_n(r['solve_s'], '{:.1f}')} |")
+                     f"| {_n(r['solve_s'], '{:.1f}')} | {_n(r.get('restarts_per_s'), '{:.3g}')} |")
     return lines + [""]
 
 
@@ -239,6 +243,42 @@ def table_kinematics(path: pathlib.Path, d: dict) -> list[str]:
     for r in d["rows"]:
         lines.append(f"| {r['op']} | {r['batch']} | {_n(r['compile_s'], '{:.2f}')} | {_n(r['per_item_us'], '{:.3g}')} "
                      f"| {_n(r['items_per_s'], '{:.3g}')} | {_n(r.get('speedup_vs_mujoco_c'), '{:.3g}')} |")
+    return lines + [""]
+
+
+def table_contact_physics(path: pathlib.Path, d: dict) -> list[str]:
+    lines = [f"### {path.name}: MJX contact check and MuJoCo physics test of the sweep's grasps", "",
+             f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
+             "Modes: *penalty* = non-penetration constraints on (the shipped configs); *no_penalty* = the thesis' "
+             "constraints only (a reproduction: links may pass through the object). Fractions of the analytically "
+             "feasible grasps; best-k = the k best by objective.", "",
+             "| object | mode | restarts | analytically feasible | MJX pass | physics pass | both | best-k both "
+             "| best F [N] | best F both pass [N] | physics grasps / s | failures +x -x +y -y +z -z |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        name = r["object"] + (f" ({', '.join(f'{k}.{kk}={vv}' for k, v in r['config_override'].items() for kk, vv in v.items())})"
+                              if r.get("config_override") else "")
+        if "skipped" in r:
+            lines.append(f"| {name} | {r['mode']} | {r['restarts']} | skipped: {r['skipped']} |" + " |" * 8)
+            continue
+        fails = r.get("physics_failures_per_direction", {})
+        lines.append(f"| {name} | {r['mode']} | {r['restarts']} | {_n(r['analytically_feasible_fraction'], '{:.3f}')} "
+                     f"| {_n(r.get('mjx_pass_of_feasible'), '{:.3f}')} | {_n(r.get('physics_pass_of_feasible'), '{:.3f}')} "
+                     f"| {_n(r.get('both_pass_of_feasible'), '{:.3f}')} | {_n(r.get('best_k_both_pass'), '{:.2f}')} "
+                     f"| {_n(r.get('best_F_N'))} | {_n(r.get('best_F_N_both_pass'))} "
+                     f"| {_n(r.get('physics_grasps_per_s'), '{:.3g}')} | {' '.join(str(v) for v in fails.values())} |")
+    return lines + [""]
+
+
+def table_sharded_sweep(path: pathlib.Path, d: dict) -> list[str]:
+    lines = [f"### {path.name}: graspjax sweep over a device mesh (issue 8)", "",
+             f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
+             "| devices | sharding | restarts | per device per step | feasible | compile [s] | solve [s] | restarts / s "
+             "| feasible / s |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in d["rows"]:
+        lines.append(f"| {r['devices']} ({', '.join(r['device_names'])}) | {r['sharding']} | {r['restarts']} "
+                     f"| {r['chunk_per_device']} | {r['feasible']} | {_n(r['compile_s'], '{:.1f}')} "
+                     f"| {_n(r['solve_s'], '{:.1f}')} | {_n(r['restarts_per_s'], '{:.3g}')} | {_n(r['feasible_per_s'], '{:.3g}')} |")
     return lines + [""]
 
 
@@ -286,6 +326,10 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
             lines += table_gfo(f, d)
         elif f.name.startswith("kinematics"):
             lines += table_kinematics(f, d)
+        elif f.name.startswith("sharded_sweep"):
+            lines += table_sharded_sweep(f, d)
+        elif f.name.startswith("contact_physics"):
+            lines += table_contact_physics(f, d)
         else:
             lines += table_generic(f, d)
     path = write_text_atomic(results / "README.md", "\n".join(lines) + "\n")
