@@ -17,9 +17,9 @@ so that f = G_K^R (-w_ext) + F_s δσ (5.3) balances w_ext for every δσ (G F_s
 
 The thesis' synergy matrix came from CyberGlove recordings that are not published. graspjax
 ships instead a small posture set that the project generated itself (``graspjax/data/
-postures_generated.csv``: collision-free optimized grasps of cylinders and spheres of several
-sizes, made by ``benchmarks/make_postures.py``; they are robot-hand optimizer output, not human
-recordings). :func:`load_postures` reads it or a user's CSV of recorded postures and
+postures_generated.csv``: 59 collision-free optimized grasps of cylinders of five sizes, made
+by ``benchmarks/make_postures.py``, whose docstring says how the set was chosen; they are
+robot-hand optimizer output, not human recordings). :func:`load_postures` reads it or a user's CSV of recorded postures and
 :func:`fit_synergies` / :func:`load_synergies` turn postures into W.
 """
 
