@@ -396,8 +396,7 @@ def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: in
     starts one after another (like the SciPy baselines): a throughput figure over n starts, not
     over one lucky or unlucky start.
 
-    float32 runs with x64 disabled (as a float32 user would run it; with x64 on, optax's line
-    search meets a float64 cotangent and fails) and the solver tolerance ``float32_tol`` (the
+    float32 runs with x64 disabled (as a float32 user would run it) and the solver tolerance ``float32_tol`` (the
     configs' 1e-7, in 1 cm units, is below float32's resolution: every lane would end
     "infeasible"); the results are re-checked in float64 with check_grasps' 1e-6."""
     import contextlib

@@ -187,7 +187,7 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
 
     def line_search(u, d, L, grad, lr_prev, lam, nu, rho_e, rho_i):
         """Armijo backtracking from min(1.5 lr_prev, 1): at most linesearch_steps + 1 trials."""
-        slope = jnp.vdot(d, grad)
+        slope = jnp.sum(d * grad)  # elementwise: no reduced-precision dot on GPUs
 
         def decrease_error(lr, L_new):
             err = L_new - L - lr * slope_rtol * slope
@@ -204,7 +204,7 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
             return lr, decrease_error(lr, L_new), k + 1
 
         lr0 = jnp.minimum(increase_factor * lr_prev, 1.0)
-        lr, err, _ = jax.lax.while_loop(cond, body, (lr0, jnp.asarray(jnp.inf, dtype), jnp.zeros((), jnp.int32)))
+        lr, err, _ = jax.lax.while_loop(cond, body, (lr0, jnp.full_like(L, jnp.inf), jnp.zeros((), jnp.int32)))
         # every trial non-finite: no step, and the caller freezes the lane (status NAN)
         return jnp.where(jnp.isinf(err), 0.0, lr), jnp.isinf(err)
 
