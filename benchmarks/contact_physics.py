@@ -1,7 +1,7 @@
 """Issue 5's study: how many analytically feasible grasps also pass the MJX contact check and the
 MuJoCo physics test, with and without the optimizer's non-penetration constraints.
 
-    python -m benchmarks.contact_physics [--restarts 1024] [--objects cyl4,cyl6,sph4]
+    python -m benchmarks.contact_physics [--restarts 1024] [--objects cyl4,cyl6,sph4] [--no-physics]
                                          [--modes penalty,no_penalty] [--chunk N] [--out PATH]
 
 For each object (⌀4 cm and ⌀6 cm cylinders, ⌀4 cm sphere; 4b joint-angle formulation, F alone,
@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
 from graspjax.outputs import write_json_atomic  # noqa: E402
-from graspjax import physics  # noqa: E402
+from graspjax import mjx_check, physics  # noqa: E402
 from graspjax.config import ConfigError, load_config  # noqa: E402
 from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep  # noqa: E402
 
@@ -43,7 +43,7 @@ OBJECTS = {
 }
 
 
-def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) -> dict:
+def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, physics_test: bool = True) -> dict:
     fname, obj, extra = OBJECTS[key]
     cfg = load_config(CONFIGS / fname)
     tables = {"sweep": {"restarts": restarts, "seed": seed}, "hand": {"fingertip_radius": 0.010},
@@ -59,8 +59,15 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) ->
     t0 = time.perf_counter()
     res = sweep(cfg, history=False, chunk=chunk)
     t_sweep = time.perf_counter() - t0
+    ccfg = cfg.contact_check
+    prob = build_problem(cfg)
+    hm = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=ccfg.unsupported, report_range=ccfg.report_range,
+                                 penetration_tol=ccfg.penetration_tol, tip_gap_tol=ccfg.tip_gap_tol)
     t0 = time.perf_counter()
-    res = apply_contact_check(res)
+    apply_contact_check(res, hand_mjx=hm)
+    t_check_first = time.perf_counter() - t0  # includes compiling the MJX check
+    t0 = time.perf_counter()
+    res = apply_contact_check(res, hand_mjx=hm)  # the same HandMJX: compiled, the steady-state cost
     t_check = time.perf_counter() - t0
     cc = res.contact_check
     feas = cc["feasible_analytic"]
@@ -68,10 +75,14 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) ->
     row = {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
            "restarts": restarts, "seed": seed,
            "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
-           "sweep_s": t_sweep, "mjx_check_s": t_check, "analytic_pairs": cc["analytic_pairs"]}
+           "sweep_s": t_sweep, "sweep_compile_s": res.timings["compile_s"], "sweep_solve_s": res.timings["solve_s"],
+           "mjx_check_s": t_check, "mjx_check_first_s": t_check_first, "analytic_pairs": cc["analytic_pairs"],
+           "feasible_mjx_pass": int((feas & mjx_ok).sum()),
+           "mjx_pass_of_feasible": float(mjx_ok[feas].mean()) if feas.any() else None,
+           # feasible, MJX-checked grasps per second of solve + check, compilation excluded
+           "feasible_mjx_pass_per_s": float((feas & mjx_ok).sum() / (res.timings["solve_s"] + t_check))}
     idx = np.flatnonzero(feas)
-    if idx.size:
-        prob = build_problem(cfg)
+    if idx.size and physics_test:
         t0 = time.perf_counter()
         rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[idx], res.wrist[idx], cfg.physics)
         t_phys = time.perf_counter() - t0
@@ -80,7 +91,7 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None) ->
         k = min(cfg.physics.best_k, idx.size)
         F = res.components[idx, 0]
         row.update({
-            "mjx_pass_of_feasible": float(mjx_ok[idx].mean()), "physics_pass_of_feasible": float(rep.success.mean()),
+            "physics_pass_of_feasible": float(rep.success.mean()),
             "both_pass_of_feasible": float(both.mean()), "best_k": k, "best_k_both_pass": float(both[order[:k]].mean()),
             "best_F_N": float(F.min()), "best_F_N_both_pass": float(F[both].min()) if both.any() else None,
             "median_F_N_feasible": float(np.median(F)),
@@ -98,13 +109,14 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="penalty,no_penalty")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=None)
+    ap.add_argument("--no-physics", action="store_true", help="skip the physics test (sweep + MJX check only)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     out = pathlib.Path(args.out) if args.out else RESULTS / f"contact_physics_{jax.default_backend()}.json"
     rows, info = [], machine_info()
     for key in args.objects.split(","):
         for mode in args.modes.split(","):
-            row = run_one(key, mode, args.restarts, args.seed, args.chunk)
+            row = run_one(key, mode, args.restarts, args.seed, args.chunk, physics_test=not args.no_physics)
             rows.append(row)
             print(json.dumps(row), flush=True)
             write_json_atomic(out, {"machine": info, "rows": rows})
@@ -114,7 +126,7 @@ def main(argv=None) -> int:
         if "skipped" in r:
             print(f"{r['object']:6s} {r['mode']:10s} skipped: {r['skipped']}")
             continue
-        g = lambda k: r.get(k, float("nan"))  # noqa: E731
+        g = lambda k: float("nan") if r.get(k) is None else r[k]  # noqa: E731
         print(f"{r['object']:6s} {r['mode']:10s} {r['restarts']:5d} {r['analytically_feasible_fraction']:8.3f} "
               f"{g('mjx_pass_of_feasible'):7.3f} {g('physics_pass_of_feasible'):7.3f} {g('both_pass_of_feasible'):6.3f} "
               f"{g('best_k_both_pass'):6.3f} {g('best_F_N'):7.4f}")

@@ -4,7 +4,8 @@
 # (not in git; `pip download --no-deps -d .whl mujoco==3.17.0 mujoco-mjx==3.17.0 trimesh optax chex
 # toolz clarabel absl-py etils glfw pyopengl` for the machine's Python). Each step has its own time
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
-#   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of table,sharded,contact,baseline,rest
+#   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of
+#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100) and mjx,bilevel,big,synergy (not yet run)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -31,4 +32,16 @@ case ",$STEPS," in *,baseline,*)
 case ",$STEPS," in *,rest,*)
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6,6s --modes thesis,physical \
       --bilevel-restarts 256 --out "$OUT/grasp_sweep_gpu_rest.json" ;; esac
+case ",$STEPS," in *,mjx,*)  # issue 6: feasible, MJX-checked grasps per second at batch >= 16384
+  run 240 -m benchmarks.contact_physics --restarts 16384 --chunk 16384 --objects cyl4 --modes penalty --no-physics \
+      --out "$OUT/contact_mjx_throughput_gpu.json" ;; esac
+case ",$STEPS," in *,bilevel,*)
+  run 300 -m benchmarks.grasp_sweep --experiments "" --modes thesis --bilevel-restarts 1024 --chunk 1024 \
+      --out "$OUT/grasp_sweep_gpu_bilevel.json" ;; esac
+case ",$STEPS," in *,big,*)  # the largest batches, float64 and float32
+  run 400 -m benchmarks.scipy_baseline --batches 16384,65536 --float32 --scipy-restarts 10 --trust-constr-restarts 0 \
+      --repeats 1 --min-time 0 --no-plot --out "$OUT/scipy_baseline_gpu_thesis_big.json" ;; esac
+case ",$STEPS," in *,synergy,*)  # ch. 5 and the synergistic ch. 6 hand with the current posture set
+  run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6s --modes thesis,physical \
+      --bilevel-restarts 0 --out "$OUT/grasp_sweep_gpu_synergy.json" ;; esac
 ls -la "$OUT"
