@@ -11,7 +11,9 @@ table                     keys
 ``[problem]``             ``formulation`` ("surface" = thesis 4a, "joint" = 4b, "synergy" = ch. 5,
                           "bilevel" = 4a with the exact GFO as inner problem), ``non_penetration``
                           (links with their thickness outside the object and clear of each other
-                          and the palm; default on), ``label`` (free text)
+                          and the palm; default on), ``clearance`` ("analytic": graspjax's exact
+                          capsule/box distances, the default; "mjx": MJX's own collision distances
+                          of the check model as the constraints), ``label`` (free text)
 ``[objective]``           weights ``force`` (wF), ``manipulability`` (wM, term wM·M_ref/M),
                           ``task`` (wC, ch. 6: z = wF F + wC C)
 ``[task]``                ``force_directions``/``velocity_directions`` (lists of 6-vectors),
@@ -56,6 +58,7 @@ __all__ = ["ConfigError", "SweepConfig", "ContactCheckConfig", "PhysicsConfig", 
 
 FORMULATIONS = ("surface", "joint", "synergy", "bilevel")
 OBJECT_TYPES = ("cylinder", "sphere", "box", "ellipsoid")
+CLEARANCE_MODELS = ("analytic", "mjx")
 
 
 class ConfigError(ValueError):
@@ -66,6 +69,7 @@ class ConfigError(ValueError):
 class ProblemConfig:
     formulation: str = "joint"
     non_penetration: bool = True
+    clearance: str = "analytic"
     label: str = "default: 4b joint angles, ⌀4 cm cylinder, collision-free"
 
 
@@ -361,6 +365,10 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
 
     if cfg.problem.formulation not in FORMULATIONS:
         fail("problem.formulation", f"must be one of {', '.join(FORMULATIONS)}, got {cfg.problem.formulation!r}")
+    if cfg.problem.clearance not in CLEARANCE_MODELS:
+        fail("problem.clearance", f"must be one of {', '.join(CLEARANCE_MODELS)}, got {cfg.problem.clearance!r}")
+    if cfg.problem.clearance == "mjx" and not cfg.problem.non_penetration:
+        fail("problem.clearance", "'mjx' is a non-penetration model: it needs problem.non_penetration = true")
     if cfg.object.type not in OBJECT_TYPES:
         fail("object.type", f"must be one of {', '.join(OBJECT_TYPES)}, got {cfg.object.type!r}")
     if cfg.problem.formulation in ("surface", "bilevel") and cfg.object.type == "box":

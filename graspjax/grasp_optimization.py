@@ -119,6 +119,8 @@ class GraspProblem:
     non_penetration: bool = dataclasses.field(metadata=dict(static=True), default=True)
     use_jacobian: bool = dataclasses.field(metadata=dict(static=True), default=False)
     use_task: bool = dataclasses.field(metadata=dict(static=True), default=False)
+    # problem.clearance = "mjx": MJX's distances as the non-penetration rows (static, by identity)
+    mjx_clearance: object = dataclasses.field(metadata=dict(static=True), default=None)
 
     @property
     def n_x(self) -> int:
@@ -208,7 +210,16 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
         non_penetration=cfg.problem.non_penetration,
         use_jacobian=cfg.objective.manipulability > 0 or cfg.objective.task > 0,
         use_task=cfg.objective.task > 0,
+        mjx_clearance=_mjx_clearance(cfg, hand, obj),
     )
+
+
+def _mjx_clearance(cfg: SweepConfig, hand, obj):
+    if not (cfg.problem.non_penetration and cfg.problem.clearance == "mjx"):
+        return None
+    from graspjax.mjx_check import mjx_clearance
+
+    return mjx_clearance(hand, obj, report_range=cfg.contact_check.report_range)
 
 
 # --- the formulations -----------------------------------------------------------------------------
@@ -324,7 +335,11 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     for i, j in _NEIGHBOURS:
         g_parts.append(jnp.reshape((prob.finger_gap - (p_c[i] - p_c[j]) @ y_world_wrist) / LENGTH_SCALE, (1,)))
     g_parts.append((prob.finger_gap - _safe_norm(p_c[1:] - p_c[0][None, :])) / LENGTH_SCALE)
-    if prob.non_penetration:
+    if prob.non_penetration and prob.mjx_clearance is not None:
+        from graspjax.mjx_check import clearance_distances
+
+        g_parts.append(-clearance_distances(prob.mjx_clearance, obj, q, wrist) / LENGTH_SCALE)
+    elif prob.non_penetration:
         from graspjax.clearance import clearance_vector, clearances
 
         g_parts.append(-clearance_vector(clearances(hand, obj, q, wrist)) / LENGTH_SCALE)

@@ -54,6 +54,7 @@ overlap); ``q`` (..., 15) in SPEC §2 order, ``wrist`` (..., 6) = (x, y, z, α, 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import enum
 import xml.etree.ElementTree as ET
 from typing import NamedTuple
@@ -74,6 +75,9 @@ __all__ = [
     "HandMJX",
     "make_hand_mjx",
     "check_contacts",
+    "MJXClearance",
+    "mjx_clearance",
+    "clearance_distances",
     "check_model_xml",
     "DEFAULT_REPORT_RANGE",
     "DEFAULT_PENETRATION_TOL",
@@ -452,6 +456,85 @@ def _check_one(hm: HandMJX, data0, mjx_model, obj, q: jax.Array, wrist: jax.Arra
     finite = jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(wrist)) & ~jnp.any(jnp.isnan(contact.dist))
     status |= jnp.where(finite, 0, int(ContactStatus.NOT_FINITE))
     return ContactReport(ff, fp, body, tip, pair_dist, status == 0, status.astype(jnp.int32))
+
+
+class MJXClearance:
+    """A :class:`HandMJX` and its zero ``mjx.Data`` as a *static* part of a grasp problem
+    (``problem.clearance = "mjx"``): hashed and compared by identity, so that a jitted solver
+    closes over the MJX model as constants. Build with :func:`mjx_clearance`."""
+
+    def __init__(self, hand_mjx: HandMJX, data0):
+        self.hand_mjx, self.data0 = hand_mjx, data0
+
+    def __hash__(self):
+        return id(self)
+
+    def __eq__(self, other):
+        return self is other
+
+    @property
+    def n_rows(self) -> int:
+        t = self.hand_mjx._tables
+        return int(np.count_nonzero(t["finger_finger"] | t["finger_palm"]) + len(t["body_pair"]))
+
+
+def mjx_clearance(hand: HandModel, obj, *, report_range: float = DEFAULT_REPORT_RANGE) -> MJXClearance:
+    """Host-side set-up of MJX's distances as the optimizer's non-penetration constraints.
+
+    The palm–object pair that MJX 3.17 lacks for cylinders and ellipsoids is measured with
+    :func:`graspjax.box_object_distance` (as in the check, ``unsupported="analytic"``).
+    """
+    mjx = _import_mjx()
+    hm = make_hand_mjx(hand, obj, unsupported="analytic", report_range=report_range)
+    return MJXClearance(hm, mjx.make_data(hm.mjx_model))
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def clearance_distances(mc: MJXClearance, obj, q: jax.Array, wrist: jax.Array) -> jax.Array:
+    """MJX's signed distances [m] of every checked non-fingertip pair, for one posture.
+
+    Rows: the finger–finger and finger–palm pairs (in :attr:`HandMJX.pair_names` order), then
+    every non-fingertip hand geom against the object (:attr:`HandMJX.body_geom_names` order).
+    What the rows mean is what MJX's ``Contact.dist`` means (module docstring): exact for
+    closed-form pairs, an approximation for SDF pairs (anything with a cylinder or an
+    ellipsoid), and for convex pairs (boxes) the overlap only -- a separated convex pair reads
+    ``report_range``, with zero derivative. Differentiable JAX (``mjx.kinematics`` and
+    ``mjx.collision``); used as constraints ``distance >= 0``. Derivatives with respect to q
+    and wrist are forward-mode (a JVP rule with the 21-column Jacobian; reverse mode through
+    MJX's collision functions gave NaN gradients here); none with respect to the object.
+    """
+    return _clearance_distances(mc, obj, q, wrist)
+
+
+@clearance_distances.defjvp
+def _clearance_distances_jvp(mc, primals, tangents):
+    obj, q, wrist = primals
+    _, dq, dwrist = tangents
+    d = _clearance_distances(mc, obj, q, wrist)
+    J_q, J_wrist = jax.jacfwd(lambda q_, w_: _clearance_distances(mc, obj, q_, w_), argnums=(0, 1))(q, wrist)
+    return d, J_q @ dq + J_wrist @ dwrist
+
+
+def _clearance_distances(mc: MJXClearance, obj, q: jax.Array, wrist: jax.Array) -> jax.Array:
+    mjx = _import_mjx()
+    hm = mc.hand_mjx
+    t = hm._tables
+    with jax.numpy_rank_promotion("allow"):  # MJX's own code relies on rank promotion (see _compiled)
+        d = mjx.kinematics(hm.mjx_model, mc.data0.replace(qpos=_qpos(hm, q, wrist)))
+        d = mjx.collision(hm.mjx_model, d)
+    pair_dist = _segment_min(d._impl.contact.dist, t["slot_pair"], t["n_pairs"])
+    pair_dist = jnp.where(jnp.asarray(t["convex"]) & (pair_dist > 0), hm.report_range, pair_dist)
+    hand_pairs = np.flatnonzero(t["finger_finger"] | t["finger_palm"])
+    body = pair_dist[np.maximum(t["body_pair"], 0)]
+    if t["palm_analytic"] >= 0:
+        from graspjax.clearance import box_object_distance
+        from graspjax.kinematics import rotation_xyz_fixed
+
+        R_world_wrist = rotation_xyz_fixed(wrist[3:])
+        p_world_palm = wrist[:3] + R_world_wrist @ hm.hand.palm_center
+        body = body.at[t["palm_analytic"]].set(box_object_distance((R_world_wrist, p_world_palm),
+                                                                   hm.hand.palm_half_extents, obj))
+    return jnp.concatenate([pair_dist[hand_pairs], body])
 
 
 def _compiled(hm: HandMJX, obj, q, wrist):

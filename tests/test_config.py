@@ -47,6 +47,9 @@ def test_round_trip():
          r"bad\.toml: task\.force_signs: entries must be \+1 or -1"),
         ("[problem]\nformulation = 'surface'\n[object]\ntype = 'box'\n", r"bad\.toml: object\.type: formulation 'surface' needs"),
         ("not toml ==", r"bad\.toml: not valid TOML"),
+        ("[problem]\nclearance = 'exact'\n", r"bad\.toml: problem\.clearance: must be one of analytic, mjx"),
+        ("[problem]\nclearance = 'mjx'\nnon_penetration = false\n[hand]\nfingertip_radius = 0.0\n",
+         r"bad\.toml: problem\.clearance: 'mjx' is a non-penetration model"),
         # 3 x 16 mm of finger succession do not fit on a 40 mm sphere (no grasp exists), 30 mm would
         ("[object]\ntype = 'sphere'\nradius = 0.02\n", r"bad\.toml: constraints\.finger_gap: the finger succession"),
     ],

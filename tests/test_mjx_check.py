@@ -173,6 +173,33 @@ def test_mjx_agrees_with_analytic_clearances(setup):
     assert compared == len(idx)
 
 
+def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
+    """problem.clearance = "mjx": the constraint rows are the check's own pair distances
+    (finger-finger, finger-palm, non-fingertip hand geoms against the object; the palm-cylinder
+    pair analytic), and their JVP along a joint-angle direction matches central differences."""
+    hand, obj, hm, qs, wrists, rep = setup
+    clr = mc.MJXClearance(hm, mc._import_mjx().make_data(hm.mjx_model))
+    rows = jax.jit(jax.vmap(lambda q, w: mc.clearance_distances(clr, obj, q, w)))(qs, wrists)
+    t = hm._tables
+    pairs = np.flatnonzero(t["finger_finger"] | t["finger_palm"])
+    assert rows.shape == (qs.shape[0], clr.n_rows)
+    # the report marks separated convex pairs +inf (not measured); the rows read report_range there
+    expected = np.where(np.isinf(rep.pair_distance[:, pairs]), hm.report_range, rep.pair_distance[:, pairs])
+    np.testing.assert_allclose(rows[:, :pairs.size], expected, atol=1e-12)
+    body = np.asarray(rows[:, pairs.size:])
+    np.testing.assert_allclose(np.maximum(-body, 0.0), rep.object_penetration, atol=1e-12)
+    assert np.any(body[2] < -1e-3)  # the palm inside the object (posture 2) is a violated row
+    q0, w0 = jax.numpy.asarray(qs[1]), jax.numpy.asarray(wrists[1])
+    dq = jax.numpy.asarray(np.linspace(-1.0, 1.0, q0.shape[0]))
+    fn = jax.jit(lambda q: mc.clearance_distances(clr, obj, q, w0))
+    _, tangent = jax.jit(lambda q: jax.jvp(lambda q_: mc.clearance_distances(clr, obj, q_, w0), (q,), (dq,)))(q0)
+    eps = 1e-6
+    fd = (np.asarray(fn(q0 + eps * dq)) - np.asarray(fn(q0 - eps * dq))) / (2 * eps)
+    closed = np.array([hm.pair_kind[k] == "closed_form" for k in pairs])
+    assert np.abs(fd[:pairs.size][closed]).max() > 1e-2  # the direction moves the fingers
+    np.testing.assert_allclose(np.asarray(tangent)[:pairs.size][closed], fd[:pairs.size][closed], atol=1e-6)
+
+
 def test_missing_mjx_pair_raises_at_setup():
     hand, obj, _, _ = _stored_grasp()
     with pytest.raises(ValueError, match=r"palm \(box\).*object \(cylinder\)|object \(cylinder\).*palm \(box\)"):
