@@ -419,33 +419,41 @@ def _segment_min(values: jax.Array, segment_ids: np.ndarray, n: int) -> jax.Arra
     return jax.ops.segment_min(values, jnp.asarray(segment_ids), num_segments=n)
 
 
-def _check_one(hm: HandMJX, data0, mjx_model, obj, q: jax.Array, wrist: jax.Array):
+def _distances(hm: HandMJX, mjx_model, data0, obj, q: jax.Array, wrist: jax.Array, *, separated_convex):
+    """MJX's kinematics and collision for one posture: (distance per checked pair (P,), with
+    separated convex pairs set to ``separated_convex``; distance of every non-fingertip hand
+    geom to the object (G,), the palm analytic where MJX lacks the pair; MJX's contacts)."""
     mjx = _import_mjx()
-
     t = hm._tables
-    d = mjx.kinematics(mjx_model, data0.replace(qpos=_qpos(hm, q, wrist)))
-    d = mjx.collision(mjx_model, d)
+    with jax.numpy_rank_promotion("allow"):  # MJX's own code relies on rank promotion (see _compiled)
+        d = mjx.kinematics(mjx_model, data0.replace(qpos=_qpos(hm, q, wrist)))
+        d = mjx.collision(mjx_model, d)
     contact = d._impl.contact
     pair_dist = _segment_min(contact.dist, t["slot_pair"], t["n_pairs"])
-    convex = jnp.asarray(t["convex"])
-    measured = pair_dist  # convex pairs: only an overlap is measured
-    pair_dist = jnp.where(convex & (measured > 0), jnp.inf, measured)
-
-    def deepest(mask):
-        return jnp.max(jnp.where(jnp.asarray(mask), jnp.maximum(-pair_dist, 0.0), 0.0))
-
-    ff = deepest(t["finger_finger"])
-    fp = deepest(t["finger_palm"])
-    body_pair = t["body_pair"]
-    body = jnp.maximum(-pair_dist[np.maximum(body_pair, 0)], 0.0)
+    pair_dist = jnp.where(jnp.asarray(t["convex"]) & (pair_dist > 0), separated_convex, pair_dist)
+    body = pair_dist[np.maximum(t["body_pair"], 0)]
     if t["palm_analytic"] >= 0:
         from graspjax.clearance import box_object_distance
         from graspjax.kinematics import rotation_xyz_fixed
 
         R_world_wrist = rotation_xyz_fixed(wrist[3:])
         p_world_palm = wrist[:3] + R_world_wrist @ hm.hand.palm_center
-        d_palm = box_object_distance((R_world_wrist, p_world_palm), hm.hand.palm_half_extents, obj)
-        body = body.at[t["palm_analytic"]].set(jnp.maximum(-d_palm, 0.0))
+        body = body.at[t["palm_analytic"]].set(box_object_distance((R_world_wrist, p_world_palm),
+                                                                   hm.hand.palm_half_extents, obj))
+    return pair_dist, body, contact
+
+
+def _check_one(hm: HandMJX, data0, mjx_model, obj, q: jax.Array, wrist: jax.Array):
+    t = hm._tables
+    # convex pairs: only an overlap is measured; separated ones read +inf (not measured)
+    pair_dist, body_dist, contact = _distances(hm, mjx_model, data0, obj, q, wrist, separated_convex=jnp.inf)
+
+    def deepest(mask):
+        return jnp.max(jnp.where(jnp.asarray(mask), jnp.maximum(-pair_dist, 0.0), 0.0))
+
+    ff = deepest(t["finger_finger"])
+    fp = deepest(t["finger_palm"])
+    body = jnp.maximum(-body_dist, 0.0)
     tip = pair_dist[t["tip_pair"]] + t["probe_offset"]
     tol, gap_tol = hm.penetration_tol, hm.tip_gap_tol
     status = jnp.where(ff > tol, int(ContactStatus.FINGER_FINGER), 0)
@@ -516,24 +524,10 @@ def _clearance_distances_jvp(mc, primals, tangents):
 
 
 def _clearance_distances(mc: MJXClearance, obj, q: jax.Array, wrist: jax.Array) -> jax.Array:
-    mjx = _import_mjx()
     hm = mc.hand_mjx
     t = hm._tables
-    with jax.numpy_rank_promotion("allow"):  # MJX's own code relies on rank promotion (see _compiled)
-        d = mjx.kinematics(hm.mjx_model, mc.data0.replace(qpos=_qpos(hm, q, wrist)))
-        d = mjx.collision(hm.mjx_model, d)
-    pair_dist = _segment_min(d._impl.contact.dist, t["slot_pair"], t["n_pairs"])
-    pair_dist = jnp.where(jnp.asarray(t["convex"]) & (pair_dist > 0), hm.report_range, pair_dist)
+    pair_dist, body, _ = _distances(hm, hm.mjx_model, mc.data0, obj, q, wrist, separated_convex=hm.report_range)
     hand_pairs = np.flatnonzero(t["finger_finger"] | t["finger_palm"])
-    body = pair_dist[np.maximum(t["body_pair"], 0)]
-    if t["palm_analytic"] >= 0:
-        from graspjax.clearance import box_object_distance
-        from graspjax.kinematics import rotation_xyz_fixed
-
-        R_world_wrist = rotation_xyz_fixed(wrist[3:])
-        p_world_palm = wrist[:3] + R_world_wrist @ hm.hand.palm_center
-        body = body.at[t["palm_analytic"]].set(box_object_distance((R_world_wrist, p_world_palm),
-                                                                   hm.hand.palm_half_extents, obj))
     return jnp.concatenate([pair_dist[hand_pairs], body])
 
 
