@@ -6,7 +6,8 @@ MuJoCo physics test, with and without the optimizer's non-penetration constraint
 
 For each object (⌀4 cm and ⌀6 cm cylinders, ⌀4 cm sphere; 4b joint-angle formulation, F alone,
 10 mm fingertip spheres) and mode ("penalty" = non-penetration constraints on, the default;
-"no_penalty" = the thesis' constraints with the same fingertip spheres): a sweep, the MJX check of
+"no_penalty" = the thesis' constraints with the same fingertip spheres; "penalty_push" = non-penetration
+and the objective F + max_k F(f_k) over the six test pushes, ``[objective] disturbance = 1``): a sweep, the MJX check of
 every restart (:func:`graspjax.grasp_optimization.apply_contact_check`) and the physics validation
 (:func:`graspjax.physics.validate_grasps`, C MuJoCo, six pushes) of every analytically feasible
 restart. Reported: the fractions of analytically feasible grasps that pass MJX, physics and both,
@@ -43,11 +44,19 @@ OBJECTS = {
 }
 
 
+# mode "penalty_push": non-penetration on and z = F + wD max_k F(f_k) over the physics test's six
+# pushes ([objective] disturbance, graspjax's addition to the thesis' objective)
+PUSH_WEIGHT = 1.0
+MODES = ("penalty", "no_penalty", "penalty_push")
+
+
 def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, physics_test: bool = True) -> dict:
     fname, obj, extra = OBJECTS[key]
     cfg = load_config(CONFIGS / fname)
     tables = {"sweep": {"restarts": restarts, "seed": seed}, "hand": {"fingertip_radius": 0.010},
-              "problem": {"non_penetration": mode == "penalty"}}
+              "problem": {"non_penetration": mode != "no_penalty"}}
+    if mode == "penalty_push":
+        tables["objective"] = {"disturbance": PUSH_WEIGHT, "disturbance_accel": cfg.physics.force_accel}
     if obj:
         tables["object"] = obj
     tables.update(extra)
@@ -112,6 +121,9 @@ def main(argv=None) -> int:
     ap.add_argument("--no-physics", action="store_true", help="skip the physics test (sweep + MJX check only)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    bad = [m for m in args.modes.split(",") if m not in MODES] + [o for o in args.objects.split(",") if o not in OBJECTS]
+    if bad:
+        ap.error(f"unknown mode or object {bad[0]!r}: modes {', '.join(MODES)}; objects {', '.join(OBJECTS)}")
     out = pathlib.Path(args.out) if args.out else RESULTS / f"contact_physics_{jax.default_backend()}.json"
     rows, info = [], machine_info()
     for key in args.objects.split(","):
@@ -120,14 +132,14 @@ def main(argv=None) -> int:
             rows.append(row)
             print(json.dumps(row), flush=True)
             write_json_atomic(out, {"machine": info, "rows": rows})
-    print(f"\n{'object':6s} {'mode':10s} {'N':>5s} {'feasible':>8s} {'MJX ok':>7s} {'phys ok':>7s} {'both':>6s} "
+    print(f"\n{'object':6s} {'mode':12s} {'N':>5s} {'feasible':>8s} {'MJX ok':>7s} {'phys ok':>7s} {'both':>6s} "
           f"{'best-k':>6s} {'best F':>7s}")
     for r in rows:
         if "skipped" in r:
-            print(f"{r['object']:6s} {r['mode']:10s} skipped: {r['skipped']}")
+            print(f"{r['object']:6s} {r['mode']:12s} skipped: {r['skipped']}")
             continue
         g = lambda k: float("nan") if r.get(k) is None else r[k]  # noqa: E731
-        print(f"{r['object']:6s} {r['mode']:10s} {r['restarts']:5d} {r['analytically_feasible_fraction']:8.3f} "
+        print(f"{r['object']:6s} {r['mode']:12s} {r['restarts']:5d} {r['analytically_feasible_fraction']:8.3f} "
               f"{g('mjx_pass_of_feasible'):7.3f} {g('physics_pass_of_feasible'):7.3f} {g('both_pass_of_feasible'):6.3f} "
               f"{g('best_k_both_pass'):6.3f} {g('best_F_N'):7.4f}")
     print(f"wrote {out}")

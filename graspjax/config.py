@@ -15,7 +15,10 @@ table                     keys
                           capsule/box distances, the default; "mjx": MJX's own collision distances
                           of the check model as the constraints), ``label`` (free text)
 ``[objective]``           weights ``force`` (wF), ``manipulability`` (wM, term wM·M_ref/M),
-                          ``task`` (wC, ch. 6: z = wF F + wC C)
+                          ``task`` (wC, ch. 6: z = wF F + wC C), ``disturbance`` (wD, not in the
+                          thesis: + wD max_k F(f_k), the contact forces that resist each of the
+                          physics test's pushes m × ``disturbance_accel`` [m/s²] along ±x, ±y, ±z,
+                          each with its own λ_k and friction cones; default 0 = off)
 ``[task]``                ``force_directions``/``velocity_directions`` (lists of 6-vectors),
                           ``*_weights``, ``*_signs`` (±1: the exponent of α, β in eq. 2.53; z
                           minimizes C, so -1 asks for a large ratio along that direction)
@@ -78,6 +81,8 @@ class ObjectiveConfig:
     force: float = 1.0
     manipulability: float = 0.0
     task: float = 0.0
+    disturbance: float = 0.0
+    disturbance_accel: float = 10.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -373,11 +378,17 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
         fail("object.type", f"must be one of {', '.join(OBJECT_TYPES)}, got {cfg.object.type!r}")
     if cfg.problem.formulation in ("surface", "bilevel") and cfg.object.type == "box":
         fail("object.type", f"formulation {cfg.problem.formulation!r} needs surface coordinates (cylinder, sphere or ellipsoid)")
-    for key in ("force", "manipulability", "task"):
+    for key in ("force", "manipulability", "task", "disturbance"):
         if getattr(cfg.objective, key) < 0:
             fail(f"objective.{key}", "weights must be >= 0")
-    if cfg.objective.force + cfg.objective.manipulability + cfg.objective.task <= 0:
+    ob = cfg.objective
+    if ob.force + ob.manipulability + ob.task + ob.disturbance <= 0:
         fail("objective", "at least one weight must be positive")
+    if not 0 < ob.disturbance_accel <= 1e3:
+        fail("objective.disturbance_accel", "must be > 0 and <= 1000 m/s² (the pushes are m × disturbance_accel)")
+    if ob.disturbance > 0 and cfg.problem.formulation == "bilevel":
+        fail("objective.disturbance", "is not available for the bilevel formulation: its pushes' exact GFOs have no "
+             "solution wherever the contacts are not force-closed, as at most random starts; use 'surface' or 'joint'")
     t = cfg.task
     for group in ("force", "velocity"):
         n = len(getattr(t, f"{group}_directions"))

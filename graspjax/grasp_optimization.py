@@ -31,6 +31,12 @@ capsule, the mounts and the palm box outside the object, the fingers' capsules c
 other and of the palm. With it off, results satisfy only the thesis' constraints -- links may
 pass through the object (SPEC §5, "Caution") -- and are reported as a reproduction.
 
+Disturbances (``[objective] disturbance`` = wD > 0; graspjax's addition, not in the thesis): x
+ends with a block (λ_1 … λ_6, t) (δσ_k for "synergy"; not for "bilevel"), one force
+parametrization per push w_k of the physics test (:func:`graspjax.push_wrenches`:
+m × ``disturbance_accel`` along ±x, ±y, ±z) with its own cones, the rows F(f_k) - t <= 0, and
+z gains wD t: at a solution t is the largest of the pushes' optimal F (components[3], "F_push").
+
 All lengths in the constraints are divided by ``LENGTH_SCALE`` (1 cm) and forces by 1 N, so the
 solver tolerance applies to comparable numbers; :func:`check_grasps` re-checks every returned
 grasp independently in SI units.
@@ -68,6 +74,7 @@ from graspjax.objects import (
     surface_coordinates,
     surface_frame,
     surface_normal,
+    push_wrenches,
     weight_wrench,
 )
 from graspjax.synergies import k_weighted_pinv
@@ -88,7 +95,7 @@ __all__ = [
 ]
 
 LENGTH_SCALE = 0.01  # [m] constraint scaling of lengths
-COMPONENTS = ("F", "inv_M", "C")  # objective terms: F, M_ref / M, C (unweighted)
+COMPONENTS = ("F", "inv_M", "C", "F_push")  # objective terms: F, M_ref / M, C, worst-push F (unweighted)
 _CONE_SMOOTHING = 1e-8  # [N]
 _NEIGHBOURS = ((1, 2), (2, 3), (3, 4))  # index-middle, middle-ring, ring-pinky along wrist +y
 RIM_MARGIN = 1e-3  # [m] lateral contacts stay this far (plus the fingertip radius) from a cylinder's rims
@@ -108,13 +115,15 @@ class GraspProblem:
     obj: object
     mu: jax.Array  # ()
     w_ext: jax.Array  # (6,) the weight (m g, 0) at the centre of mass
-    weights: jax.Array  # (3,) wF, wM, wC
+    weights: jax.Array  # (4,) wF, wM, wC, wD
     log_m_ref: jax.Array  # () log M_ref (manipulability normalization)
     finger_gap: jax.Array  # () [m]
     task: tuple  # (force dirs (l,6), weights (l,), signs (l,), velocity dirs (v,6), weights, signs)
     W: jax.Array  # (ns, nq) synergy matrix (rows orthonormal), zeros(0, nq) if unused
     q_mean: jax.Array  # (nq,) mean posture of the synergies
     stiffness: jax.Array  # () k [N/m]
+    # (K, 6) disturbance wrenches the grasp must also resist, each with its own forces (K = 0: none)
+    disturbances: jax.Array = None
     formulation: str = dataclasses.field(metadata=dict(static=True), default="joint")
     non_penetration: bool = dataclasses.field(metadata=dict(static=True), default=True)
     use_jacobian: bool = dataclasses.field(metadata=dict(static=True), default=False)
@@ -123,11 +132,26 @@ class GraspProblem:
     mjx_clearance: object = dataclasses.field(metadata=dict(static=True), default=None)
 
     @property
-    def n_x(self) -> int:
+    def n_base(self) -> int:
+        """Length of the formulation's own x (the table above), before the disturbance block."""
         nc, nq = self.hand.n_fingers, self.hand.n_q
         ns = self.W.shape[0]
         return {"surface": 3 * nc + 2 * nc + 6, "joint": 3 * nc + nq + 6, "synergy": 2 * ns + 6,
                 "bilevel": 2 * nc + 6}[self.formulation]
+
+    @property
+    def n_disturbances(self) -> int:
+        return 0 if self.disturbances is None else int(self.disturbances.shape[0])
+
+    @property
+    def n_force_params(self) -> int:
+        """Force parameters per disturbance: λ (3 nc) or δσ (ns)."""
+        return self.W.shape[0] if self.formulation == "synergy" else 3 * self.hand.n_fingers
+
+    @property
+    def n_x(self) -> int:
+        k = self.n_disturbances
+        return self.n_base + (k * self.n_force_params + 1 if k else 0)
 
 
 class GraspEvaluation(NamedTuple):
@@ -139,7 +163,7 @@ class GraspEvaluation(NamedTuple):
     p_world_contact: jax.Array  # (nc, 3)
     R_world_contact: jax.Array  # (nc, 3, 3)
     f: jax.Array  # (nc, 3) contact-frame forces (fn, ft, fo)
-    components: jax.Array  # (3,) F, M_ref/M, C
+    components: jax.Array  # (4,) F, M_ref/M, C, F_push (see COMPONENTS)
     objective: jax.Array  # ()
     h: jax.Array  # equality constraints (scaled)
     g: jax.Array  # inequality constraints g <= 0 (scaled)
@@ -199,13 +223,16 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
         obj=obj,
         mu=jnp.asarray(cfg.contact.mu, dtype),
         w_ext=weight_wrench(obj, jnp.asarray(cfg.contact.gravity, dtype)),
-        weights=jnp.asarray([cfg.objective.force, cfg.objective.manipulability, cfg.objective.task], dtype),
+        weights=jnp.asarray([cfg.objective.force, cfg.objective.manipulability, cfg.objective.task,
+                             cfg.objective.disturbance], dtype),
         log_m_ref=reference_log_manipulability(hand),
         finger_gap=jnp.asarray(cfg.constraints.finger_gap, dtype),
         task=task,
         W=W,
         q_mean=q_mean,
         stiffness=jnp.asarray(cfg.hand.stiffness, dtype),
+        disturbances=push_wrenches(obj, cfg.objective.disturbance_accel) if cfg.objective.disturbance > 0
+        else jnp.zeros((0, 6), dtype),
         formulation=cfg.problem.formulation,
         non_penetration=cfg.problem.non_penetration,
         use_jacobian=cfg.objective.manipulability > 0 or cfg.objective.task > 0,
@@ -276,6 +303,7 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     nc, nq = hand.n_fingers, hand.n_q
     r = hand.fingertip_radius
     dtype = x.dtype
+    x, x_push = x[: prob.n_base], x[prob.n_base:]
     h_parts, g_parts = [], []
     if prob.formulation in ("surface", "bilevel"):
         off = 3 * nc if prob.formulation == "surface" else 0
@@ -318,17 +346,34 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     if prob.use_jacobian or prob.formulation == "synergy":
         J = hand_jacobian(hand, q, wrist, R_c, p_c)
     if prob.formulation in ("surface", "joint"):
-        f = _pinv_forces(G, prob.w_ext, lam)
+        forces = functools.partial(_pinv_forces, G)
     elif prob.formulation == "synergy":
         K = prob.stiffness
         GR = k_weighted_pinv(G, K)
         Fs = (jnp.eye(3 * nc, dtype=dtype) - GR @ G) @ (K * (J @ prob.W.T))
-        f = GR @ (-prob.w_ext) + Fs @ dsigma
+
+        def forces(w, ds):
+            return GR @ (-w) + Fs @ ds
+
+        lam = dsigma
+    if prob.formulation == "bilevel":
+        f = solve_gfo(G, prob.w_ext, prob.mu).f.reshape(nc, 3)
     else:
-        f = solve_gfo(G, prob.w_ext, prob.mu).f
-    f = f.reshape(nc, 3)
-    if prob.formulation != "bilevel":
-        g_parts.append(jnp.sqrt(f[:, 1] ** 2 + f[:, 2] ** 2 + _CONE_SMOOTHING**2) - prob.mu * f[:, 0])
+        f = forces(prob.w_ext, lam).reshape(nc, 3)
+        g_parts.append(_cone_rows(f, prob.mu))
+    F_push = jnp.zeros((), dtype)
+    n_push = prob.n_disturbances
+    if n_push:
+        # the disturbances (objective.disturbance > 0): forces f_k = G†(-w_k) + (I - G†G) λ_k
+        # (eq. 4.1 per push; δσ_k for the synergistic hand, eq. 5.5) with their own cones, and the
+        # epigraph variable t >= F(f_k) for every k (F as eq. 2.29): t is the worst push's F
+        lam_push = x_push[:-1].reshape(n_push, -1)
+        t = x_push[-1]
+        f_push = jax.vmap(forces)(prob.disturbances, lam_push).reshape(n_push, nc, 3)
+        g_parts.append(jax.vmap(_cone_rows, in_axes=(0, None))(f_push, prob.mu))
+        F_k = jnp.sqrt(jnp.sum(f_push[:, :, 0] ** 2, axis=1) + jnp.finfo(dtype).tiny)
+        g_parts.append(F_k - t)
+        F_push = t
 
     # finger succession (eq. 4.5): order along the wrist's y axis (index at +y) and spacing
     y_world_wrist = rotation_xyz_fixed(wrist[3:])[:, 1]
@@ -359,11 +404,16 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
         else:
             H = hand_object_jacobian(G, J)
         C = task_compatibility(H, *prob.task)
-    comps = jnp.stack([F, inv_M, C])
+    comps = jnp.stack([F, inv_M, C, F_push])
     z = prob.weights @ comps
     h = jnp.concatenate(h_parts) if h_parts else jnp.zeros((0,), dtype)
     g = jnp.concatenate([jnp.reshape(v, (-1,)) for v in g_parts])
     return GraspEvaluation(q, wrist, tips, p_c, R_c, f, comps, z, h, g)
+
+
+def _cone_rows(f, mu):
+    """Coulomb cones √(ft² + fo²) - μ fn <= 0 per contact (eq. 4.3, smoothed by 1e-8 N)."""
+    return jnp.sqrt(f[:, 1] ** 2 + f[:, 2] ** 2 + _CONE_SMOOTHING**2) - mu * f[:, 0]
 
 
 def _al_fun(x, prob):
@@ -372,7 +422,23 @@ def _al_fun(x, prob):
 
 
 def variable_bounds_and_scale(prob: GraspProblem):
-    """(lower, upper, scale) of x: joint limits on q for "joint", unbounded otherwise."""
+    """(lower, upper, scale) of x: joint limits on q for "joint", unbounded otherwise.
+
+    The disturbance block (λ_k or δσ_k per push, then t) is unbounded, scaled like λ or δσ.
+    """
+    lo, hi, scale = _base_bounds_and_scale(prob)
+    k = prob.n_disturbances
+    if not k:
+        return lo, hi, scale
+    dtype = scale.dtype
+    m = prob.n_force_params
+    s_lam = 1e-4 if prob.formulation == "synergy" else 1.0
+    extra = jnp.concatenate([jnp.full((k * m,), s_lam, dtype), jnp.ones((1,), dtype)])
+    inf = jnp.full(extra.shape, jnp.inf, dtype)
+    return jnp.concatenate([lo, -inf]), jnp.concatenate([hi, inf]), jnp.concatenate([scale, extra])
+
+
+def _base_bounds_and_scale(prob: GraspProblem):
     hand = prob.hand
     nc, nq = hand.n_fingers, hand.n_q
     dtype = prob.mu.dtype
@@ -493,7 +559,7 @@ def _initial_guesses(prob: GraspProblem, cfg: SweepConfig, n: int, seed: int):
     """Random restarts: (x0 (n, n_x), q0 (n, nq), wrist0 (n, 6)), reproducible from ``seed``.
 
     Joint angles uniform within the limits (shrunk by 5 %), the wrist from
-    :func:`_random_wrists`, λ = 0 and δσ = 0; for "surface"/"bilevel" the contact coordinates
+    :func:`_random_wrists`, λ = 0 and δσ = 0 (also per disturbance); for "surface"/"bilevel" the contact coordinates
     are those of the surface points closest to the initial fingertips; for "synergy" σ is the
     projection of the random posture onto the synergies.
     """
@@ -529,6 +595,10 @@ def _initial_guesses(prob: GraspProblem, cfg: SweepConfig, n: int, seed: int):
         flat = np.concatenate([coords[..., 0], coords[..., 1]], axis=1)
         lam = np.zeros((n, 3 * nc)) if prob.formulation == "surface" else np.zeros((n, 0))
         x0 = np.concatenate([lam, flat, wrist0], axis=1)
+    k = prob.n_disturbances
+    if k:  # λ_k = 0 (δσ_k = 0), t = the push's magnitude |m a| (a lower bound of every F(f_k))
+        t0 = float(np.linalg.norm(np.asarray(prob.disturbances[0, :3], np.float64)))
+        x0 = np.concatenate([x0, np.zeros((n, k * prob.n_force_params)), np.full((n, 1), t0)], axis=1)
     return x0, q0, wrist0
 
 
@@ -664,11 +734,11 @@ class SweepResult(NamedTuple):
       q, wrist, q0, wrist0: final and initial postures.
       p_world_contact (B, nc, 3), R_world_contact (B, nc, 3, 3), f (B, nc, 3) contact-frame
         forces, f_world (B, nc, 3).
-      objective (B,), components (B, 3) (F, M_ref/M, C), violation (B,) solver constraint
+      objective (B,), components (B, 4) (F, M_ref/M, C, F_push: see COMPONENTS), violation (B,) solver constraint
         violation (scaled units), status (B,) :class:`ALStatus`, outer/inner iteration counts.
       checks: :class:`GraspChecks`; feasible (B,) = solver finished feasibly and the checks pass.
       best: index of the feasible restart with the lowest objective (-1 if none).
-      history: dict of (B, T) arrays (objective, violation, F, inv_M, C) or None.
+      history: dict of (B, T) arrays (objective, violation, F, inv_M, C, F_push) or None.
       timings: dict of seconds (compile, solve, total).
       contact_check: None, or after :func:`apply_contact_check` a dict with the MJX
         :class:`graspjax.mjx_check.ContactReport` (NumPy), ``collision`` (B,) bool (lanes that

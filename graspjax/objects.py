@@ -77,6 +77,7 @@ __all__ = [
     "surface_normal",
     "closest_surface_point",
     "weight_wrench",
+    "push_wrenches",
     "volume",
 ]
 
@@ -714,3 +715,21 @@ def volume(obj: AnalyticObject) -> jax.Array:
     if isinstance(obj, Box):
         return 8.0 * jnp.prod(obj.half_extents)
     return (4.0 / 3.0) * jnp.pi * jnp.prod(obj.semi_axes)
+
+
+def push_wrenches(obj: AnalyticObject, accel: float = 10.0) -> jax.Array:
+    """The six disturbance wrenches of the push test: m × ``accel`` along ±x, ±y, ±z of {N}.
+
+    The physics validation (:mod:`graspjax.physics`, the DexGraspBench protocol) pushes the object,
+    gravity off, with these forces at its centre of mass, one at a time; the rows are in its order
+    (+x, -x, +y, -y, +z, -z). The moments about the centre of mass are zero, as in
+    :func:`weight_wrench`; a grasp resists push k with forces f_k where G f_k = -w_k.
+
+    Returns:
+      (6, 6) = (force [N], moment [N m]) per row, in the world frame.
+    """
+    _check_object(obj)
+    m = obj.mass
+    dirs = jnp.concatenate([jnp.eye(3, dtype=m.dtype), -jnp.eye(3, dtype=m.dtype)], axis=0)[jnp.asarray([0, 3, 1, 4, 2, 5])]
+    force = m * jnp.asarray(accel, m.dtype) * dirs
+    return jnp.concatenate([force, jnp.zeros_like(force)], axis=-1)

@@ -230,7 +230,8 @@ def savefig_atomic(fig, path, **savefig_kwargs) -> pathlib.Path:
 
 # --- convergence plot (thesis Figs. 4.5-4.6) ------------------------------------------------
 
-_SERIES_LABELS = {"objective": "z (objective)", "F": "F [N]", "inv_M": "1/M", "C": "C", "Q": "Q"}
+_SERIES_LABELS = {"objective": "z (objective)", "F": "F [N]", "inv_M": "1/M", "C": "C", "Q": "Q",
+                  "F_push": "F, worst push [N]"}
 _VIOLATION_FLOOR = 1e-16  # values <= this (exact feasibility) are drawn at it on the log axis
 _BAND = (10.0, 90.0)  # percentiles of the restart band
 
@@ -356,7 +357,8 @@ def plot_convergence(
     panels = int(bool(series)) + int(violation is not None)
     fig = _new_figure((7.0, 5.2 if panels == 2 else 3.6))
     axes = fig.subplots(panels, 1, sharex=True, squeeze=False, height_ratios=[2, 1][:panels] if panels == 2 else None)[:, 0]
-    colors = {"objective": "black", "F": "tab:blue", "inv_M": "tab:orange", "C": "tab:green", "Q": "tab:purple"}
+    colors = {"objective": "black", "F": "tab:blue", "inv_M": "tab:orange", "C": "tab:green", "Q": "tab:purple",
+              "F_push": "tab:red"}
     palette = iter(["tab:red", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray"])
     top = axes[0] if series else None
     for k, arr in series.items():
@@ -759,8 +761,10 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
                 idx = np.arange(v.shape[1])[None, :]
                 v[idx >= np.asarray(result.history_length)[:, None]] = np.nan  # padding past each restart's end
                 hist[k] = v
+            w = result.config.objective
+            shown = ("F", "inv_M", "C") + (("F_push",) if w.disturbance > 0 else ())
             paths["convergence"] = plot_convergence(out / "convergence.png", hist, title=f"{label}{tag}",
-                                                    best=result.best if result.best >= 0 else None,
+                                                    components=shown, best=result.best if result.best >= 0 else None,
                                                     feasibility_tol=result.config.solver.tol)
         b = result.best if result.best >= 0 else int(np.argmin(result.violation))
         paths["grasp_3d"] = plot_grasp_3d(

@@ -41,3 +41,15 @@ def _gfo_flat(G, w, mu):
 gfo_solve = jax.jit(graspjax.solve_gfo)
 gfo_jacfwd = jax.jit(jax.jacfwd(_gfo_flat, argnums=(0, 1, 2)))
 gfo_jacrev = jax.jit(jax.jacrev(_gfo_flat, argnums=(0, 1, 2)))
+
+
+def clarabel_gfo(G, w, mu):
+    """(status, F*, f*) of min ||fn|| s.t. G f = -w, ||(ft, fo)|| <= mu fn, by Clarabel (the reference)."""
+    import cvxpy as cp
+
+    nc = G.shape[1] // 3
+    f = cp.Variable(3 * nc)
+    cons = [G @ f == -w] + [cp.SOC(mu * f[3 * i], f[3 * i + 1 : 3 * i + 3]) for i in range(nc)]
+    prob = cp.Problem(cp.Minimize(cp.norm(f[0::3])), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13, max_iter=400)
+    return prob.status, prob.value, f.value

@@ -50,6 +50,10 @@ def test_round_trip():
         ("[problem]\nclearance = 'exact'\n", r"bad\.toml: problem\.clearance: must be one of analytic, mjx"),
         ("[problem]\nclearance = 'mjx'\nnon_penetration = false\n[hand]\nfingertip_radius = 0.0\n",
          r"bad\.toml: problem\.clearance: 'mjx' is a non-penetration model"),
+        ("[objective]\ndisturbance = -1.0\n", r"bad\.toml: objective\.disturbance: weights must be >= 0"),
+        ("[objective]\ndisturbance = 1.0\ndisturbance_accel = 0.0\n", r"bad\.toml: objective\.disturbance_accel: must be > 0"),
+        ("[problem]\nformulation = 'bilevel'\nnon_penetration = false\n[objective]\ndisturbance = 1.0\n"
+         "[hand]\nfingertip_radius = 0.0\n", r"bad\.toml: objective\.disturbance: is not available for the bilevel"),
         # 3 x 16 mm of finger succession do not fit on a 40 mm sphere (no grasp exists), 30 mm would
         ("[object]\ntype = 'sphere'\nradius = 0.02\n", r"bad\.toml: constraints\.finger_gap: the finger succession"),
     ],

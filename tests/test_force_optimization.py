@@ -1,5 +1,4 @@
 """solve_gfo against the conic reference (Clarabel through cvxpy), statuses, lane isolation."""
-import cvxpy as cp
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,6 +6,8 @@ import pytest
 
 import graspjax
 from graspjax import GFOStatus
+
+from helpers import clarabel_gfo as reference
 
 solve = jax.jit(graspjax.solve_gfo)
 OBJ = graspjax.cylinder(0.02, 0.15, mass=0.2)
@@ -17,16 +18,6 @@ def cylinder_grasp(rng, nc):
     coords = np.stack([rng.uniform(-0.06, 0.06, nc), rng.uniform(-np.pi, np.pi, nc)], -1)
     p, R = graspjax.surface_frame(OBJ, coords)
     return np.asarray(graspjax.grasp_matrix(p, None, OBJ.position, frames=R))
-
-
-def reference(G, w, mu):
-    """min ||fn|| s.t. G f = -w, ||(ft, fo)|| <= mu fn, by Clarabel."""
-    nc = G.shape[1] // 3
-    f = cp.Variable(3 * nc)
-    cons = [G @ f == -w] + [cp.SOC(mu * f[3 * i], f[3 * i + 1 : 3 * i + 3]) for i in range(nc)]
-    prob = cp.Problem(cp.Minimize(cp.norm(f[0::3])), cons)
-    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13, max_iter=400)
-    return prob.status, prob.value, f.value
 
 
 @pytest.fixture(scope="module")

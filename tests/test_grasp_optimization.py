@@ -26,6 +26,7 @@ from graspjax.config import load_config
 from graspjax.grasp_optimization import build_problem, evaluate_grasp, initial_guesses, sweep
 
 from helpers import central_fd
+from helpers import clarabel_gfo as reference_gfo
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 TOL = 1e-6
@@ -225,18 +226,49 @@ def test_synergy_formulation(synergy_sweep):
         np.testing.assert_allclose(q_mean + W.T @ sigma, res.q[b], atol=1e-12)
 
 
+def test_push_objective_is_the_worst_push_gfo():
+    """objective.disturbance: F_push is the largest of the six pushes' exact GFO optima (Clarabel).
+
+    At the returned contacts every push m × 10 m/s² along ±x, ±y, ±z must be resistible (the
+    reference finds forces), and for every feasible lane F_push (the epigraph t) is no lower than
+    the worst push's optimum and within 0.1 % of it: the worst push's λ_k is optimal. The epigraph
+    rows converge slowly (no lane meets the stationarity test in 2400 steps), so the test asks for
+    feasibility, which the independent check confirms, not for status "converged".
+    """
+    cfg = _small("ch4b_joint_cylinder_4cm.toml", **THESIS, objective={"disturbance": 1.0},
+                 sweep={"restarts": 4, "seed": 1}, solver={"outer_iterations": 8, "inner_iterations": 300})
+    res = sweep(cfg, history=False)
+    assert res.feasible.sum() >= 2
+    obj = build_problem(cfg).obj
+    pushes = np.asarray(graspjax.push_wrenches(obj, cfg.objective.disturbance_accel))
+    np.testing.assert_allclose(np.abs(pushes[:, :3]).sum(axis=1), cfg.object.mass * 10.0, rtol=1e-12)
+    for b in np.flatnonzero(res.feasible):
+        independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
+        G = np.asarray(graspjax.grasp_matrix(res.p_world_contact[b], None, obj.position, frames=res.R_world_contact[b]))
+        refs = [reference_gfo(G, w, cfg.contact.mu) for w in pushes]
+        assert all(r[0].startswith("optimal") for r in refs), [r[0] for r in refs]
+        worst = max(r[1] for r in refs)
+        assert worst - 1e-6 <= res.components[b, 3] <= worst * (1 + 1e-3)
+
+
 @pytest.mark.parametrize("formulation", ["surface", "joint", "synergy"])
 def test_penalty_gradient_matches_finite_differences(formulation):
     """∇ of z + Σh² + Σ max(g, 0)² (what L-BFGS sees) against central differences (float64).
 
     "joint" with non-penetration (the clearances), the others with the thesis' constraints; the
-    M and C terms on ("synergy": C with the regularized H Hᵀ). The bilevel objective's gradient is
+    M and C terms on ("synergy": C with the regularized H Hᵀ) and the six pushes' block
+    (``objective.disturbance``: λ_k or δσ_k, their cones and the epigraph rows F(f_k) <= t). The bilevel objective's gradient is
     the implicit GFO derivative of tests/test_gfo_derivatives.py composed with the contacts."""
     cfg = load_config(None).replace(problem={"formulation": formulation, "non_penetration": formulation == "joint"},
-                                    objective={"manipulability": 0.1, "task": 0.05}, task=TASK,
+                                    objective={"manipulability": 0.1, "task": 0.05, "disturbance": 0.5}, task=TASK,
                                     hand={"fingertip_radius": 0.01 if formulation == "joint" else 0.0})
     prob = build_problem(cfg)
     x = initial_guesses(prob, cfg, 1, seed=11)[0][0]
+    # the six pushes' force parameters (λ_k, δσ_k) away from 0 and t below some F(f_k): every row active
+    rng = np.random.default_rng(5)
+    scale = 1e-4 if formulation == "synergy" else 0.3
+    x[prob.n_base:-1] = scale * rng.normal(size=x.size - prob.n_base - 1)
+    x[-1] = 1.5
 
     def merit(x):
         ev = evaluate_grasp(prob, x)
