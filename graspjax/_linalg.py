@@ -26,6 +26,27 @@ import os
 
 import jax
 import jax.numpy as jnp
+import functools
+
+
+def full_precision(fn):
+    """Trace ``fn`` with full-precision matrix products for 32-bit inputs.
+
+    JAX's default precision for float32 ``dot_general`` on NVIDIA GPUs since Ampere is
+    TensorFloat-32 (10-bit mantissa). That is ~1e-3 relative error in every product, and it
+    wrecks the float32 solver on the GPU: on an H200 every one of 1024 4b restarts ended
+    infeasible after ~260 steps; with full precision 92 % were feasible, as on the CPU.
+    The context is entered while ``fn`` is traced, so it holds inside a user's ``jit``,
+    ``vmap`` or ``grad`` (transposed products keep the primal's precision). It is a no-op on
+    the CPU and for float64.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with jax.default_matmul_precision("highest"):
+            return fn(*args, **kwargs)
+
+    return wrapper
 
 
 def plain_lu_factor(A: jax.Array) -> tuple[jax.Array, jax.Array]:

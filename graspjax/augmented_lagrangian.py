@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from graspjax import _linalg
+from graspjax._linalg import full_precision
 import optax
 
 __all__ = ["ALSettings", "ALStatus", "ALResult", "ALHistory", "al_solve", "constraint_violation"]
@@ -350,6 +351,7 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
     return ALResult(x, z, comps, viol, o.lam, o.nu[:n_ineq_general], status, o.k, o.inner_total, hist)
 
 
+@full_precision
 def al_solve(fun: Callable, x0, data=None, *, lower=None, upper=None, scale=None, settings: ALSettings = ALSettings(),
              batched_data: bool = True):
     """Solve min z(x) s.t. h(x) = 0, g(x) <= 0, lower <= x <= upper for a batch of starts.

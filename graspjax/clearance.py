@@ -61,6 +61,7 @@ from graspjax._validation import as_array, check_positive, check_rotations, vect
 from graspjax.hand_model import HandModel
 from graspjax.kinematics import _finger_geometry_core, rotation_xyz_fixed
 from graspjax.objects import AnalyticObject, Box, Cylinder, Ellipsoid, Sphere
+from graspjax._linalg import full_precision
 
 __all__ = [
     "CAPSULE_NAMES",
@@ -703,6 +704,7 @@ def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Cl
     return Clearances(link_object, tip_object, mount_object, palm_object, finger_finger, link_palm, link_mount)
 
 
+@full_precision
 def clearances(hand: HandModel, obj: AnalyticObject, q: jax.Array, wrist: jax.Array) -> Clearances:
     """Non-penetration clearances of a hand posture and an object (SPEC §5 "Caution").
 

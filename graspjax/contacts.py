@@ -23,6 +23,7 @@ import numpy as np
 from graspjax import _linalg
 from graspjax._validation import as_array, broadcast_batch, check_choice, check_rotations, is_concrete
 from graspjax.kinematics import CONTACT_MODELS
+from graspjax._linalg import full_precision
 
 __all__ = [
     "skew",
@@ -158,6 +159,7 @@ def _resolve_frames(points, normals, frames, reference):
     return contact_frames(normals, reference)
 
 
+@full_precision
 def grasp_matrix(
     points: jax.Array,
     normals: jax.Array | None,
@@ -221,6 +223,7 @@ def _check_G(G) -> jax.Array:
     return G
 
 
+@full_precision
 def grasp_pinv(G: jax.Array) -> jax.Array:
     """Right pseudo-inverse G† = Gᵀ (G Gᵀ)⁻¹ (eq. 2.39).
 
@@ -242,6 +245,7 @@ def grasp_pinv(G: jax.Array) -> jax.Array:
     return jnp.vectorize(core, signature="(6,n)->(n,6)")(G)
 
 
+@full_precision
 def hand_object_jacobian(G: jax.Array, J: jax.Array) -> jax.Array:
     """Hand-object Jacobian H = (G†)ᵀ J = (G Gᵀ)⁻¹ G J (eqs. 2.39-2.40), ν = H q̇ (eq. 2.41).
 

@@ -45,6 +45,7 @@ import jax.numpy as jnp
 from graspjax import _linalg
 from graspjax import _socp
 from graspjax._validation import as_array, broadcast_batch, check_positive
+from graspjax._linalg import full_precision
 
 __all__ = ["GFOResult", "GFOStatus", "solve_gfo"]
 _POLISH_STEPS = 2
@@ -312,6 +313,7 @@ def _solve_one(G, w, mu, max_iterations: int, tol):
     )
 
 
+@full_precision
 def solve_gfo(G, w_ext, mu, *, max_iterations: int = 50, tol: float | None = None) -> GFOResult:
     """Optimal grasp forces for fixed contacts, exact Coulomb cones (eqs. 2.25-2.29); differentiable.
 

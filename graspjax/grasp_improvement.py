@@ -47,6 +47,7 @@ from graspjax.hand_model import HandModel
 from graspjax.kinematics import hand_jacobian, inverse_kinematics
 from graspjax.metrics import joint_limit_distance, log_manipulability
 from graspjax.objects import surface_frame, weight_wrench
+from graspjax._linalg import full_precision
 
 __all__ = [
     "GraspState",
@@ -89,6 +90,7 @@ def _split(p, nc: int):
     return coords, p[2 * nc :]
 
 
+@full_precision
 def grasp_state(hand: HandModel, obj, p) -> GraspState:
     """Contacts, joint angles (IK, eq. 7.11), grasp matrix and the metrics M, Q at p.
 
@@ -120,6 +122,7 @@ def _pose_terms(weights, log_m_ref, state: GraspState):
     return weights[1] * jnp.exp(log_m_ref - state.log_M) + weights[2] * state.Q
 
 
+@full_precision
 def sgi_objective(hand: HandModel, obj, p, *, mu=0.8, weights=(1.0, 1.0, 1.0), log_m_ref=0.0, gravity=(0.0, -9.81, 0.0)):
     """z(p) = wF F*(p) + wM M_ref/M(p) + wQ Q(p) (eq. 7.12) with F* the exact-cone GFO optimum.
 
@@ -163,6 +166,7 @@ def _force_norm(f):
     return jnp.sqrt(jnp.sum(f[0::3] ** 2))
 
 
+@full_precision
 def kkt_sensitivities(hand: HandModel, obj, p, *, mu=0.8, weights=(1.0, 1.0, 1.0), log_m_ref=0.0,
                       gravity=(0.0, -9.81, 0.0)) -> Sensitivities:
     """Thesis ch. 7 sensitivities D = U⁻¹ S of the optimal state (eqs. 7.13-7.20).

@@ -78,6 +78,7 @@ from graspjax.objects import (
     weight_wrench,
 )
 from graspjax.synergies import k_weighted_pinv
+from graspjax._linalg import full_precision
 
 __all__ = [
     "GraspProblem",
@@ -297,6 +298,7 @@ def _contacts_from_tips(prob: GraspProblem, tips):
     return p_c, R_c, (sd - r) / LENGTH_SCALE
 
 
+@full_precision
 def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     """The grasp, objective terms and constraints of one decision vector x (no batch axes)."""
     hand, obj = prob.hand, prob.obj
@@ -711,6 +713,7 @@ def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance
     return GraspChecks(lim, surf, cone, eq, order, clear, feasible)
 
 
+@full_precision
 def check_grasps(prob: GraspProblem, q, wrist, R_world_contact, f, *, check_clearance: bool | None = None) -> GraspChecks:
     """Re-check grasps from (q, wrist, contact frames, contact forces) alone, in SI units.
 

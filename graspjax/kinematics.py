@@ -18,6 +18,7 @@ import jax.numpy as jnp
 
 from graspjax._validation import as_array, check_choice, check_rotations, vectorize
 from graspjax.hand_model import HandModel
+from graspjax._linalg import full_precision
 
 __all__ = [
     "rotation_xyz_fixed",
@@ -180,6 +181,7 @@ def _check_q(hand: HandModel, q) -> jax.Array:
     return as_array("q", q, (hand.n_q,))
 
 
+@full_precision
 def link_frames(hand: HandModel, q: jax.Array, wrist: jax.Array) -> jax.Array:
     """World frames of every finger link (thesis eq. A.1).
 
@@ -197,11 +199,13 @@ def link_frames(hand: HandModel, q: jax.Array, wrist: jax.Array) -> jax.Array:
     return vectorize(lambda q_, w_: _link_frames_core(hand, q_, w_), "(n),(6)->(f,k,4,4)", q, wrist)
 
 
+@full_precision
 def fingertip_frames(hand: HandModel, q: jax.Array, wrist: jax.Array) -> jax.Array:
     """T_world_tip of each fingertip frame {E_i}: (..., nf, 4, 4)."""
     return link_frames(hand, q, wrist)[..., FRAME_TIP, :, :]
 
 
+@full_precision
 def fingertip_positions(hand: HandModel, q: jax.Array, wrist: jax.Array) -> jax.Array:
     """Fingertip points E_i in the world frame (thesis eq. 2.1, A.1).
 
@@ -300,6 +304,7 @@ def _default_limit_tol(dtype) -> float:
     return 1e-9 if jnp.finfo(dtype).eps < 1e-10 else 1e-4
 
 
+@full_precision
 def finger_inverse_kinematics(hand: HandModel, p_base_tip: jax.Array, *, limit_tol: float | None = None) -> IKSolution:
     """Per-finger closed-form inverse kinematics in the finger base frames (Appendix A.2).
 
@@ -331,6 +336,7 @@ def finger_inverse_kinematics(hand: HandModel, p_base_tip: jax.Array, *, limit_t
     return IKSolution(q, reachable, within, err)
 
 
+@full_precision
 def inverse_kinematics(
     hand: HandModel,
     p_world_tip: jax.Array,
@@ -391,6 +397,7 @@ def _hand_jacobian_core(hand, q, wrist, R_world_contact, p_world_contact, contac
     return (blocks[:, :, None, :] * eye[:, None, :, None]).reshape(nf * m, nf * 3)
 
 
+@full_precision
 def hand_jacobian(
     hand: HandModel,
     q: jax.Array,

@@ -20,6 +20,7 @@ from graspjax import _linalg
 from graspjax._validation import as_array, broadcast_batch, check_choice, check_positive, is_concrete
 from graspjax.contacts import CONTACT_DIMENSIONS, _resolve_frames
 from graspjax.kinematics import CONTACT_MODELS
+from graspjax._linalg import full_precision
 
 __all__ = [
     "force_norm",
@@ -67,6 +68,7 @@ def _check_jacobian(J) -> jax.Array:
     return J
 
 
+@full_precision
 def log_manipulability(J: jax.Array) -> jax.Array:
     """log M = ½ log det(J Jᵀ), the log of the manipulability measure of eq. 2.35.
 
@@ -90,6 +92,7 @@ def log_manipulability(J: jax.Array) -> jax.Array:
     return jnp.sum(jnp.log(jnp.abs(jnp.diagonal(R, axis1=-2, axis2=-1))), axis=-1)
 
 
+@full_precision
 def manipulability(J: jax.Array) -> jax.Array:
     """Manipulability measure M(q) = sqrt(det(J Jᵀ)) (eq. 2.35).
 
@@ -171,6 +174,7 @@ def _inverse_squared_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, ja
     return jnp.sum(force * force, axis=0), jnp.where(full_rank, jnp.sum(velocity * velocity, axis=0), jnp.nan)
 
 
+@full_precision
 def transmission_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Force and velocity transmission ratios along task directions (eqs. 2.49-2.52).
 
@@ -208,6 +212,7 @@ def _check_group(prefix: str, directions, weights, signs):
     return directions, weights, signs
 
 
+@full_precision
 def task_compatibility(
     H: jax.Array,
     force_directions: jax.Array,
@@ -350,6 +355,7 @@ def _hull_epsilon_one(W: np.ndarray) -> float:
     return 0.0
 
 
+@full_precision
 def wrench_hull_epsilon(wrenches) -> float | np.ndarray:
     """ε of the convex hull of a set of points: min over hull facets of the origin's distance.
 
@@ -372,6 +378,7 @@ def wrench_hull_epsilon(wrenches) -> float | np.ndarray:
     return float(eps) if eps.ndim == 0 else eps
 
 
+@full_precision
 def ferrari_canny_epsilon(
     points,
     normals,
@@ -415,6 +422,7 @@ def ferrari_canny_epsilon(
     return wrench_hull_epsilon(W)
 
 
+@full_precision
 def is_force_closure(
     points,
     normals,

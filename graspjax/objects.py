@@ -59,6 +59,7 @@ import numpy as np
 
 from graspjax._validation import as_array, check_positive, is_concrete
 from graspjax.kinematics import rotation_xyz_fixed
+from graspjax._linalg import full_precision
 
 __all__ = [
     "Cylinder",
@@ -497,6 +498,7 @@ def _points(p_world) -> jax.Array:
     return as_array("p_world", p_world, (3,))
 
 
+@full_precision
 def signed_distance(obj: AnalyticObject, p_world: jax.Array) -> jax.Array:
     """Exact Euclidean signed distance to the object's surface ∂O (eq. 4.13: s ∈ ∂O ⇔ sd = 0).
 
@@ -513,6 +515,7 @@ def signed_distance(obj: AnalyticObject, p_world: jax.Array) -> jax.Array:
     return jnp.vectorize(lambda p: _local_distance(obj, p)[0], signature="(3)->()")(_points(p_world))
 
 
+@full_precision
 def surface_normal(obj: AnalyticObject, p_world: jax.Array) -> jax.Array:
     """Unit inward normal n̂ = -∇ signed_distance, the contact normal for points on ∂O.
 
@@ -533,6 +536,7 @@ def surface_normal(obj: AnalyticObject, p_world: jax.Array) -> jax.Array:
     return jnp.vectorize(core, signature="(3)->(3)")(_points(p_world))
 
 
+@full_precision
 def closest_surface_point(obj: AnalyticObject, p_world: jax.Array) -> jax.Array:
     """Closest point of the surface ∂O, p - sd ∇sd (the deterministic choice on the medial set).
 
@@ -609,6 +613,7 @@ def _coords(coords) -> jax.Array:
     return as_array("coords", coords, (2,))
 
 
+@full_precision
 def surface_frame(obj: AnalyticObject, coords: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Surface point and contact frame from surface coordinates (thesis §4.2.1, eq. 4.2).
 
@@ -629,6 +634,7 @@ def surface_frame(obj: AnalyticObject, coords: jax.Array) -> tuple[jax.Array, ja
     return core(_coords(coords))
 
 
+@full_precision
 def surface_point(obj: AnalyticObject, coords: jax.Array) -> jax.Array:
     """The surface point s(h, φ) / s(θ, φ) in the world frame: ``surface_frame(...)[0]``.
 
@@ -662,6 +668,7 @@ def _surface_coordinates_core(obj, p_world):
     return _polar_coordinates(p)
 
 
+@full_precision
 def surface_coordinates(obj: AnalyticObject, p_world: jax.Array) -> jax.Array:
     """Surface coordinates of a point: the inverse of :func:`surface_point` on the surface.
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from graspjax import _linalg
 from graspjax._validation import as_array, is_concrete
+from graspjax._linalg import full_precision
 
 __all__ = [
     "BUILTIN_POSTURES",
@@ -89,6 +90,7 @@ def postural_synergies(postures, ns: int = 5) -> PosturalSynergies:
     return PosturalSynergies(W=W, mean=mean, cumulative_variance=cumulative)
 
 
+@full_precision
 def synergy_jacobian(J, W):
     """Jσ = J Wᵀ: contact velocities per unit synergy velocity (thesis §5.2).
 
@@ -118,6 +120,7 @@ def _check_K(K, m: int, dtype) -> jax.Array:
     return K
 
 
+@full_precision
 def k_weighted_pinv(G, K=1e5):
     """K-weighted right pseudo-inverse G_K^R = K Gᵀ (G K Gᵀ)⁻¹ (eq. 5.4).
 
@@ -136,6 +139,7 @@ def k_weighted_pinv(G, K=1e5):
     return jnp.swapaxes(jnp.vectorize(_linalg.solve, signature="(m,m),(m,n)->(m,n)")(GKGt, jnp.swapaxes(KGt, -1, -2)), -1, -2)  # (GKGᵀ symmetric)
 
 
+@full_precision
 def synergy_force_basis(G, J, W, K=1e5):
     """F_s = (I - G_K^R G) K J Wᵀ (eq. 5.5, SPEC §4): internal forces per unit δσ [N].
 
@@ -155,6 +159,7 @@ def synergy_force_basis(G, J, W, K=1e5):
     return P @ Km @ J @ jnp.swapaxes(W, -1, -2)
 
 
+@full_precision
 def synergy_forces(G, J, W, w_ext, dsigma, K=1e5):
     """Contact forces f = G_K^R (-w_ext) + F_s δσ of the synergistic hand (eq. 5.3).
 

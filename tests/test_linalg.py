@@ -97,3 +97,43 @@ def test_sweep_program_has_no_lapack_calls(monkeypatch):
     monkeypatch.setenv("GRASPJAX_PLAIN_LINALG", "0")  # one CPU device: LAPACK, as before
     text = jax.jit(lambda p, x: go._solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
     assert "lapack" in text.lower()
+
+
+def _dot_precisions(jaxpr):
+    """The precision of every dot_general in a jaxpr, sub-jaxprs (loops, conds, custom rules) included."""
+    out = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            out.append(eqn.params["precision"])
+        for v in eqn.params.values():
+            for sub in v if isinstance(v, (tuple, list)) else (v,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    out += _dot_precisions(inner)
+    return out
+
+
+def test_float32_programs_use_full_precision_products():
+    """On GPUs the default float32 product is TensorFloat-32 (1e-3 relative error), which left every
+    float32 restart infeasible on an H200; the solver, the grasp terms and their gradients must ask
+    for HIGHEST in every dot_general, also when traced inside a caller's jit/grad (checked here on
+    the traced program, which the CPU can do)."""
+    import graspjax
+    from graspjax import grasp_optimization as go
+
+    highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
+    cfg = go.SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0},
+                                   objective={"manipulability": 0.1, "disturbance": 0.5})
+    prob = go.build_problem(cfg, dtype=jnp.float32)
+    x0 = jnp.asarray(go.initial_guesses(prob, cfg, 2, 0)[0], jnp.float32)
+    st = go.settings_from_config(cfg, False)
+    programs = {
+        "solver": jax.make_jaxpr(lambda p, x: go._solve_and_check(p, x, st))(prob, x0),
+        "grad of z": jax.make_jaxpr(jax.grad(lambda x: go.evaluate_grasp(prob, x).objective))(x0[0]),
+        "grad of the GFO": jax.make_jaxpr(jax.grad(lambda G: graspjax.solve_gfo(G, prob.w_ext, prob.mu).F))(
+            jnp.ones((6, 15), jnp.float32)),
+    }
+    for name, jpr in programs.items():
+        precisions = _dot_precisions(jpr.jaxpr)
+        assert precisions, name
+        assert all(p == highest for p in precisions), (name, set(precisions))
