@@ -27,19 +27,21 @@ def main():
     ref = gj.sweep(cfg, **kw)  # one device: 4 chunks, the last padded
     out["restarts"] = int(ref.x.shape[0])
     out["devices_ref"] = list(ref.devices)
-    for D in (2, 3, 4):
+    # replicas compile the solver once per device: 2 and 3 devices (3 compiles) cover an even
+    # split and idle slots; the SPMD mesh below uses all 4
+    for D in (2, 3):
         r = gj.sweep(cfg, devices=D, **kw)
         out[f"replicas_{D}_equal"] = same(ref, r)
         out[f"replicas_{D}_devices"] = len(r.devices)
     spmd = {D: gj.sweep(cfg, devices=D, sharding="spmd", **kw) for D in (2, 4)}
     out["spmd_2_vs_4_equal"] = same(spmd[2], spmd[4])
     out["spmd_finite"] = bool(np.all(np.isfinite(spmd[2].objective)))
-    # interrupted on 4 devices after the first step (chunks 0-3 of 4 -> stop is polled only
-    # between steps, so use 8 chunks), resumed on 2 devices: identical to the one-device run
+    # interrupted on 3 devices after the first step (chunks 0-2 of 8; stop is polled only
+    # between steps), resumed on 2 devices: identical to the one-device run
     kw8 = dict(restarts=15, seed=3, chunk=2, history=False)
     ref8 = gj.sweep(cfg, **kw8)
     with tempfile.TemporaryDirectory() as tmp:
-        part = gj.sweep(cfg, devices=4, checkpoint=tmp, stop=lambda: True, **kw8)
+        part = gj.sweep(cfg, devices=3, checkpoint=tmp, stop=lambda: True, **kw8)
         out["stopped_complete"] = bool(part.complete)
         out["stopped_restarts"] = int(part.x.shape[0])
         out["stopped_prefix_equal"] = bool(np.array_equal(part.x, ref8.x[: part.x.shape[0]]))

@@ -179,7 +179,8 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     pair analytic), and their JVP along a joint-angle direction matches central differences."""
     hand, obj, hm, qs, wrists, rep = setup
     clr = mc.MJXClearance(hm, mc._import_mjx().make_data(hm.mjx_model))
-    rows = jax.jit(jax.vmap(lambda q, w: mc.clearance_distances(clr, obj, q, w)))(qs, wrists)
+    rows_fn = jax.jit(jax.vmap(lambda q, w: mc.clearance_distances(clr, obj, q, w)))
+    rows = rows_fn(qs, wrists)
     t = hm._tables
     pairs = np.flatnonzero(t["finger_finger"] | t["finger_palm"])
     assert rows.shape == (qs.shape[0], clr.n_rows)
@@ -191,10 +192,15 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     assert np.any(body[2] < -1e-3)  # the palm inside the object (posture 2) is a violated row
     q0, w0 = jax.numpy.asarray(qs[1]), jax.numpy.asarray(wrists[1])
     dq = jax.numpy.asarray(np.linspace(-1.0, 1.0, q0.shape[0]))
-    fn = jax.jit(lambda q: mc.clearance_distances(clr, obj, q, w0))
     _, tangent = jax.jit(lambda q: jax.jvp(lambda q_: mc.clearance_distances(clr, obj, q_, w0), (q,), (dq,)))(q0)
     eps = 1e-6
-    fd = (np.asarray(fn(q0 + eps * dq)) - np.asarray(fn(q0 - eps * dq))) / (2 * eps)
+    # central differences through the batched function compiled above (same shapes: no new compile)
+    q_fd = np.array(qs)
+    q_fd[0], q_fd[1] = q0 + eps * dq, q0 - eps * dq
+    w_fd = np.array(wrists)
+    w_fd[:2] = np.asarray(w0)
+    plus_minus = np.asarray(rows_fn(q_fd, w_fd))
+    fd = (plus_minus[0] - plus_minus[1]) / (2 * eps)
     closed = np.array([hm.pair_kind[k] == "closed_form" for k in pairs])
     assert np.abs(fd[:pairs.size][closed]).max() > 1e-2  # the direction moves the fingers
     np.testing.assert_allclose(np.asarray(tangent)[:pairs.size][closed], fd[:pairs.size][closed], atol=1e-6)
