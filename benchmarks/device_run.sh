@@ -5,7 +5,7 @@
 # toolz clarabel absl-py etils glfw pyopengl` for the machine's Python). Each step has its own time
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
 #   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of
-#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100) and mjx,bilevel,big,synergy (not yet run)
+#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b,f32 (run 2026-12-15, session 6) and synergy (not yet run)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -35,12 +35,26 @@ case ",$STEPS," in *,rest,*)
 case ",$STEPS," in *,mjx,*)  # issue 6: feasible, MJX-checked grasps per second at batch >= 16384
   run 240 -m benchmarks.contact_physics --restarts 16384 --chunk 16384 --objects cyl4 --modes penalty --no-physics \
       --out "$OUT/contact_mjx_throughput_gpu.json" ;; esac
+case ",$STEPS," in *,push,*)  # issue 5: the sphere with the six pushes in the objective ([objective] disturbance)
+  run 300 -m benchmarks.contact_physics --restarts 1024 --chunk 1024 --objects sph4 --modes penalty_push \
+      --out "$OUT/contact_physics_gpu_push_1024.json" ;; esac
+case ",$STEPS," in *,pushcyl,*)  # the same mode on the cylinders
+  run 200 -m benchmarks.contact_physics --restarts 1024 --chunk 1024 --objects cyl4,cyl6 --modes penalty_push \
+      --out "$OUT/contact_physics_gpu_push_cyl_1024.json" ;; esac
 case ",$STEPS," in *,bilevel,*)
   run 300 -m benchmarks.grasp_sweep --experiments "" --modes thesis --bilevel-restarts 1024 --chunk 1024 \
       --out "$OUT/grasp_sweep_gpu_bilevel.json" ;; esac
-case ",$STEPS," in *,big,*)  # the largest batches, float64 and float32
-  run 400 -m benchmarks.scipy_baseline --batches 16384,65536 --float32 --scipy-restarts 10 --trust-constr-restarts 0 \
-      --repeats 1 --min-time 0 --no-plot --out "$OUT/scipy_baseline_gpu_thesis_big.json" ;; esac
+case ",$STEPS," in *,big4a,*)  # the largest batches, float64 and float32
+  run 290 -m benchmarks.scipy_baseline --problems 4a --batches 16384,65536 --float32 --scipy-restarts 10 \
+      --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot --out "$OUT/scipy_baseline_gpu_thesis_big_4a.json" ;; esac
+case ",$STEPS," in *,big4b,*)  # the same for 4b, and one batch of 16384 lanes over two cylinders
+  run 330 -m benchmarks.scipy_baseline --problems 4b --batches 16384,65536 --float32 --scipy-restarts 10 \
+      --trust-constr-restarts 0 --repeats 1 --min-time 0 --objects 0.02,0.03 --objects-batch 16384 --no-plot \
+      --out "$OUT/scipy_baseline_gpu_thesis_big_4b.json" ;; esac
+case ",$STEPS," in *,f32,*)  # float32 at the largest batches, with full-precision products (the TF32 fix)
+  run 300 -m benchmarks.scipy_baseline --problems 4a,4b --batches 16384 --float32 --float32-batches 16384,65536 \
+      --scipy-restarts 10 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
+      --out "$OUT/scipy_baseline_gpu_thesis_float32.json" ;; esac
 case ",$STEPS," in *,synergy,*)  # ch. 5 and the synergistic ch. 6 hand with the current posture set
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6s --modes thesis,physical \
       --bilevel-restarts 0 --out "$OUT/grasp_sweep_gpu_synergy.json" ;; esac

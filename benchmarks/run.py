@@ -180,7 +180,7 @@ def _machine_line(m: dict, dev: dict | None = None) -> str:
 
 def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: graspjax vs SciPy, {d['mode']} constraints", "",
-             f"Machine: {_machine_line(d['machine'], d.get('device'))}.", ""]
+             f"Machine: {_machine_line(d['machine'], d.get('device'))}." + (f" {d['note']}" if d.get("note") else ""), ""]
     lines += ["| problem | solver | restarts (batch) | feasible | best F [N] | median F [N] | time / restart [s] "
               "| compile [s] | median iterations | feasible grasps / s |",
               "|---|---|---|---|---|---|---|---|---|---|"]
@@ -199,6 +199,15 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {_n(r['solve_s'] / r['restarts'], '{:.3g}')} (all {_n(r['solve_s'], '{:.3g}')}) "
                          f"| {_n(r['compile_s'], '{:.1f}')} | {_n(r['median_iterations'], '{:.0f}')} "
                          f"| {_n(r['feasible_per_s'], '{:.3g}')} |")
+        mo = p.get("multi_object")
+        if mo:
+            per = "; ".join(f"r = {r} m: {o['feasible']}/{o['restarts']} feasible, best F {_n(o['best_F_N'])}"
+                            for r, o in zip(mo["radii_m"], mo["per_object"]))
+            lines.append(f"| {name} | graspjax float64, one batch over {len(mo['radii_m'])} cylinders ({per}) "
+                         f"| {mo['batch']} ({mo['batch']}) | {_n(sum(o['feasible'] for o in mo['per_object']) / mo['batch'], '{:.2f}')} "
+                         f"| – | – | {_n(mo['solve_s'] / mo['batch'], '{:.3g}')} (all {_n(mo['solve_s'], '{:.3g}')}) "
+                         f"| {_n(mo['compile_s'], '{:.1f}')} | {_n(mo['median_iterations'], '{:.0f}')} "
+                         f"| {_n(mo['feasible_per_s'], '{:.3g}')} |")
     ratios = [(name, k, v) for name, p in d["problems"].items() for k, v in p.get("ratios", {}).items()]
     if ratios:
         lines += ["", "| problem | ratio of feasible grasps / s | value | graspjax batch |", "|---|---|---|---|"]
@@ -208,7 +217,7 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
 
 def table_grasp_sweep(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: the reproduction table (graspjax sweep)", "",
-             f"Machine: {_machine_line(d['machine'])}.", "",
+             f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
              "Mode *thesis* = the thesis' constraints only (a reproduction: links may pass through the object); "
              "*physical* = non-penetration on (the shipped configs). At floor: fraction of restarts feasible with F "
              "within 0.1 % of the 1.118 N floor (F-only problems).", "",
@@ -250,23 +259,25 @@ def table_contact_physics(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: MJX contact check and MuJoCo physics test of the sweep's grasps", "",
              f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
              "Modes: *penalty* = non-penetration constraints on (the shipped configs); *no_penalty* = the thesis' "
-             "constraints only (a reproduction: links may pass through the object). Fractions of the analytically "
-             "feasible grasps; best-k = the k best by objective.", "",
+             "constraints only (a reproduction: links may pass through the object); *penalty_push* = non-penetration "
+             "and the objective F + max_k F(f_k) over the six test pushes (`[objective] disturbance = 1`, not in the "
+             "thesis). Fractions of the analytically feasible grasps; best-k = the k best by objective.", "",
              "| object | mode | restarts | analytically feasible | MJX pass | physics pass | both | best-k both "
-             "| best F [N] | best F both pass [N] | physics grasps / s | failures +x -x +y -y +z -z |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| best F [N] | best F both pass [N] | feasible MJX-checked grasps / s | physics grasps / s "
+             "| failures +x -x +y -y +z -z |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
         name = r["object"] + (f" ({', '.join(f'{k}.{kk}={vv}' for k, v in r['config_override'].items() for kk, vv in v.items())})"
                               if r.get("config_override") else "")
         if "skipped" in r:
-            lines.append(f"| {name} | {r['mode']} | {r['restarts']} | skipped: {r['skipped']} |" + " |" * 8)
+            lines.append(f"| {name} | {r['mode']} | {r['restarts']} | skipped: {r['skipped']} |" + " |" * 9)
             continue
         fails = r.get("physics_failures_per_direction", {})
         lines.append(f"| {name} | {r['mode']} | {r['restarts']} | {_n(r['analytically_feasible_fraction'], '{:.3f}')} "
                      f"| {_n(r.get('mjx_pass_of_feasible'), '{:.3f}')} | {_n(r.get('physics_pass_of_feasible'), '{:.3f}')} "
                      f"| {_n(r.get('both_pass_of_feasible'), '{:.3f}')} | {_n(r.get('best_k_both_pass'), '{:.2f}')} "
                      f"| {_n(r.get('best_F_N'))} | {_n(r.get('best_F_N_both_pass'))} "
-                     f"| {_n(r.get('physics_grasps_per_s'), '{:.3g}')} | {' '.join(str(v) for v in fails.values())} |")
+                     f"| {_n(r.get('feasible_mjx_pass_per_s'), '{:.3g}')} | {_n(r.get('physics_grasps_per_s'), '{:.3g}')} | {' '.join(str(v) for v in fails.values())} |")
     return lines + [""]
 
 
@@ -300,6 +311,8 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
     headline = []
     for f in sb:
         d = json.loads(f.read_text())
+        if d.get("args", {}).get("scipy_restarts", 10) < 10:  # diagnostic runs with one SLSQP restart
+            continue
         for name, p in d["problems"].items():
             v = p.get("ratios", {})
             for k, r in v.items():
@@ -310,7 +323,8 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
     if headline:
         lines += ["## Headline: feasible grasps per second, graspjax (batched) / SciPy SLSQP (one restart at a time)",
                   "", "Issue 6's goal: ≥ 100× on the 2-core CPU, ≥ 10 000× on one GPU (SLSQP on one CPU core). The best "
-                  "batch per dtype is shown, among rows over at least as many restarts as SLSQP's.",
+                  "batch per dtype is shown, among rows over at least as many restarts as SLSQP's (runs with fewer than 10 "
+                  "SLSQP restarts are left out). float32 rows at 0x on the H200 predate the full-precision fix (TF32).",
                   "", "| run | device | problem | ratio | value | graspjax batch | graspjax feasible/s | SLSQP feasible/s |",
                   "|---|---|---|---|---|---|---|---|", *headline, ""]
     if (results / "throughput_vs_batch.png").exists() or sb:
@@ -346,6 +360,7 @@ def plot_all(files, path) -> None:
     from graspjax.outputs import savefig_atomic
 
     runs = [json.loads(pathlib.Path(f).read_text()) for f in files if "quick" not in pathlib.Path(f).name]
+    runs = [d for d in runs if d.get("args", {}).get("scipy_restarts", 10) >= 10]  # not the diagnostic runs
     runs = [r for r in runs if r["mode"] == "thesis"]
     if not runs:
         return
