@@ -80,7 +80,7 @@ def test_returned_forces_and_multipliers_certify_optimality(grasps):
 def test_float32_matches_the_reference(grasps):
     G = np.stack(grasps[6])
     res64 = solve(G, W_EXT, 0.8)
-    res32 = graspjax.solve_gfo(jnp.asarray(G, jnp.float32), jnp.asarray(W_EXT, jnp.float32), jnp.float32(0.8))
+    res32 = solve(jnp.asarray(G, jnp.float32), jnp.asarray(W_EXT, jnp.float32), jnp.float32(0.8))
     ok = np.asarray(res64.status) == GFOStatus.CONVERGED
     assert ok.any()
     assert res32.f.dtype == jnp.float32
@@ -113,11 +113,11 @@ def test_one_sided_grasp_is_infeasible_and_a_nan_lane_leaves_the_others_bit_iden
 
 
 def test_jit_vmap_and_loop_agree(grasps):
-    G = np.stack(grasps[5][:3])
+    G = np.stack(grasps[5])  # the batch of the Clarabel test: its compiled program is reused
     batched = solve(G, W_EXT, 0.8)
-    looped = [solve(G[k], W_EXT, 0.8) for k in range(3)]  # one jitted problem at a time
+    looped = [solve(G[k], W_EXT, 0.8) for k in range(len(G))]  # one jitted problem at a time
     vmapped = jax.vmap(solve, in_axes=(0, None, None))(G, W_EXT, 0.8)
-    for k in range(3):
+    for k in range(len(G)):
         np.testing.assert_allclose(np.asarray(batched.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)
         np.testing.assert_allclose(np.asarray(vmapped.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)
         assert int(batched.status[k]) == int(looped[k].status)
