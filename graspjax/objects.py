@@ -724,6 +724,10 @@ def volume(obj: AnalyticObject) -> jax.Array:
     return (4.0 / 3.0) * jnp.pi * jnp.prod(obj.semi_axes)
 
 
+# the push test's directions in {N}, in its order +x, -x, +y, -y, +z, -z (graspjax.physics uses them)
+PUSH_DIRECTIONS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
+
+
 def push_wrenches(obj: AnalyticObject, accel: float = 10.0) -> jax.Array:
     """The six disturbance wrenches of the push test: m × ``accel`` along ±x, ±y, ±z of {N}.
 
@@ -737,6 +741,5 @@ def push_wrenches(obj: AnalyticObject, accel: float = 10.0) -> jax.Array:
     """
     _check_object(obj)
     m = obj.mass
-    dirs = jnp.concatenate([jnp.eye(3, dtype=m.dtype), -jnp.eye(3, dtype=m.dtype)], axis=0)[jnp.asarray([0, 3, 1, 4, 2, 5])]
-    force = m * jnp.asarray(accel, m.dtype) * dirs
+    force = m * jnp.asarray(accel, m.dtype) * jnp.asarray(PUSH_DIRECTIONS, m.dtype)
     return jnp.concatenate([force, jnp.zeros_like(force)], axis=-1)

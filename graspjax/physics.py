@@ -43,12 +43,13 @@ import numpy as np
 from graspjax.config import PhysicsConfig
 from graspjax.hand_model import HandModel
 from graspjax.mjcf import finger_joint_names, hand_mjcf, object_geom_attributes
+from graspjax.objects import PUSH_DIRECTIONS
 
 __all__ = ["PhysicsParams", "PhysicsReport", "DIRECTIONS", "physics_model_xml", "squeeze_targets",
            "validate_grasps", "physics_summary"]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
-_DIRECTION_VECTORS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float64)
+_DIRECTION_VECTORS = PUSH_DIRECTIONS  # the rows of graspjax.push_wrenches, in DIRECTIONS' order
 _SEGMENT_STEPS = 250  # steps per rollout call (bounds the state buffer)
 
 
