@@ -761,10 +761,9 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
                 idx = np.arange(v.shape[1])[None, :]
                 v[idx >= np.asarray(result.history_length)[:, None]] = np.nan  # padding past each restart's end
                 hist[k] = v
-            w = result.config.objective
-            shown = ("F", "inv_M", "C") + (("F_push",) if w.disturbance > 0 else ())
+            # every component; plot_convergence skips the all-zero ones (unused terms)
             paths["convergence"] = plot_convergence(out / "convergence.png", hist, title=f"{label}{tag}",
-                                                    components=shown, best=result.best if result.best >= 0 else None,
+                                                    components=COMPONENTS, best=result.best if result.best >= 0 else None,
                                                     feasibility_tol=result.config.solver.tol)
         b = result.best if result.best >= 0 else int(np.argmin(result.violation))
         paths["grasp_3d"] = plot_grasp_3d(
