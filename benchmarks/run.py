@@ -101,9 +101,9 @@ def compare(baseline: dict, current: dict, *, margin_ratio: float = 0.30, margin
                 quality(f"{name} {meth}", bs, cp["scipy"][meth])
             else:
                 notes.append(f"{name} {meth}: not in the current run")
-        cur_rows = {(r["dtype"], r["batch"]): r for r in cp.get("graspjax", [])}
+        cur_rows = {(r["dtype"], r["batch"], r.get("lanes")): r for r in cp.get("graspjax", [])}
         for br in bp.get("graspjax", []):
-            cr = cur_rows.get((br["dtype"], br["batch"]))
+            cr = cur_rows.get((br["dtype"], br["batch"], br.get("lanes")))
             if cr is None:
                 notes.append(f"{name} graspjax {br['dtype']} batch {br['batch']}: not in the current run")
                 continue
@@ -178,6 +178,13 @@ def _machine_line(m: dict, dev: dict | None = None) -> str:
             f"x64 {m.get('x64')}, {m.get('date')}")
 
 
+def _batch(ratio: dict) -> str:
+    """A ratio's graspjax batch: B (every start in its own lane) or "B lanes, N streamed"."""
+    if ratio.get("lanes"):
+        return f"{ratio['lanes']} lanes, {ratio['graspjax_restarts']} streamed"
+    return str(ratio["batch"])
+
+
 def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: graspjax vs SciPy, {d['mode']} constraints", "",
              f"Machine: {_machine_line(d['machine'], d.get('device'))}." + (f" {d['note']}" if d.get("note") else ""), ""]
@@ -193,7 +200,7 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {_n(s['feasible_per_s'], '{:.3g}')} |")
         for r in p.get("graspjax", []):
             how = (f"batch 1, {r['restarts']} starts one after another" if r["batch"] == 1 and r["restarts"] > 1
-                   else "batched")
+                   else f"streamed through {r['lanes']} lanes" if r.get("lanes") else "batched")
             lines.append(f"| {name} | graspjax {r['dtype']}, {how} | {r['restarts']} ({r['batch']}) "
                          f"| {_n(r['feasible_fraction'], '{:.2f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N'])} "
                          f"| {_n(r['solve_s'] / r['restarts'], '{:.3g}')} (all {_n(r['solve_s'], '{:.3g}')}) "
@@ -211,7 +218,7 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
     ratios = [(name, k, v) for name, p in d["problems"].items() for k, v in p.get("ratios", {}).items()]
     if ratios:
         lines += ["", "| problem | ratio of feasible grasps / s | value | graspjax batch |", "|---|---|---|---|"]
-        lines += [f"| {n} | {k} | {_x(v['ratio'])} | {v['batch']} |" for n, k, v in ratios]
+        lines += [f"| {n} | {k} | {_x(v['ratio'])} | {_batch(v)} |" for n, k, v in ratios]
     return lines + [""]
 
 
@@ -318,7 +325,7 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
             for k, r in v.items():
                 if k.endswith("/SLSQP"):
                     headline.append(f"| {f.name} | {d['device']['device_kind']} | {name} | {k} | {_x(r['ratio'])} "
-                                    f"| {r['batch']} | {_n(r['graspjax_feasible_per_s'], '{:.3g}')} "
+                                    f"| {_batch(r)} | {_n(r['graspjax_feasible_per_s'], '{:.3g}')} "
                                     f"| {_n(r['baseline_feasible_per_s'], '{:.3g}')} |")
     if headline:
         lines += ["## Headline: feasible grasps per second, graspjax (batched) / SciPy SLSQP (one restart at a time)",
@@ -374,17 +381,21 @@ def plot_all(files, path) -> None:
                 continue
             dev = r["device"]["device_kind"]
             for dt in sorted({g["dtype"] for g in p["graspjax"]}):
-                rows = [g for g in p["graspjax"] if g["dtype"] == dt and g["feasible_per_s"] > 0]
+                rows = [g for g in p["graspjax"] if g["dtype"] == dt and g["feasible_per_s"] > 0 and not g.get("lanes")]
                 if rows:  # batches without a feasible grasp are left out (see the table)
                     ax.plot([g["batch"] for g in rows], [g["feasible_per_s"] for g in rows],
                             "o-" if dt == "float64" else "s--", label=f"graspjax {dt}, {dev}")
+                streamed = [g for g in p["graspjax"] if g["dtype"] == dt and g["feasible_per_s"] > 0 and g.get("lanes")]
+                if streamed:
+                    ax.plot([g["lanes"] for g in streamed], [g["feasible_per_s"] for g in streamed],
+                            "o:" if dt == "float64" else "s:", label=f"graspjax {dt}, {dev}, starts streamed through the lanes")
             s = p["scipy"].get("SLSQP")
             if s and s["feasible_per_s"] > 0:
                 ax.axhline(s["feasible_per_s"], ls="--", color="k", lw=1,
                            label=f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
-        ax.set_xlabel("batch size")
+        ax.set_xlabel("batch size / lanes")
         ax.set_ylabel("feasible grasps / s")
         ax.set_title(f"{name}, thesis constraints")
         ax.grid(True, which="both", alpha=0.3)

@@ -389,8 +389,11 @@ def scipy_method(sp, x0, method, maxiter, checker, compile_s, gfo_s_per_start) -
 
 
 def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: int, min_time: float,
-                 float32_tol: float | None = None, sequential: int = 1) -> dict:
+                 float32_tol: float | None = None, sequential: int = 1, stream: int = 0) -> dict:
     """graspjax (AL, every lane at once) on the first ``batch`` starts; compile time separately.
+
+    With ``stream`` = k > 1 the first k x ``batch`` starts stream through ``batch`` lanes
+    (``[solver] lanes``): a lane that finishes takes the next start at once.
 
     With ``batch`` = 1 and ``sequential`` = n > 1 the compiled batch-1 solver runs the first n
     starts one after another (like the SciPy baselines): a throughput figure over n starts, not
@@ -410,10 +413,12 @@ def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: in
         if batch == 1 and sequential > 1:
             out = _run_graspjax_sequential(prob, cfg, x0_all, sequential, dtype)
         else:
-            out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time)
+            out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream)
     row = _graspjax_row(prob64, *out)
     if batch == 1 and sequential > 1:
         row["sequential_starts"] = sequential
+    if stream > 1:
+        row["lanes"] = batch
     return row
 
 
@@ -431,9 +436,11 @@ def _run_graspjax_sequential(prob, cfg, x0_all, n, dtype):
     return out, 1, dtype, settings, compile_s, [total]
 
 
-def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time):
+def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream=0):
     settings = settings_from_config(cfg, history=False)
-    xs = jnp.asarray(x0_all[:batch], dtype)
+    xs = jnp.asarray(x0_all[:batch * max(stream, 1)], dtype)
+    if stream > 1:
+        settings = settings._replace(lanes=batch)
     t0 = time.perf_counter()
     compiled = _compiled_solver(prob, settings, xs)
     compile_s = time.perf_counter() - t0
@@ -526,10 +533,15 @@ def plot_throughput(payload: dict, path) -> None:
     styles = {"SLSQP": ("k", "--"), "SLSQP-lambda0": ("k", ":"), "trust-constr": ("tab:gray", "-.")}
     for ax, (name, p) in zip(axes, probs.items()):
         for dt, marker in (("float64", "o-"), ("float32", "s--")):
-            rows = [r for r in p["graspjax"] if r["dtype"] == dt and r["feasible_per_s"] > 0]
+            rows = [r for r in p["graspjax"] if r["dtype"] == dt and r["feasible_per_s"] > 0 and not r.get("lanes")]
             if rows:
                 ax.plot([r["batch"] for r in rows], [r["feasible_per_s"] for r in rows], marker,
                         label=f"graspjax {dt} ({dev}), batched")
+            streamed = [r for r in p["graspjax"] if r["dtype"] == dt and r["feasible_per_s"] > 0 and r.get("lanes")]
+            if streamed:
+                ax.plot([r["lanes"] for r in streamed], [r["feasible_per_s"] for r in streamed], marker[0] + ":",
+                        label=f"graspjax {dt} ({dev}), {streamed[0]['restarts'] // streamed[0]['lanes']}x starts "
+                        "streamed through the lanes")
             zero = [r["batch"] for r in p["graspjax"] if r["dtype"] == dt and r["feasible_per_s"] == 0]
             if zero:
                 ax.plot(zero, [ax.get_ylim()[0]] * len(zero) if rows else [1e-2] * len(zero), "rx",
@@ -541,7 +553,7 @@ def plot_throughput(payload: dict, path) -> None:
                            label=f"SciPy {m}, one restart at a time (CPU)")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
-        ax.set_xlabel("batch size (restarts solved at once)")
+        ax.set_xlabel("batch size / lanes (restarts solved at once)")
         ax.set_ylabel("feasible grasps / s")
         ax.set_title(f"{name} ({payload['mode']} constraints), {payload['machine']['cpu_count']}-core host")
         ax.grid(True, which="both", alpha=0.3)
@@ -573,6 +585,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--objects", default=None,
                     help="cylinder radii [m] for one mixed-object graspjax batch (float64), e.g. 0.02,0.025,0.03")
     ap.add_argument("--objects-batch", type=int, default=48, help="lanes of the mixed-object batch (all objects)")
+    ap.add_argument("--stream", type=int, default=0,
+                    help="also run every batch size B >= 2 as B lanes streaming STREAM x B starts ([solver] lanes)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--quick", action="store_true", help="label the run as a quick check (stored as *_quick.json)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/scipy_baseline_<backend>_<mode>.json)")
@@ -585,7 +599,8 @@ def main(argv=None) -> dict:
     b32 = [int(b) for b in (args.float32_batches or args.batches).split(",") if b] if args.float32 else []
     if args.max_batch:
         b32 = [b for b in b32 if b <= args.max_batch]
-    n_all = max(batches + b32 + [args.scipy_restarts, args.trust_constr_restarts])
+    n_all = max(batches + b32 + [args.scipy_restarts, args.trust_constr_restarts]
+                + [b * args.stream for b in batches + b32 if b >= 2])
     backend = jax.default_backend()
     suffix = "_quick" if args.quick else ""
     out = pathlib.Path(args.out) if args.out else RESULTS / f"scipy_baseline_{backend}_{args.mode}{suffix}.json"
@@ -632,19 +647,20 @@ def main(argv=None) -> dict:
                 log(f"[{name}] {label}: feasible {r['feasible']}/{r['restarts']}, best F {r['best_F_N']}, "
                     f"{r['time_per_restart_median_s']:.2f} s/restart (median), {r['feasible_per_s']:.3g} feasible/s")
         # graspjax, all lanes at once
-        for dtype, bs in ((jnp.float64, batches), (jnp.float32, b32)):
-            for b in bs:
-                log(f"[{name}] graspjax {jnp.dtype(dtype).name} batch {b} ...")
-                row = run_graspjax(prob64, cfg, x0_all, b, dtype, args.repeats, args.min_time, args.float32_tol,
-                                   sequential=max(1, args.scipy_restarts) if b == 1 else 1)
-                F, feas = row.pop("_F"), row.pop("_feasible")
-                if row["restarts"] >= args.scipy_restarts > 0:  # quality on exactly the SciPy starts (first rows)
-                    row["on_scipy_starts"] = summarize(feas[:args.scipy_restarts], F[:args.scipy_restarts])
-                entry["graspjax"].append(row)
-                log(f"[{name}]   compile {row['compile_s']:.1f} s, solve {row['solve_s']:.2f} s, feasible "
-                    f"{row['feasible']}/{row['restarts']}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
-                payload["problems"][name] = entry
-                write_json_atomic(out, payload)
+        runs = [(dtype, b, k) for dtype, bs in ((jnp.float64, batches), (jnp.float32, b32)) for b in bs
+                for k in ((0, args.stream) if args.stream > 1 and b >= 2 else (0,))]
+        for dtype, b, k in runs:
+            log(f"[{name}] graspjax {jnp.dtype(dtype).name} batch {b}" + (f", {k * b} starts streamed" if k else "") + " ...")
+            row = run_graspjax(prob64, cfg, x0_all, b, dtype, args.repeats, args.min_time, args.float32_tol,
+                               sequential=max(1, args.scipy_restarts) if b == 1 else 1, stream=k)
+            F, feas = row.pop("_F"), row.pop("_feasible")
+            if row["restarts"] >= args.scipy_restarts > 0:  # quality on exactly the SciPy starts (first rows)
+                row["on_scipy_starts"] = summarize(feas[:args.scipy_restarts], F[:args.scipy_restarts])
+            entry["graspjax"].append(row)
+            log(f"[{name}]   compile {row['compile_s']:.1f} s, solve {row['solve_s']:.2f} s, feasible "
+                f"{row['feasible']}/{row['restarts']}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
+            payload["problems"][name] = entry
+            write_json_atomic(out, payload)
         if args.objects:
             radii = [float(r) for r in args.objects.split(",") if r]
             log(f"[{name}] graspjax, one batch over cylinders of radii {radii} ...")
@@ -675,9 +691,10 @@ def ratios(entry: dict) -> dict:
             best = max(eligible, key=lambda r: r["feasible_per_s"])
             key = f"graspjax_{dt}/{method}"
             out[key] = {"ratio": best["feasible_per_s"] / base if base > 0 else None, "batch": best["batch"],
+                        "lanes": best.get("lanes"),
                         "graspjax_restarts": best["restarts"],
                         "graspjax_feasible_per_s": best["feasible_per_s"], "baseline_feasible_per_s": base,
-                        "per_batch": {f"{r['batch']} ({r['restarts']} restarts)":
+                        "per_batch": {(f"{r['lanes']} lanes ({r['restarts']} restarts streamed)" if r.get("lanes") else f"{r['batch']} ({r['restarts']} restarts)"):
                                       (r["feasible_per_s"] / base if base > 0 else None) for r in rows},
                         "note": None if base > 0 else f"{method} found no feasible grasp: ratio unbounded"}
     return out
@@ -696,13 +713,15 @@ def print_table(payload: dict) -> None:
                   f"{_f(s['best_F_N'])} {_f(s['median_F_N'])} {s['time_per_restart_median_s']:9.3f} "
                   f"{s['compile_s']:7.1f} {s['median_nit']:6.0f} {s['feasible_per_s']:9.3g}")
         for r in p["graspjax"]:
-            print(f"  {'graspjax ' + r['dtype'] + ' B=' + str(r['batch']):24s} {r['restarts']:5d} "
+            lanes = f" L={r['lanes']}" if r.get("lanes") else f" B={r['batch']}"
+            print(f"  {'graspjax ' + r['dtype'] + lanes:24s} {r['restarts']:5d} "
                   f"{r['feasible_fraction']:6.2f} {_f(r['best_F_N'])} {_f(r['median_F_N'])} "
                   f"{r['solve_s'] / r['restarts']:9.3f} {r['compile_s']:7.1f} {r['median_iterations']:6.0f} "
                   f"{r['feasible_per_s']:9.3g}")
         for k, v in p.get("ratios", {}).items():
             rv = "n/a" if v["ratio"] is None else f"{v['ratio']:.1f}x"
-            print(f"  ratio {k}: {rv} (graspjax batch {v['batch']})")
+            how = f"{v['lanes']} lanes, {v['graspjax_restarts']} restarts streamed" if v.get("lanes") else f"batch {v['batch']}"
+            print(f"  ratio {k}: {rv} (graspjax {how})")
 
 
 def _f(v):

@@ -20,10 +20,13 @@ rows of the same Lagrangian.
 Everything is fixed-shape and runs under ``jit`` + ``vmap`` over restarts (a leading batch
 axis on x0 and on the problem data). The work is bounded: at most ``outer_iterations`` x
 ``inner_iterations`` L-BFGS steps per lane; a lane stops as soon as it has converged, and the
-iteration counts are returned (under ``vmap`` a finished lane idles while the others run, so a
-batch costs as much as its slowest lane, never more than the bound). A lane whose objective or
-constraints turn non-finite is frozen at its last finite point with status ``NAN``; the other
-lanes are unaffected.
+iteration counts are returned. A lane is a state machine advanced one tick at a time (one
+L-BFGS step, or the evaluation that starts an inner solve at new multipliers), so lanes at
+different outer iterations move together. Under ``vmap`` a finished lane idles while the others
+run, so a batch costs as much as its slowest lane; with ``settings.lanes`` = B the starts stream
+through B lanes instead, a finished lane taking the next start at once, and the cost follows the
+mean work per start. A lane whose objective or constraints turn non-finite is frozen at its last
+finite point with status ``NAN``; the other lanes are unaffected.
 
 The problem is given as one function ``fun(x, data) -> (z, components, h, g)`` so that the
 objective and the constraints share their intermediate results (kinematics, grasp matrix);
@@ -32,6 +35,7 @@ objective and the constraints share their intermediate results (kinematics, gras
 
 from __future__ import annotations
 
+import math
 from typing import Callable, NamedTuple
 
 import jax
@@ -79,6 +83,10 @@ class ALSettings(NamedTuple):
         violated inequalities (g > -active_tol or ν > 0), accepted only while the violation
         falls. It turns the AL's slowly vanishing last 1e-5 of violation into rounding error.
       active_tol: near-active threshold of the polish.
+      lanes: 0 (default): one lane per start, and a batch runs until its slowest lane is done.
+        A positive count streams the starts through that many lanes (static): a lane that
+        finishes takes the next start at once, so the batch's cost follows the mean work per
+        start rather than the largest. Same result per start either way.
     """
 
     outer_iterations: int = 12
@@ -96,6 +104,7 @@ class ALSettings(NamedTuple):
     max_step: float = 0.25
     polish_steps: int = 4
     active_tol: float = 1e-6
+    lanes: int = 0
 
 
 class ALHistory(NamedTuple):
@@ -152,26 +161,87 @@ def constraint_violation(h, g):
     return v
 
 
-def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, scale):
-    dtype = x0.dtype
-    z0, comps0, h0, g0 = fun(x0, data)
-    m_eq, m_in, n_comp = h0.shape[0], g0.shape[0] + 2 * x0.shape[0], comps0.shape[0]
-    n_ineq_general = g0.shape[0]
+class _Lane(NamedTuple):
+    """One lane's solver state between two ticks (one tick = one L-BFGS step or one restart of
+    the inner solve at new multipliers).
+
+    ``init`` marks the first tick of an outer iteration: it evaluates L and ∇L at u with the
+    current multipliers (the inner solve's start) and takes no step."""
+
+    u: jax.Array
+    lam: jax.Array
+    nu: jax.Array
+    rho_e: jax.Array
+    rho_i: jax.Array
+    viol_e: jax.Array  # per-constraint violations after the last outer iteration
+    viol_i: jax.Array
+    k: jax.Array  # outer iterations finished
+    inner_total: jax.Array  # L-BFGS steps taken in the finished outer iterations
+    u_start: jax.Array  # u at the start of this outer iteration
+    init: jax.Array
+    lbfgs: optax.OptState
+    lr: jax.Array  # the last accepted step length (the next search starts at 1.5x it)
+    L: jax.Array
+    g: jax.Array
+    aux: tuple  # (z, components, violation, h, g incl. bounds) at u
+    i: jax.Array  # L-BFGS steps in this outer iteration
+    converged: jax.Array  # the inner test (gradient or progress) held at the last step
+    bad: jax.Array
+    done: jax.Array  # the outer test held: feasible and stationary
+    stationary: jax.Array  # the inner solve of the last outer iteration ended stationary
+    finished: jax.Array  # no more ticks: done, bad, or outer_iterations reached
+    hist: ALHistory
+
+
+class _Final(NamedTuple):
+    """What :func:`_LaneProgram.finish` needs of a finished lane (the record a streamed solve keeps)."""
+
+    u: jax.Array
+    lam: jax.Array
+    nu: jax.Array
+    k: jax.Array
+    inner_total: jax.Array
+    bad: jax.Array
+    done: jax.Array
+    stationary: jax.Array
+    hist: ALHistory
+
+
+class _LaneProgram(NamedTuple):
+    start: Callable  # (x0) -> _Lane, no evaluation of fun
+    tick: Callable  # (_Lane, data) -> _Lane
+    finish: Callable  # (_Final, data) -> ALResult (polish, status)
+
+
+def _final(s: _Lane) -> _Final:
+    return _Final(*(getattr(s, f) for f in _Final._fields))
+
+
+def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower, upper, scale) -> _LaneProgram:
+    """The per-lane solver as a state machine: ``start`` a lane at x0, ``tick`` it until
+    ``finished``, ``finish`` it. One tick is one L-BFGS step (or the evaluation that starts an
+    inner solve), so lanes at different outer iterations advance together under ``vmap`` and a
+    finished lane can be refilled with a new start (:func:`al_solve` ``lanes``)."""
+    dtype = x_like.dtype
+    shapes = jax.eval_shape(fun, x_like, data_like)
+    m_eq, n_ineq_general, n_comp = shapes[2].shape[0], shapes[3].shape[0], shapes[1].shape[0]
+    n = x_like.shape[0]
+    m_in = n_ineq_general + 2 * n
     n_outer, n_inner = settings.outer_iterations, settings.inner_iterations
     T = n_outer * n_inner if settings.history else 1
     tol = jnp.asarray(settings.tol, dtype)
     finfo = jnp.finfo(dtype)
 
-    def parts(u):
+    def parts(u, data):
         x = u * scale
         z, comps, h, g = fun(x, data)
         return x, z, comps, h, jnp.concatenate([g, _bound_rows(x, lower, upper)])
 
-    def lagrangian(u, lam, nu, rho_e, rho_i):
-        x, z, comps, h, g = parts(u)
+    def lagrangian(u, lam, nu, rho_e, rho_i, data):
+        x, z, comps, h, g = parts(u, data)
         shifted = jnp.maximum(0.0, nu + rho_i * g)
         L = z + jnp.sum(lam * h) + 0.5 * jnp.sum(rho_e * h * h) + jnp.sum((shifted * shifted - nu * nu) / (2.0 * rho_i))
-        return L, (z, comps, constraint_violation(h, g))
+        return L, (z, comps, constraint_violation(h, g), h, g)
 
     value_and_grad = jax.value_and_grad(lagrangian, has_aux=True)
     # the search direction: optax's L-BFGS, capped at max_step (2-norm in u), a trust region on
@@ -186,8 +256,9 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
     )
     slope_rtol, decrease_factor, increase_factor = 1e-4, 0.5, 1.5
 
-    def line_search(u, d, L, grad, lr_prev, lam, nu, rho_e, rho_i):
-        """Armijo backtracking from min(1.5 lr_prev, 1): at most linesearch_steps + 1 trials."""
+    def line_search(u, d, L, grad, lr_prev, skip, lam, nu, rho_e, rho_i, data):
+        """Armijo backtracking from min(1.5 lr_prev, 1): at most linesearch_steps + 1 trials
+        (none where ``skip``: the step length is then 0)."""
         slope = jnp.sum(d * grad)  # elementwise: no reduced-precision dot on GPUs
 
         def decrease_error(lr, L_new):
@@ -201,154 +272,188 @@ def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, sca
         def body(c):
             lr, _, k = c
             lr = jnp.where(k > 0, decrease_factor * lr, lr)
-            L_new = lagrangian(u + lr * d, lam, nu, rho_e, rho_i)[0]
+            L_new = lagrangian(u + lr * d, lam, nu, rho_e, rho_i, data)[0]
             return lr, decrease_error(lr, L_new), k + 1
 
         lr0 = jnp.minimum(increase_factor * lr_prev, 1.0)
-        lr, err, _ = jax.lax.while_loop(cond, body, (lr0, jnp.full_like(L, jnp.inf), jnp.zeros((), jnp.int32)))
-        # every trial non-finite: no step, and the caller freezes the lane (status NAN)
-        return jnp.where(jnp.isinf(err), 0.0, lr), jnp.isinf(err)
+        err0 = jnp.where(skip, 0.0, jnp.full_like(L, jnp.inf))
+        lr, err, _ = jax.lax.while_loop(cond, body, (lr0, err0, jnp.zeros((), jnp.int32)))
+        # every trial non-finite: no step, and the lane is frozen (status NAN)
+        return jnp.where(jnp.isinf(err) | skip, 0.0, lr), jnp.isinf(err) & ~skip
 
-    class Outer(NamedTuple):
-        u: jax.Array
-        lam: jax.Array
-        nu: jax.Array
-        rho_e: jax.Array
-        rho_i: jax.Array
-        viol_e: jax.Array  # per-constraint violations after the last outer iteration
-        viol_i: jax.Array
-        k: jax.Array
-        inner_total: jax.Array
-        done: jax.Array
-        bad: jax.Array
-        stationary: jax.Array
-        hist: ALHistory
+    def start(x0) -> _Lane:
+        u0 = (x0 / scale).astype(dtype)
+        zero = jnp.zeros((), dtype)
+        false = jnp.zeros((), bool)
+        izero = jnp.zeros((), jnp.int32)
+        aux0 = (zero, jnp.zeros((n_comp,), dtype), zero, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype))
+        hist0 = ALHistory(jnp.zeros((T,), dtype), jnp.zeros((T, n_comp), dtype), jnp.zeros((T,), dtype), izero)
+        return _Lane(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
+                     jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
+                     jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), direction.init(u0),
+                     jnp.ones((), dtype), zero, jnp.zeros_like(u0), aux0, izero, false, false, false, false, false, hist0)
 
-    def inner(o: Outer):
-
-        class Inner(NamedTuple):
-            u: jax.Array
-            state: optax.OptState
-            lr: jax.Array  # the last accepted step length (the next search starts at 1.5x it)
-            L: jax.Array
-            g: jax.Array
-            aux: tuple
-            i: jax.Array
-            converged: jax.Array
-            bad: jax.Array
-            hist: ALHistory
-
-        (L0, aux0), grad0 = value_and_grad(o.u, o.lam, o.nu, o.rho_e, o.rho_i)
-
-        def cond(s: Inner):
-            return (s.i < n_inner) & ~s.converged & ~s.bad
-
-        def body(s: Inner):
-            d, state = direction.update(s.g, s.state, s.u)
-            lr, failed = line_search(s.u, d, s.L, s.g, s.lr, o.lam, o.nu, o.rho_e, o.rho_i)
-            u_new = s.u + lr * d
-            (L_new, aux_new), g_new = value_and_grad(u_new, o.lam, o.nu, o.rho_e, o.rho_i)
-            finite = ~failed & jnp.isfinite(L_new) & jnp.all(jnp.isfinite(g_new)) & jnp.all(jnp.isfinite(u_new))
-            small_grad = jnp.max(jnp.abs(g_new)) <= settings.gtol
-            stalled = jnp.abs(s.L - L_new) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_new))
-            keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
-            aux_new = keep(aux_new, s.aux)
-            hist = s.hist
-            if settings.history:
-                idx = jnp.minimum(o.inner_total + s.i, T - 1)
-                z_r, c_r, v_r = aux_new
-                hist = ALHistory(hist.objective.at[idx].set(z_r), hist.components.at[idx].set(c_r),
-                                 hist.violation.at[idx].set(v_r), idx + 1)
-            return Inner(keep(u_new, s.u), keep(state, s.state), jnp.where(finite, lr, s.lr),
-                         jnp.where(finite, L_new, s.L), keep(g_new, s.g), aux_new, s.i + 1,
-                         finite & (small_grad | stalled), ~finite, hist)
-
-        s0 = Inner(o.u, direction.init(o.u), jnp.ones((), dtype), L0, grad0, aux0, jnp.zeros((), jnp.int32),
-                   jnp.max(jnp.abs(grad0)) <= settings.gtol, ~jnp.isfinite(L0), o.hist)
-        s = jax.lax.while_loop(cond, body, s0)
-        return s
-
-    def outer_cond(o: Outer):
-        return (o.k < n_outer) & ~o.done & ~o.bad
-
-    def outer_body(o: Outer):
-        s = inner(o)
-        _, _, _, h, g = parts(s.u)
+    def outer_update(s: _Lane) -> _Lane:
+        """The end of an outer iteration (its inner solve stopped): multipliers and penalties."""
+        h, g = s.aux[3], s.aux[4]
         viol = constraint_violation(h, g)
-        lam = o.lam + o.rho_e * h
-        nu = jnp.maximum(0.0, o.nu + o.rho_i * g)
-        lam = jnp.clip(lam, -1e12, 1e12)
-        nu = jnp.minimum(nu, 1e12)
+        lam = jnp.clip(s.lam + s.rho_e * h, -1e12, 1e12)
+        nu = jnp.minimum(jnp.maximum(0.0, s.nu + s.rho_i * g), 1e12)
         viol_e = jnp.abs(h)
-        viol_i = jnp.abs(jnp.maximum(g, -o.nu / o.rho_i))  # the PHR complementarity measure
-        grow_e = (viol_e > tol) & (viol_e > settings.reduction * o.viol_e)
-        grow_i = (viol_i > tol) & (viol_i > settings.reduction * o.viol_i)
-        rho_e = jnp.where(grow_e, jnp.minimum(o.rho_e * settings.growth, settings.max_penalty), o.rho_e)
-        rho_i = jnp.where(grow_i, jnp.minimum(o.rho_i * settings.growth, settings.max_penalty), o.rho_i)
-        step = jnp.max(jnp.abs(s.u - o.u))
-        converged = (viol <= tol) & (s.converged | (step <= 1e3 * finfo.eps * (1.0 + jnp.max(jnp.abs(s.u)))))
-        return Outer(s.u, lam, nu, rho_e, rho_i, viol_e, viol_i, o.k + 1, o.inner_total + s.i, converged,
-                     s.bad, s.converged, s.hist)
+        viol_i = jnp.abs(jnp.maximum(g, -s.nu / s.rho_i))  # the PHR complementarity measure
+        grow_e = (viol_e > tol) & (viol_e > settings.reduction * s.viol_e)
+        grow_i = (viol_i > tol) & (viol_i > settings.reduction * s.viol_i)
+        rho_e = jnp.where(grow_e, jnp.minimum(s.rho_e * settings.growth, settings.max_penalty), s.rho_e)
+        rho_i = jnp.where(grow_i, jnp.minimum(s.rho_i * settings.growth, settings.max_penalty), s.rho_i)
+        step = jnp.max(jnp.abs(s.u - s.u_start))
+        done = (viol <= tol) & (s.converged | (step <= 1e3 * finfo.eps * (1.0 + jnp.max(jnp.abs(s.u)))))
+        k = s.k + 1
+        finished = (k >= n_outer) | done | s.bad
+        return s._replace(lam=lam, nu=nu, rho_e=rho_e, rho_i=rho_i, viol_e=viol_e, viol_i=viol_i, k=k,
+                          inner_total=s.inner_total + s.i, u_start=s.u, init=~finished, done=done,
+                          stationary=s.converged, finished=finished)
 
-    u0 = x0 / scale
-    hist0 = ALHistory(jnp.full((T,), z0), jnp.broadcast_to(comps0, (T, n_comp)), jnp.zeros((T,), dtype),
-                      jnp.zeros((), jnp.int32))
-    big = jnp.full((m_eq,), finfo.max, dtype), jnp.full((m_in,), finfo.max, dtype)
-    o0 = Outer(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
-               jnp.full((m_in,), settings.penalty, dtype), big[0], big[1], jnp.zeros((), jnp.int32),
-               jnp.zeros((), jnp.int32), jnp.zeros((), bool), ~jnp.isfinite(z0), jnp.zeros((), bool), hist0)
-    o = jax.lax.while_loop(outer_cond, outer_body, o0)
+    def tick(s: _Lane, data) -> _Lane:
+        mult = (s.lam, s.nu, s.rho_e, s.rho_i)
+        d, lbfgs = direction.update(s.g, s.lbfgs, s.u)
+        lr, failed = line_search(s.u, d, s.L, s.g, s.lr, s.init, *mult, data)
+        u_new = s.u + lr * d
+        (L_new, aux_new), g_new = value_and_grad(u_new, *mult, data)
+        # an inner solve's start (s.init): L and ∇L at u, no step (L-BFGS memory cleared)
+        start_bad = ~jnp.isfinite(L_new)
+        start = s._replace(lbfgs=direction.init(s.u), lr=jnp.ones((), dtype), L=L_new, g=g_new, aux=aux_new,
+                           i=jnp.zeros((), jnp.int32), converged=jnp.max(jnp.abs(g_new)) <= settings.gtol,
+                           bad=start_bad, init=jnp.zeros((), bool))
+        # a step
+        finite = ~failed & jnp.isfinite(L_new) & jnp.all(jnp.isfinite(g_new)) & jnp.all(jnp.isfinite(u_new))
+        small_grad = jnp.max(jnp.abs(g_new)) <= settings.gtol
+        stalled = jnp.abs(s.L - L_new) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_new))
+        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
+        aux_kept = keep(aux_new, s.aux)
+        hist = s.hist
+        if settings.history:
+            idx = jnp.minimum(s.inner_total + s.i, T - 1)
+            z_r, c_r, v_r = aux_kept[:3]
+            hist = ALHistory(hist.objective.at[idx].set(z_r), hist.components.at[idx].set(c_r),
+                             hist.violation.at[idx].set(v_r), idx + 1)
+        stepped = s._replace(u=keep(u_new, s.u), lbfgs=keep(lbfgs, s.lbfgs), lr=jnp.where(finite, lr, s.lr),
+                             L=jnp.where(finite, L_new, s.L), g=keep(g_new, s.g), aux=aux_kept, i=s.i + 1,
+                             converged=finite & (small_grad | stalled), bad=~finite, hist=hist)
+        if settings.history:  # a lane's very first evaluation fills the history until its first step
+            first = s.init & (s.k == 0)
+            start = start._replace(hist=ALHistory(
+                jnp.where(first, jnp.full((T,), aux_new[0]), s.hist.objective),
+                jnp.where(first, jnp.broadcast_to(aux_new[1], (T, n_comp)), s.hist.components),
+                s.hist.violation, s.hist.length))
+        new = jax.tree.map(lambda a, b: jnp.where(s.init, a, b), start, stepped)
+        inner_stop = (new.i >= n_inner) | new.converged | new.bad
+        new = jax.tree.map(lambda a, b: jnp.where(inner_stop, a, b), outer_update(new), new)
+        # a finished lane stays as it is (under vmap its ticks are wasted, never harmful)
+        return jax.tree.map(lambda a, b: jnp.where(s.finished, b, a), new, s)
 
-    def all_constraints(u):
-        _, _, _, h, g = parts(u)
+    def all_constraints(u, data):
+        _, _, _, h, g = parts(u, data)
         return jnp.concatenate([h, g])
 
-    def polish_body(_, carry):
-        # one linearization per step (primal and tangents in one trace); a step is kept only if
-        # the next linearization point shows a smaller violation, so the best iterate is returned
-        u, u_best, viol_best, stop = carry
-        c, tangent = jax.linearize(all_constraints, u)
-        viol = constraint_violation(c[:m_eq], c[m_eq:])
-        better = jnp.isfinite(viol) & (viol < viol_best)
-        u_best, viol_best = jnp.where(better, u, u_best), jnp.where(better, viol, viol_best)
-        stop = stop | ~better
-        gpart = c[m_eq:]
-        active = jnp.concatenate([jnp.ones((m_eq,), bool), (gpart > -settings.active_tol) | (o.nu > 0)])
-        # the Jacobian column by column (one traced JVP in a scan): jax.jacfwd's n-wide tangent
-        # batch through the clearance searches costs much more XLA compile time
-        A = jax.lax.map(tangent, jnp.eye(u.shape[0], dtype=dtype)).T
-        A = jnp.where(active[:, None], A, 0.0)
-        r = jnp.where(active, c, 0.0)
-        AAt = A @ A.T
-        delta = jnp.maximum(1e3 * finfo.eps * jnp.max(jnp.abs(jnp.diagonal(AAt))), finfo.tiny)
-        M = AAt + delta * jnp.eye(AAt.shape[0], dtype=dtype) + jnp.diag(jnp.where(active, 0.0, 1.0))
-        u_new = u - A.T @ _linalg.solve(M, r)
-        u_next = jnp.where(stop | ~jnp.all(jnp.isfinite(u_new)), u, u_new)
-        return (u_next, u_best, viol_best, stop)
+    def finish(s: _Final, data) -> ALResult:
+        def polish_body(_, carry):
+            # one linearization per step (primal and tangents in one trace); a step is kept only if
+            # the next linearization point shows a smaller violation, so the best iterate is returned
+            u, u_best, viol_best, stop = carry
+            c, tangent = jax.linearize(lambda v: all_constraints(v, data), u)
+            viol = constraint_violation(c[:m_eq], c[m_eq:])
+            better = jnp.isfinite(viol) & (viol < viol_best)
+            u_best, viol_best = jnp.where(better, u, u_best), jnp.where(better, viol, viol_best)
+            stop = stop | ~better
+            gpart = c[m_eq:]
+            active = jnp.concatenate([jnp.ones((m_eq,), bool), (gpart > -settings.active_tol) | (s.nu > 0)])
+            # the Jacobian column by column (one traced JVP in a scan): jax.jacfwd's n-wide tangent
+            # batch through the clearance searches costs much more XLA compile time
+            A = jax.lax.map(tangent, jnp.eye(u.shape[0], dtype=dtype)).T
+            A = jnp.where(active[:, None], A, 0.0)
+            r = jnp.where(active, c, 0.0)
+            AAt = A @ A.T
+            delta = jnp.maximum(1e3 * finfo.eps * jnp.max(jnp.abs(jnp.diagonal(AAt))), finfo.tiny)
+            M = AAt + delta * jnp.eye(AAt.shape[0], dtype=dtype) + jnp.diag(jnp.where(active, 0.0, 1.0))
+            u_new = u - A.T @ _linalg.solve(M, r)
+            u_next = jnp.where(stop | ~jnp.all(jnp.isfinite(u_new)), u, u_new)
+            return (u_next, u_best, viol_best, stop)
 
-    u_final = o.u
-    if settings.polish_steps > 0 and (m_eq + m_in) > 0:
-        inf = jnp.asarray(jnp.inf, dtype)
-        # polish_steps + 1 linearizations: the last only evaluates the last step
-        carry = (o.u, o.u, inf, o.bad)
-        u_final = jax.lax.fori_loop(0, settings.polish_steps + 1, polish_body, carry)[1]
-    x, z, comps, h, g = parts(u_final)
-    viol = constraint_violation(h, g)
-    finite = jnp.isfinite(z) & jnp.isfinite(viol) & ~o.bad
-    # converged: feasible and the inner problem stationary (or stalled) at the last outer iteration
-    stationary = o.done | o.stationary
-    status = jnp.where(~finite, ALStatus.NAN,
-                       jnp.where(viol > tol, ALStatus.INFEASIBLE,
-                                 jnp.where(stationary, ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))).astype(jnp.int32)
-    hist = None
-    if settings.history:
-        last = jnp.maximum(o.hist.length - 1, 0)
-        idx = jnp.arange(T)
-        fill = idx >= o.hist.length
-        hist = ALHistory(jnp.where(fill, o.hist.objective[last], o.hist.objective),
-                         jnp.where(fill[:, None], o.hist.components[last], o.hist.components),
-                         jnp.where(fill, o.hist.violation[last], o.hist.violation), o.hist.length)
-    return ALResult(x, z, comps, viol, o.lam, o.nu[:n_ineq_general], status, o.k, o.inner_total, hist)
+        u_final = s.u
+        if settings.polish_steps > 0 and (m_eq + m_in) > 0:
+            inf = jnp.asarray(jnp.inf, dtype)
+            # polish_steps + 1 linearizations: the last only evaluates the last step
+            u_final = jax.lax.fori_loop(0, settings.polish_steps + 1, polish_body, (s.u, s.u, inf, s.bad))[1]
+        x, z, comps, h, g = parts(u_final, data)
+        viol = constraint_violation(h, g)
+        finite = jnp.isfinite(z) & jnp.isfinite(viol) & ~s.bad
+        # converged: feasible and the inner problem stationary (or stalled) at the last outer iteration
+        stationary = s.done | s.stationary
+        status = jnp.where(~finite, ALStatus.NAN,
+                           jnp.where(viol > tol, ALStatus.INFEASIBLE,
+                                     jnp.where(stationary, ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))).astype(jnp.int32)
+        hist = None
+        if settings.history:
+            last = jnp.maximum(s.hist.length - 1, 0)
+            fill = jnp.arange(T) >= s.hist.length
+            hist = ALHistory(jnp.where(fill, s.hist.objective[last], s.hist.objective),
+                             jnp.where(fill[:, None], s.hist.components[last], s.hist.components),
+                             jnp.where(fill, s.hist.violation[last], s.hist.violation), s.hist.length)
+        return ALResult(x, z, comps, viol, s.lam, s.nu[:n_ineq_general], status, s.k, s.inner_total, hist)
+
+    return _LaneProgram(start, tick, finish)
+
+
+def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, scale):
+    prog = _lane_program(fun, settings, x0, data, lower, upper, scale)
+    s = jax.lax.while_loop(lambda s: ~s.finished, lambda s: prog.tick(s, data), prog.start(x0))
+    return prog.finish(_final(s), data)
+
+
+def _stream_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, scale, batched_data: bool):
+    """Solve N starts (x0: (N, n)) with ``settings.lanes`` lanes: a lane that finishes is refilled
+    with the next start at once, so a batch no longer waits for its slowest lane before taking new
+    work; only the last starts leave lanes idle. Each start's arithmetic is the same as in a lane of
+    its own (the same ticks in the same order), whichever lane runs it."""
+    N = x0.shape[0]
+    B = min(settings.lanes, N)
+    one = (lambda a: a[0]) if batched_data else (lambda a: a)
+    prog = _lane_program(fun, settings, x0[0], jax.tree.map(one, data), lower, upper, scale)
+    lane_data = (lambda slot: jax.tree.map(lambda a: a[slot], data)) if batched_data else (lambda slot: data)
+    start = jax.vmap(prog.start)
+    tick = jax.vmap(prog.tick, in_axes=(0, 0 if batched_data else None))
+    n_pad = -(-N // B) * B  # the record buffer is finished in B-lane blocks
+    buf0 = jax.vmap(lambda x: _final(prog.start(x)))(jnp.concatenate([x0, jnp.repeat(x0[-1:], n_pad - N, axis=0)]))
+
+    def where_lanes(mask, a, b):
+        return jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
+
+    def cond(c):
+        return jnp.any(c[2])
+
+    def body(c):
+        lanes, slot, active, next_start, buf = c
+        lanes = tick(lanes, lane_data(slot))
+        fin = active & lanes.finished
+        target = jnp.where(fin, slot, n_pad)  # out of range: dropped
+        buf = jax.tree.map(lambda b, a: b.at[target].set(a, mode="drop"), buf, _final(lanes))
+        new_slot = next_start + jnp.cumsum(fin.astype(jnp.int32)) - 1
+        refill = fin & (new_slot < N)
+        lanes = where_lanes(refill, start(x0[jnp.clip(new_slot, 0, N - 1)]), lanes)
+        slot = jnp.where(refill, new_slot, slot)
+        return lanes, slot, jnp.where(fin, refill, active), next_start + jnp.sum(fin, dtype=jnp.int32), buf
+
+    slot0 = jnp.arange(B, dtype=jnp.int32)
+    c0 = (start(x0[:B]), slot0, jnp.ones((B,), bool), jnp.asarray(B, jnp.int32), buf0)
+    buf = jax.lax.while_loop(cond, body, c0)[4]
+    blocks = jax.tree.map(lambda a: a.reshape((n_pad // B, B) + a.shape[1:]), buf)
+    if batched_data:
+        pad_data = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], n_pad - N, axis=0)]), data)
+        dblocks = jax.tree.map(lambda a: a.reshape((n_pad // B, B) + a.shape[1:]), pad_data)
+        out = jax.lax.map(lambda fd: jax.vmap(prog.finish)(*fd), (blocks, dblocks))
+    else:
+        out = jax.lax.map(lambda f: jax.vmap(prog.finish, in_axes=(0, None))(f, data), blocks)
+    return jax.tree.map(lambda a: a.reshape((n_pad,) + a.shape[2:])[:N], out)
 
 
 @full_precision
@@ -383,6 +488,14 @@ def al_solve(fun: Callable, x0, data=None, *, lower=None, upper=None, scale=None
         if v.shape != (n,):
             raise ValueError(f"{name}: expected shape ({n},), got {v.shape}")
     batch = x0.shape[:-1]
+    if not isinstance(settings.lanes, int) or isinstance(settings.lanes, bool) or settings.lanes < 0:
+        raise ValueError(f"settings.lanes: expected an integer >= 0, got {settings.lanes!r}")
+    n_starts = math.prod(batch)
+    if batch and 0 < settings.lanes < n_starts:
+        flat = lambda a: a.reshape((n_starts,) + a.shape[len(batch):])  # noqa: E731
+        out = _stream_solve(fun, settings, flat(x0), jax.tree.map(flat, data) if batched_data else data,
+                            lower, upper, scale, batched_data)
+        return jax.tree.map(lambda a: a.reshape(batch + a.shape[1:]), out)
     solve = lambda x, d: _lane_solve(fun, settings, x, d, lower, upper, scale)  # noqa: E731
     for _ in batch:
         solve = jax.vmap(solve, in_axes=(0, 0 if batched_data else None))

@@ -279,6 +279,8 @@ def _parser() -> argparse.ArgumentParser:
                     "restarts, seed and chunk size are the stored ones); ends with the same results as an "
                     "uninterrupted run")
     sw.add_argument("--chunk", type=int, help="restarts per compiled batch (default min(restarts, 256))")
+    sw.add_argument("--lanes", type=int, help="stream each chunk's restarts through this many solver lanes, a "
+                    "finished lane taking the next restart at once (overrides solver.lanes; 0: one lane per restart)")
     sw.add_argument("--devices", metavar="all|N", help="spread the chunks over N devices (or all) of a 1-D mesh, "
                     "one chunk per device per step; on a CPU, N devices are made with jax_num_cpu_devices")
     sw.add_argument("--sharding", choices=("replicas", "spmd"), default="replicas",
@@ -453,7 +455,7 @@ def _resume_settings(args):
     from graspjax.config import config_from_dict
 
     given = [flag for flag, v in (("CONFIG", args.config), ("--restarts", args.restarts), ("--seed", args.seed),
-                                  ("--chunk", args.chunk), ("--out", args.out)) if v is not None]
+                                  ("--chunk", args.chunk), ("--lanes", args.lanes), ("--out", args.out)) if v is not None]
     given += [flag for flag, v in (("--thesis-constraints", args.thesis_constraints), ("--no-history", args.no_history)) if v]
     if given:
         raise UsageError(f"--resume uses the configuration, restarts, seed and chunk size stored in {args.resume}; "
@@ -528,6 +530,12 @@ def _cmd_sweep(args) -> int:
             raise UsageError(f"--chunk must be >= 1, got {args.chunk}")
         if over:
             cfg = cfg.replace(sweep=over)
+        if args.lanes is not None:
+            from graspjax.config import MAX_RESTARTS
+
+            if not 0 <= args.lanes <= MAX_RESTARTS:
+                raise UsageError(f"--lanes must be between 0 and {MAX_RESTARTS:,}, got {args.lanes}")
+            cfg = cfg.replace(solver={"lanes": args.lanes})
         if args.thesis_constraints:
             cfg = cfg.replace(problem={"non_penetration": False, "label": (cfg.problem.label or cfg.problem.formulation)
                                        + " [thesis constraints]"}, hand={"fingertip_radius": 0.0})

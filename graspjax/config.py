@@ -33,7 +33,9 @@ table                     keys
                           at least this far apart, in the order index-middle-ring-pinky along the
                           hand's spread axis)
 ``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty``,
-                          ``growth``
+                          ``growth``, ``lanes`` (0: one solver lane per restart of a chunk; N: the
+                          chunk's restarts stream through N lanes, a finished lane taking the
+                          next restart at once)
 ``[contact_check]``       the MJX contact check (:mod:`graspjax.mjx_check`): ``enabled``,
                           ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
                           ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
@@ -133,6 +135,7 @@ class SolverConfig:
     tol: float = 1e-7
     penalty: float = 10.0
     growth: float = 10.0
+    lanes: int = 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -439,6 +442,8 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
     if s.tol <= 0 or s.penalty <= 0 or s.growth <= 1:
         fail("solver.tol" if s.tol <= 0 else "solver.penalty" if s.penalty <= 0 else "solver.growth",
              "tol and penalty must be > 0, growth > 1")
+    if not 0 <= s.lanes <= MAX_RESTARTS:
+        fail("solver.lanes", f"must be between 0 (one lane per restart) and {MAX_RESTARTS:,}")
     w = cfg.sweep
     if not 1 <= w.restarts <= MAX_RESTARTS:
         fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")

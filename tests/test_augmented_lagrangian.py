@@ -1,4 +1,6 @@
 """The batched augmented-Lagrangian solver against SciPy's SLSQP on small nonlinear programs."""
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -108,3 +110,66 @@ def test_bad_shapes_raise():
         al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), lower=jnp.zeros(3))
     with pytest.raises(ValueError, match="x0"):
         al_solve(_rosenbrock, jnp.zeros(()), jnp.ones(2))
+
+
+@functools.lru_cache(maxsize=None)
+def _lanes_solver(lanes):
+    st = SETTINGS._replace(lanes=lanes)
+    return jax.jit(lambda x, d: al_solve(_rosenbrock, x, d, lower=jnp.asarray(LOWER), settings=st))
+
+
+def _solve_lanes(x0, d, lanes):
+    return _lanes_solver(lanes)(x0, d)
+
+
+def _assert_same_solves(out, res):
+    np.testing.assert_allclose(np.asarray(out.x), np.asarray(res.x), rtol=1e-9, atol=1e-10)
+    for f in ("status", "inner_iterations", "outer_iterations"):
+        np.testing.assert_array_equal(np.asarray(getattr(out, f)), np.asarray(getattr(res, f)), err_msg=f)
+    np.testing.assert_array_equal(np.asarray(out.history.length), np.asarray(res.history.length))
+    np.testing.assert_allclose(np.asarray(out.history.objective), np.asarray(res.history.objective), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(out.eq_multipliers), np.asarray(res.eq_multipliers), rtol=1e-6, atol=1e-8)
+
+
+def test_streamed_lanes_give_every_start_its_own_solve(batch):
+    """settings.lanes < starts: a finished lane takes the next start. Every start gets the solve it
+    gets in a lane of its own (the starts need different numbers of steps, so lanes are refilled at
+    different ticks; 4 lanes for 6 starts leave lanes idle at the end)."""
+    x0, d, res = batch
+    assert len(set(np.asarray(res.inner_iterations).tolist())) > 1
+    _assert_same_solves(_solve_lanes(jnp.asarray(x0), jnp.asarray(d), 4), res)
+
+
+def test_streamed_lanes_keep_leading_axes_and_isolate_a_nan_start(batch):
+    x0, d, res = batch
+    out = _solve_lanes(jnp.asarray(x0).reshape(2, 3, 2), jnp.asarray(d).reshape(2, 3), 4)
+    assert out.x.shape == (2, 3, 2) and out.status.shape == (2, 3)
+    _assert_same_solves(jax.tree.map(lambda a: a.reshape((6,) + a.shape[2:]), out), res)
+    bad = np.array(d)
+    bad[1] = np.nan  # the NaN start finishes first; its lane takes start 4
+    out = _solve_lanes(jnp.asarray(x0), jnp.asarray(bad), 4)
+    assert int(out.status[1]) == ALStatus.NAN
+    keep = np.arange(6) != 1
+    np.testing.assert_allclose(np.asarray(out.x)[keep], np.asarray(res.x)[keep], rtol=1e-9, atol=1e-10)
+    np.testing.assert_array_equal(np.asarray(out.status)[keep], np.asarray(res.status)[keep])
+
+
+def test_streamed_lanes_with_shared_data_and_the_sweep_setting(batch):
+    """The sweep's case: one problem shared by every lane (batched_data=False), [solver] lanes
+    passed through to the solver. Starts 0 and 1 of the batch have d = 1.5; three starts
+    through two lanes."""
+    from graspjax import SweepConfig
+    from graspjax.grasp_optimization import settings_from_config
+
+    assert settings_from_config(SweepConfig().replace(solver={"lanes": 3})).lanes == 3
+    x0, d, res = batch
+    pick = np.array([0, 1, 0])
+    assert np.all(d[pick] == 1.5)
+    out = jax.jit(lambda x: al_solve(_rosenbrock, x, jnp.asarray(1.5), lower=jnp.asarray(LOWER),
+                                     settings=SETTINGS._replace(lanes=2), batched_data=False))(jnp.asarray(x0[pick]))
+    _assert_same_solves(out, jax.tree.map(lambda a: a[pick], res))
+
+
+def test_lanes_must_be_a_count():
+    with pytest.raises(ValueError, match="lanes"):
+        al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(lanes=-1))

@@ -50,6 +50,7 @@ def test_round_trip():
         ("[problem]\nclearance = 'exact'\n", r"bad\.toml: problem\.clearance: must be one of analytic, mjx"),
         ("[problem]\nclearance = 'mjx'\nnon_penetration = false\n[hand]\nfingertip_radius = 0.0\n",
          r"bad\.toml: problem\.clearance: 'mjx' is a non-penetration model"),
+        ("[solver]\nlanes = -4\n", r"bad\.toml: solver\.lanes: must be between 0"),
         ("[objective]\ndisturbance = -1.0\n", r"bad\.toml: objective\.disturbance: weights must be >= 0"),
         ("[objective]\ndisturbance = 1.0\ndisturbance_accel = 0.0\n", r"bad\.toml: objective\.disturbance_accel: must be > 0"),
         ("[problem]\nformulation = 'bilevel'\nnon_penetration = false\n[objective]\ndisturbance = 1.0\n"
@@ -82,3 +83,7 @@ def test_cli_config_error_exits_2_with_one_line(tmp_path):
     out = subprocess.run([sys.executable, "-m", "graspjax", "sweep", "--restarts", "0"], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 2 and "--restarts must be >= 1" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    from graspjax import cli
+
+    assert cli.main(["sweep", "--lanes", "-1", "--out", str(tmp_path / "o")]) == 2
+    assert not (tmp_path / "o").exists()
