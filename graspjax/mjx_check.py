@@ -64,6 +64,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from graspjax._linalg import full_precision
 from graspjax._validation import is_concrete
 from graspjax.hand_model import HandModel
 from graspjax.mjcf import WRIST_JOINTS, finger_joint_names, hand_mjcf, object_geom_attributes
@@ -348,7 +349,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         n1, n2 = model.geom(g1).name, model.geom(g2).name
         t = {int(model.geom_type[g1]), int(model.geom_type[g2])}
         kinds.append("convex" if t & _CONVEX_TYPES else "sdf" if t & _SDF_TYPES else "closed_form")
-        (c1, f1), (c2, f2) = _geom_class(n1, hand), _geom_class(n2, hand)
+        (c1, _), (c2, _) = _geom_class(n1, hand), _geom_class(n2, hand)
         cs = {c1, c2}
         if "object" in cs:
             other = c2 if c1 == "object" else c1
@@ -531,16 +532,20 @@ def _clearance_distances(mc: MJXClearance, obj, q: jax.Array, wrist: jax.Array) 
     return jnp.concatenate([pair_dist[hand_pairs], body])
 
 
+@full_precision
+def _check_batch(hm: HandMJX, mjx_model, data0, obj, q, wrist) -> ContactReport:
+    """The traced batch check: full-precision products (float32 on a GPU would otherwise get
+    TensorFloat-32 distances, ~1e-3 relative)."""
+    return jax.vmap(lambda a, b: _check_one(hm, data0, mjx_model, obj, a, b))(q, wrist)
+
+
 def _compiled(hm: HandMJX, obj, q, wrist):
     mjx = _import_mjx()
 
     key = (q.shape, str(q.dtype))
     if key not in hm._compiled:
         data0 = mjx.make_data(hm.mjx_model)
-
-        def run(mjx_model, data0, obj, q, wrist):
-            return jax.vmap(lambda a, b: _check_one(hm, data0, mjx_model, obj, a, b))(q, wrist)
-
+        run = functools.partial(_check_batch, hm)
         # MJX's own code relies on NumPy rank promotion (e.g. box vertices (8, 3) x size (3,)):
         # allow it while tracing even where the caller's strict mode raises
         with jax.numpy_rank_promotion("allow"):

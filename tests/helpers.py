@@ -53,3 +53,17 @@ def clarabel_gfo(G, w, mu):
     prob = cp.Problem(cp.Minimize(cp.norm(f[0::3])), cons)
     prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13, max_iter=400)
     return prob.status, prob.value, f.value
+
+
+def dot_precisions(jaxpr):
+    """The precision of every dot_general in a jaxpr, sub-jaxprs (loops, conds, custom rules) included."""
+    out = []
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "dot_general":
+            out.append(eqn.params["precision"])
+        for v in eqn.params.values():
+            for sub in v if isinstance(v, (tuple, list)) else (v,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    out += dot_precisions(inner)
+    return out

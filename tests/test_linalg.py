@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from graspjax import _linalg
+from helpers import dot_precisions
 
 # the plain-JAX versions (used where several CPU devices run at once), checked directly
 L = type("Plain", (), {n: staticmethod(getattr(_linalg, f"plain_{n}"))
@@ -99,20 +100,6 @@ def test_sweep_program_has_no_lapack_calls(monkeypatch):
     assert "lapack" in text.lower()
 
 
-def _dot_precisions(jaxpr):
-    """The precision of every dot_general in a jaxpr, sub-jaxprs (loops, conds, custom rules) included."""
-    out = []
-    for eqn in jaxpr.eqns:
-        if eqn.primitive.name == "dot_general":
-            out.append(eqn.params["precision"])
-        for v in eqn.params.values():
-            for sub in v if isinstance(v, (tuple, list)) else (v,):
-                inner = getattr(sub, "jaxpr", sub)
-                if hasattr(inner, "eqns"):
-                    out += _dot_precisions(inner)
-    return out
-
-
 def test_float32_programs_use_full_precision_products():
     """On GPUs the default float32 product is TensorFloat-32 (1e-3 relative error), which left every
     float32 restart infeasible on an H200; the solver, the grasp terms and their gradients must ask
@@ -134,6 +121,6 @@ def test_float32_programs_use_full_precision_products():
             jnp.ones((6, 15), jnp.float32)),
     }
     for name, jpr in programs.items():
-        precisions = _dot_precisions(jpr.jaxpr)
+        precisions = dot_precisions(jpr.jaxpr)
         assert precisions, name
         assert all(p == highest for p in precisions), (name, set(precisions))

@@ -24,6 +24,7 @@ import pytest
 import graspjax as gj
 from graspjax import mjcf
 from graspjax import mjx_check as mc
+from helpers import dot_precisions
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
 # MJX's closed-form colliders regularize the closest-point parameters (1e-6 added to |ab|^2 and
@@ -226,3 +227,15 @@ def test_bad_input_raises_before_tracing(setup):
         mc.check_contacts(hm, gj.cylinder(0.021, 0.15), qs, wrists)
     with pytest.raises(ValueError, match="fingertip_radius"):
         mc.make_hand_mjx(gj.dlr_hit2(), obj, unsupported="analytic")
+
+
+def test_the_check_traces_full_precision_products(setup):
+    """float32 on a GPU: every dot_general of the traced check asks for HIGHEST (not TF32)."""
+    from mujoco import mjx
+
+    _, obj, hm, qs, wrists, _ = setup
+    args = (hm.mjx_model, mjx.make_data(hm.mjx_model), obj, np.asarray(qs, np.float32), np.asarray(wrists, np.float32))
+    with jax.numpy_rank_promotion("allow"):
+        jpr = jax.make_jaxpr(lambda *a: mc._check_batch(hm, *a))(*args)
+    precisions = dot_precisions(jpr.jaxpr)
+    assert precisions and all(p == (jax.lax.Precision.HIGHEST,) * 2 for p in precisions), set(precisions)
