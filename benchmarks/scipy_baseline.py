@@ -458,7 +458,7 @@ def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream=0):
 def _graspjax_row(prob64, out, batch, dtype, settings, compile_s, samples) -> dict:
     res, ev, chk = out
     status = np.asarray(res.status)
-    solver_ok = np.isin(status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    solver_ok = ALStatus.feasible(status)
     feasible_native = np.asarray(chk.feasible) & solver_ok
     checks64 = recheck(prob64, ev.q, ev.wrist, ev.R_world_contact, ev.f)
     feasible = checks64 & solver_ok
@@ -510,7 +510,7 @@ def run_multi_object(cfg, radii: list[float], batch: int, seed: int) -> dict:
     t0 = time.perf_counter()
     status, it, F, chk = (np.asarray(a) for a in jax.block_until_ready(compiled(stacked, xs)))
     solve_s = time.perf_counter() - t0
-    feasible = chk & np.isin(status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    feasible = chk & ALStatus.feasible(status)
     return {"radii_m": [float(r) for r in radii], "batch": per * len(radii), "restarts_per_object": per,
             "compile_s": compile_s, "solve_s": solve_s, "feasible_per_s": float(feasible.sum()) / solve_s,
             "median_iterations": float(np.median(it)),

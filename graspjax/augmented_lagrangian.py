@@ -58,6 +58,11 @@ class ALStatus:
 
     names = ("converged", "infeasible", "max_iterations", "nan")
 
+    @staticmethod
+    def feasible(status):
+        """True where the solver ended within its tolerance (CONVERGED or MAX_ITERATIONS); NumPy or JAX."""
+        return (status == ALStatus.CONVERGED) | (status == ALStatus.MAX_ITERATIONS)
+
 
 class ALSettings(NamedTuple):
     """Solver settings. Iteration counts are static (they fix shapes); the rest may be traced.

@@ -927,7 +927,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     def tally(k, arrays):
         nonlocal feasible_so_far, best_so_far
         valid = slice(0, chunk - (pad if k == n_chunks - 1 else 0))
-        ok = arrays["check_feasible"][valid] & np.isin(arrays["status"][valid], (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+        ok = arrays["check_feasible"][valid] & ALStatus.feasible(arrays["status"][valid])
         feasible_so_far += int(ok.sum())
         if ok.any():
             best_so_far = min(best_so_far, float(np.min(arrays["objective"][valid][ok])))
@@ -969,7 +969,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
 
     res_status = cat("status")
     checks = GraspChecks(*(cat(f"check_{k}") for k in GraspChecks._fields))
-    feasible = checks.feasible & np.isin(res_status, (ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS))
+    feasible = checks.feasible & ALStatus.feasible(res_status)
     objective = cat("objective")
     best = int(np.argmin(np.where(feasible, objective, np.inf))) if feasible.any() else -1
     R_c = cat("ev_R_world_contact")
