@@ -5,7 +5,7 @@
 # toolz clarabel absl-py etils glfw pyopengl` for the machine's Python). Each step has its own time
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
 #   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of
-#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6), f32, lanes and synergy (not yet run)
+#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6), f32, lanes, f32lanes and synergy (not yet run)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -58,6 +58,10 @@ case ",$STEPS," in *,f32,*)  # float32 at the largest batches, with full-precisi
 case ",$STEPS," in *,lanes,*)  # 4a and 4b: 8 x 16384 starts streamed through 16384 lanes vs one batch of 16384
   run 280 -m benchmarks.scipy_baseline --problems 4a,4b --batches 16384 --stream 8 --scipy-restarts 10 \
       --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot --out "$OUT/scipy_baseline_gpu_thesis_lanes.json" ;; esac
+case ",$STEPS," in *,f32lanes,*)  # one run: float64 and float32 at 16384, each also with 4 x 16384 starts streamed
+  run 420 -m benchmarks.scipy_baseline --problems 4a,4b --batches 16384 --float32 --float32-batches 16384 --stream 4 \
+      --scipy-restarts 10 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
+      --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes.json" ;; esac
 case ",$STEPS," in *,synergy,*)  # ch. 5 and the synergistic ch. 6 hand with the current posture set
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6s --modes thesis,physical \
       --bilevel-restarts 0 --out "$OUT/grasp_sweep_gpu_synergy.json" ;; esac
