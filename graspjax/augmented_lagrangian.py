@@ -194,7 +194,6 @@ class _Lane(NamedTuple):
     bad: jax.Array
     done: jax.Array  # the outer test held: feasible and stationary
     stationary: jax.Array  # the inner solve of the last outer iteration ended stationary
-    finished: jax.Array  # no more ticks: done, bad, or outer_iterations reached
     hist: ALHistory
 
 
@@ -215,6 +214,7 @@ class _Final(NamedTuple):
 class _LaneProgram(NamedTuple):
     start: Callable  # (x0) -> _Lane, no evaluation of fun
     tick: Callable  # (_Lane, data) -> _Lane
+    finished: Callable  # (_Lane) -> no more ticks: done, bad, or outer_iterations reached
     finish: Callable  # (_Final, data) -> ALResult (polish, status)
 
 
@@ -296,7 +296,10 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         return _Lane(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
                      jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
                      jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), direction.init(u0),
-                     jnp.ones((), dtype), zero, jnp.zeros_like(u0), aux0, izero, false, false, false, false, false, hist0)
+                     jnp.ones((), dtype), zero, jnp.zeros_like(u0), aux0, izero, false, false, false, false, hist0)
+
+    def finished(s: _Lane):
+        return (s.k >= n_outer) | s.done | s.bad
 
     def outer_update(s: _Lane) -> _Lane:
         """The end of an outer iteration (its inner solve stopped): multipliers and penalties."""
@@ -312,11 +315,9 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         rho_i = jnp.where(grow_i, jnp.minimum(s.rho_i * settings.growth, settings.max_penalty), s.rho_i)
         step = jnp.max(jnp.abs(s.u - s.u_start))
         done = (viol <= tol) & (s.converged | (step <= 1e3 * finfo.eps * (1.0 + jnp.max(jnp.abs(s.u)))))
-        k = s.k + 1
-        finished = (k >= n_outer) | done | s.bad
-        return s._replace(lam=lam, nu=nu, rho_e=rho_e, rho_i=rho_i, viol_e=viol_e, viol_i=viol_i, k=k,
-                          inner_total=s.inner_total + s.i, u_start=s.u, init=~finished, done=done,
-                          stationary=s.converged, finished=finished)
+        s = s._replace(lam=lam, nu=nu, rho_e=rho_e, rho_i=rho_i, viol_e=viol_e, viol_i=viol_i, k=s.k + 1,
+                       inner_total=s.inner_total + s.i, u_start=s.u, done=done, stationary=s.converged)
+        return s._replace(init=~finished(s))
 
     def tick(s: _Lane, data) -> _Lane:
         mult = (s.lam, s.nu, s.rho_e, s.rho_i)
@@ -354,7 +355,7 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         inner_stop = (new.i >= n_inner) | new.converged | new.bad
         new = jax.tree.map(lambda a, b: jnp.where(inner_stop, a, b), outer_update(new), new)
         # a finished lane stays as it is (under vmap its ticks are wasted, never harmful)
-        return jax.tree.map(lambda a, b: jnp.where(s.finished, b, a), new, s)
+        return jax.tree.map(lambda a, b: jnp.where(finished(s), b, a), new, s)
 
     def all_constraints(u, data):
         _, _, _, h, g = parts(u, data)
@@ -406,12 +407,12 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
                              jnp.where(fill, s.hist.violation[last], s.hist.violation), s.hist.length)
         return ALResult(x, z, comps, viol, s.lam, s.nu[:n_ineq_general], status, s.k, s.inner_total, hist)
 
-    return _LaneProgram(start, tick, finish)
+    return _LaneProgram(start, tick, finished, finish)
 
 
 def _lane_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, scale):
     prog = _lane_program(fun, settings, x0, data, lower, upper, scale)
-    s = jax.lax.while_loop(lambda s: ~s.finished, lambda s: prog.tick(s, data), prog.start(x0))
+    s = jax.lax.while_loop(lambda s: ~prog.finished(s), lambda s: prog.tick(s, data), prog.start(x0))
     return prog.finish(_final(s), data)
 
 
@@ -439,7 +440,7 @@ def _stream_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, s
     def body(c):
         lanes, slot, active, next_start, buf = c
         lanes = tick(lanes, lane_data(slot))
-        fin = active & lanes.finished
+        fin = active & jax.vmap(prog.finished)(lanes)
         target = jnp.where(fin, slot, n_pad)  # out of range: dropped
         buf = jax.tree.map(lambda b, a: b.at[target].set(a, mode="drop"), buf, _final(lanes))
         new_slot = next_start + jnp.cumsum(fin.astype(jnp.int32)) - 1
