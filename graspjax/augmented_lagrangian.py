@@ -353,9 +353,9 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
                 s.hist.violation, s.hist.length))
         new = jax.tree.map(lambda a, b: jnp.where(s.init, a, b), start, stepped)
         inner_stop = (new.i >= n_inner) | new.converged | new.bad
-        new = jax.tree.map(lambda a, b: jnp.where(inner_stop, a, b), outer_update(new), new)
-        # a finished lane stays as it is (under vmap its ticks are wasted, never harmful)
-        return jax.tree.map(lambda a, b: jnp.where(finished(s), b, a), new, s)
+        # no freeze of finished lanes here: a vmapped while_loop keeps them as they are, and a
+        # streamed solve records a lane the tick it finishes
+        return jax.tree.map(lambda a, b: jnp.where(inner_stop, a, b), outer_update(new), new)
 
     def all_constraints(u, data):
         _, _, _, h, g = parts(u, data)
@@ -429,7 +429,9 @@ def _stream_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, s
     start = jax.vmap(prog.start)
     tick = jax.vmap(prog.tick, in_axes=(0, 0 if batched_data else None))
     n_pad = -(-N // B) * B  # the record buffer is finished in B-lane blocks
-    buf0 = jax.vmap(lambda x: _final(prog.start(x)))(jnp.concatenate([x0, jnp.repeat(x0[-1:], n_pad - N, axis=0)]))
+    pad = lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], n_pad - N, axis=0)])  # noqa: E731
+    blocks = lambda a: a.reshape((n_pad // B, B) + a.shape[1:])  # noqa: E731
+    buf0 = jax.vmap(lambda x: _final(prog.start(x)))(pad(x0))
 
     def where_lanes(mask, a, b):
         return jax.tree.map(lambda u, v: jnp.where(mask.reshape(mask.shape + (1,) * (u.ndim - 1)), u, v), a, b)
@@ -452,13 +454,12 @@ def _stream_solve(fun: Callable, settings: ALSettings, x0, data, lower, upper, s
     slot0 = jnp.arange(B, dtype=jnp.int32)
     c0 = (start(x0[:B]), slot0, jnp.ones((B,), bool), jnp.asarray(B, jnp.int32), buf0)
     buf = jax.lax.while_loop(cond, body, c0)[4]
-    blocks = jax.tree.map(lambda a: a.reshape((n_pad // B, B) + a.shape[1:]), buf)
+    buf_blocks = jax.tree.map(blocks, buf)
     if batched_data:
-        pad_data = jax.tree.map(lambda a: jnp.concatenate([a, jnp.repeat(a[-1:], n_pad - N, axis=0)]), data)
-        dblocks = jax.tree.map(lambda a: a.reshape((n_pad // B, B) + a.shape[1:]), pad_data)
-        out = jax.lax.map(lambda fd: jax.vmap(prog.finish)(*fd), (blocks, dblocks))
+        data_blocks = jax.tree.map(lambda a: blocks(pad(a)), data)
+        out = jax.lax.map(lambda fd: jax.vmap(prog.finish)(*fd), (buf_blocks, data_blocks))
     else:
-        out = jax.lax.map(lambda f: jax.vmap(prog.finish, in_axes=(0, None))(f, data), blocks)
+        out = jax.lax.map(lambda f: jax.vmap(prog.finish, in_axes=(0, None))(f, data), buf_blocks)
     return jax.tree.map(lambda a: a.reshape((n_pad,) + a.shape[2:])[:N], out)
 
 
