@@ -11,7 +11,7 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
 
     L(x; λ, ν, ρ) = z + Σ λ_k h_k + ½ Σ ρ_k h_k² + Σ (max(0, ν_j + ρ_j g_j)² - ν_j²) / (2 ρ_j)
 
-by L-BFGS (optax's ``scale_by_lbfgs`` direction with a step cap, and an Armijo backtracking line
+by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and an Armijo backtracking line
 search whose trials evaluate L only; the accepted point is differentiated once) in the variables u = x / scale, then
 updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the penalty of every constraint whose
 violation did not shrink by ``reduction`` by ``growth``. Finite box bounds become inequality
@@ -43,7 +43,6 @@ import jax.numpy as jnp
 
 from graspjax import _linalg
 from graspjax._linalg import full_precision
-import optax
 
 __all__ = ["ALSettings", "ALStatus", "ALResult", "ALHistory", "al_solve", "constraint_violation"]
 
@@ -166,6 +165,61 @@ def constraint_violation(h, g):
     return v
 
 
+class _LBFGSState(NamedTuple):
+    """L-BFGS memory of one lane: the last point and gradient, and the last ``memory`` differences
+    (oldest first; zero rows, with ρ = 0, are empty slots)."""
+
+    count: jax.Array  # steps seen since the last reset
+    u: jax.Array  # (n,)
+    g: jax.Array  # (n,)
+    du: jax.Array  # (memory, n) point differences s_k
+    dg: jax.Array  # (memory, n) gradient differences y_k
+    rho: jax.Array  # (memory,) 1 / (y_kᵀ s_k), 0 where y_kᵀ s_k = 0
+
+
+def _lbfgs_init(u, memory: int) -> _LBFGSState:
+    zeros = jnp.zeros((memory,) + u.shape, u.dtype)
+    return _LBFGSState(jnp.zeros((), jnp.int32), jnp.zeros_like(u), jnp.zeros_like(u), zeros, zeros,
+                       jnp.zeros((memory,), u.dtype))
+
+
+def _lbfgs_direction(grad, state: _LBFGSState, u, max_step) -> tuple[jax.Array, _LBFGSState]:
+    """The L-BFGS search direction -H ∇L at u (Nocedal & Wright, Alg. 7.4), capped at ``max_step``
+    in the 2-norm, and the memory updated with the step that led to u.
+
+    The arithmetic of ``optax.chain(optax.scale_by_lbfgs(memory), optax.scale(-1),
+    optax.clip_by_global_norm(max_step))`` (same initial scaling γ = sᵀy / yᵀy, and min(1, 1/|∇L|)
+    on the first step; curvature pairs kept whatever their sign), written with the memory as a
+    shift register and the two loops unrolled: optax's two ``lax.scan`` over a ring buffer cost, on
+    the CPU, about as much as the evaluation of L and ∇L (about 40 % of a tick on problem 4a).
+    """
+    first = state.count == 0
+    ds, dy = u - state.u, grad - state.g
+    sy = jnp.sum(ds * dy)
+    rho_new = jnp.where((sy == 0.0) | first, 0.0, 1.0 / jnp.where(sy == 0.0, 1.0, sy))
+    ds, dy, sy = jnp.where(first, 0.0, ds), jnp.where(first, 0.0, dy), jnp.where(first, 0.0, sy)
+    du = jnp.concatenate([state.du[1:], ds[None]])
+    dg = jnp.concatenate([state.dg[1:], dy[None]])
+    rho = jnp.concatenate([state.rho[1:], rho_new[None]])
+    yy = jnp.sum(dy * dy)
+    gamma = jnp.where(yy > 0.0, sy / jnp.where(yy > 0.0, yy, 1.0), 1.0)
+    gamma = jnp.where(first, jnp.minimum(1.0, 1.0 / jnp.sqrt(jnp.sum(grad * grad))), gamma)
+    memory = du.shape[0]
+    q, alphas = grad, [None] * memory
+    for k in reversed(range(memory)):  # newest first
+        alphas[k] = rho[k] * jnp.sum(du[k] * q)
+        q = q - alphas[k] * dg[k]
+    r = gamma * q
+    for k in range(memory):  # oldest first
+        beta = rho[k] * jnp.sum(dg[k] * r)
+        r = r + (alphas[k] - beta) * du[k]
+    d = -r
+    d2 = jnp.sum(d * d)
+    long = d2 >= max_step * max_step
+    d = jnp.where(long, d * (max_step / jnp.sqrt(jnp.where(long, d2, 1.0))), d)
+    return d, _LBFGSState(state.count + 1, u, grad, du, dg, rho)
+
+
 class _Lane(NamedTuple):
     """One lane's solver state between two ticks (one tick = one L-BFGS step or one restart of
     the inner solve at new multipliers).
@@ -184,7 +238,7 @@ class _Lane(NamedTuple):
     inner_total: jax.Array  # L-BFGS steps taken in the finished outer iterations
     u_start: jax.Array  # u at the start of this outer iteration
     init: jax.Array
-    lbfgs: optax.OptState
+    lbfgs: _LBFGSState
     lr: jax.Array  # the last accepted step length (the next search starts at 1.5x it)
     L: jax.Array
     g: jax.Array
@@ -249,16 +303,11 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         return L, (z, comps, constraint_violation(h, g), h, g)
 
     value_and_grad = jax.value_and_grad(lagrangian, has_aux=True)
-    # the search direction: optax's L-BFGS, capped at max_step (2-norm in u), a trust region on
-    # every step; the step length: the Armijo backtracking of optax.scale_by_backtracking_linesearch
+    # the search direction: L-BFGS (_lbfgs_direction), capped at max_step (2-norm in u), a trust
+    # region on every step; the step length: the Armijo backtracking of optax.scale_by_backtracking_linesearch
     # (same rule and constants), written here so that a trial costs one forward evaluation of L and
     # only the accepted point is differentiated. optax's version linearizes L at every trial and,
     # under vmap, its lax.cond turns into a select that transposes every trial as well.
-    direction = optax.chain(
-        optax.scale_by_lbfgs(memory_size=settings.memory),
-        optax.scale(-1.0),
-        optax.clip_by_global_norm(settings.max_step),
-    )
     slope_rtol, decrease_factor, increase_factor = 1e-4, 0.5, 1.5
 
     def line_search(u, d, L, grad, lr_prev, skip, lam, nu, rho_e, rho_i, data):
@@ -295,7 +344,7 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         hist0 = ALHistory(jnp.zeros((T,), dtype), jnp.zeros((T, n_comp), dtype), jnp.zeros((T,), dtype), izero)
         return _Lane(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
                      jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
-                     jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), direction.init(u0),
+                     jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), _lbfgs_init(u0, settings.memory),
                      jnp.ones((), dtype), zero, jnp.zeros_like(u0), aux0, izero, false, false, false, false, hist0)
 
     def finished(s: _Lane):
@@ -321,13 +370,13 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
 
     def tick(s: _Lane, data) -> _Lane:
         mult = (s.lam, s.nu, s.rho_e, s.rho_i)
-        d, lbfgs = direction.update(s.g, s.lbfgs, s.u)
+        d, lbfgs = _lbfgs_direction(s.g, s.lbfgs, s.u, settings.max_step)
         lr, failed = line_search(s.u, d, s.L, s.g, s.lr, s.init, *mult, data)
         u_new = s.u + lr * d
         (L_new, aux_new), g_new = value_and_grad(u_new, *mult, data)
         # an inner solve's start (s.init): L and ∇L at u, no step (L-BFGS memory cleared)
         start_bad = ~jnp.isfinite(L_new)
-        start = s._replace(lbfgs=direction.init(s.u), lr=jnp.ones((), dtype), L=L_new, g=g_new, aux=aux_new,
+        start = s._replace(lbfgs=_lbfgs_init(s.u, settings.memory), lr=jnp.ones((), dtype), L=L_new, g=g_new, aux=aux_new,
                            i=jnp.zeros((), jnp.int32), converged=jnp.max(jnp.abs(g_new)) <= settings.gtol,
                            bad=start_bad, init=jnp.zeros((), bool))
         # a step
@@ -497,6 +546,8 @@ def al_solve(fun: Callable, x0, data=None, *, lower=None, upper=None, scale=None
     batch = x0.shape[:-1]
     if not isinstance(settings.lanes, int) or isinstance(settings.lanes, bool) or settings.lanes < 0:
         raise ValueError(f"settings.lanes: expected an integer >= 0, got {settings.lanes!r}")
+    if not isinstance(settings.memory, int) or isinstance(settings.memory, bool) or settings.memory < 1:
+        raise ValueError(f"settings.memory: expected an integer >= 1, got {settings.memory!r}")
     n_starts = math.prod(batch)
     if batch and 0 < settings.lanes < n_starts:
         flat = lambda a: a.reshape((n_starts,) + a.shape[len(batch):])  # noqa: E731

@@ -173,3 +173,35 @@ def test_streamed_lanes_with_shared_data_and_the_sweep_setting(batch):
 def test_lanes_must_be_a_count():
     with pytest.raises(ValueError, match="lanes"):
         al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(lanes=-1))
+
+    with pytest.raises(ValueError, match="memory"):
+        al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(memory=0))
+
+
+def test_lbfgs_direction_matches_optax():
+    """The unrolled L-BFGS direction against optax's scale_by_lbfgs chain (the reference it replaces),
+    along an L-BFGS run on a nonconvex function: the memory fills, wraps, and holds a pair of
+    negative curvature; some directions are capped."""
+    import optax
+
+    from graspjax.augmented_lagrangian import _lbfgs_direction, _lbfgs_init
+
+    n, memory, max_step = 7, 4, 0.3
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(n, n))
+    H = jnp.asarray(A @ A.T + 0.1 * np.eye(n))
+    f = lambda u: 0.01 * u @ H @ u + jnp.sum(jnp.cos(2.0 * u))  # noqa: E731  (nonconvex)
+    grad = jax.grad(f)
+    ref = optax.chain(optax.scale_by_lbfgs(memory_size=memory), optax.scale(-1.0), optax.clip_by_global_norm(max_step))
+    u = jnp.asarray(0.3 * rng.normal(size=n))  # near the maximum of the cosines: negative curvature
+    s_ref, s_new = ref.init(u), _lbfgs_init(u, memory)
+    capped = negative = 0
+    for k in range(12):
+        g = grad(u)
+        d_ref, s_ref = ref.update(g, s_ref, u)
+        d_new, s_new = _lbfgs_direction(g, s_new, u, max_step)
+        np.testing.assert_allclose(d_new, d_ref, rtol=1e-12, atol=1e-15, err_msg=f"step {k}")
+        capped += bool(np.linalg.norm(d_ref) >= max_step * (1 - 1e-12))
+        negative += bool(np.any(np.asarray(s_new.rho) < 0))
+        u = u + (0.5 if k % 3 else 1.7) * d_ref  # steps off and beyond the direction's length
+    assert capped > 0 and negative > 0
