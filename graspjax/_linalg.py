@@ -206,6 +206,55 @@ def plain_qr(A: jax.Array) -> tuple[jax.Array, jax.Array]:
         Q = Q - 2.0 * v[:, None] * (v @ Q)[None, :]
     return Q, jnp.triu(R[:n])
 
+SMALL_SPD = 12  # spd_solve unrolls its Cholesky factorization up to this size
+
+
+def _cholesky_unrolled(A):
+    """The Cholesky factor of a small SPD matrix as a list of rows of scalars (Python loops: the
+    ops are static, elementwise on any batch axes, and XLA fuses them)."""
+    n = A.shape[-1]
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = jnp.sqrt(A[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), jnp.zeros((), A.dtype)))
+        L[j][j] = d
+        for i in range(j + 1, n):
+            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), jnp.zeros((), A.dtype))) / d
+    return L
+
+
+def _cholesky_solve_unrolled(L, b):
+    """A⁻¹ b from the rows of L (A = L Lᵀ); b (n,) or (n, k), its rows handled as vectors."""
+    n = len(L)
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum((L[i][k] * y[k] for k in range(i)), jnp.zeros_like(b[i]))) / L[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((L[k][i] * x[k] for k in range(i + 1, n)), jnp.zeros_like(b[i]))) / L[i][i]
+    return jnp.stack(x)
+
+
+def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
+    """x = A⁻¹ b for a symmetric positive definite A (n, n), b (n,) or (n, k).
+
+    Up to :data:`SMALL_SPD` rows (the grasp matrix's G Gᵀ, 6 x 6) an unrolled Cholesky
+    factorization and substitution in elementwise operations: no LAPACK call, no pivoting loop.
+    On the CPU ``jnp.linalg.solve``'s LU runs as a getrf call plus a ``while`` loop that turns
+    pivots into a permutation, about a dozen small kernels per pivot; in the solver's tick that
+    was a third of the kernels launched. Larger A go to :func:`solve`. Derivatives as for
+    :func:`solve` (``custom_linear_solve``, symmetric). A that is not positive definite gives NaN.
+    """
+    A = jnp.asarray(A)
+    b = jnp.asarray(b, A.dtype)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or b.shape[0] != A.shape[0] or b.ndim > 2:
+        raise ValueError(f"spd_solve: expected A (n, n) and b (n,) or (n, k), got {A.shape} and {b.shape}")
+    if A.shape[0] > SMALL_SPD:
+        return solve(A, b)
+    L = _cholesky_unrolled(jax.lax.stop_gradient(A))
+    return jax.lax.custom_linear_solve(lambda x: A @ x, b, solve=lambda _, r: _cholesky_solve_unrolled(L, r),
+                                       symmetric=True)
+
+
 # --- the functions the grasp code calls: LAPACK/cuSOLVER by default, plain JAX where it hangs ----
 
 
@@ -255,5 +304,5 @@ def qr_r(A):
     return jnp.linalg.qr(A, mode="r")
 
 
-__all__ = ["qr_r", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular", "use_plain"] + [
+__all__ = ["qr_r", "lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular", "spd_solve", "use_plain"] + [
     f"plain_{n}" for n in ("lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular")]

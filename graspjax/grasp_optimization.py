@@ -262,7 +262,7 @@ def _safe_norm(v, axis=-1):
 def _pinv_forces(G, w_ext, lam):
     """f = G†(-w_ext) + (I - G†G) λ (eq. 4.1) with G† = Gᵀ(GGᵀ)⁻¹."""
     GGt = G @ G.T
-    Gp = _linalg.solve(GGt, G).T  # (3nc, 6)
+    Gp = _linalg.spd_solve(GGt, G).T  # (3nc, 6)
     return Gp @ (-w_ext) + lam - Gp @ (G @ lam)
 
 

@@ -124,3 +124,31 @@ def test_float32_programs_use_full_precision_products():
         precisions = dot_precisions(jpr.jaxpr)
         assert precisions, name
         assert all(p == highest for p in precisions), (name, set(precisions))
+
+
+@pytest.mark.parametrize("n", [1, 6, 12, 13])  # 13: past SMALL_SPD, the LU fallback
+def test_spd_solve_matches_lapack_and_central_differences(n):
+    P = RNG.normal(size=(n, n))
+    A = P @ P.T + 0.1 * np.eye(n)
+    b, B = RNG.normal(size=n), RNG.normal(size=(n, 4))
+    np.testing.assert_allclose(_linalg.spd_solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(_linalg.spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-9, atol=1e-10)
+    # derivatives through a symmetric A(P) = P Pᵀ + I and through B, both modes
+    f = lambda P_, B_: jnp.sum(jnp.sin(_linalg.spd_solve(P_ @ P_.T + jnp.eye(n), B_)))  # noqa: E731
+    np.testing.assert_allclose(jax.jit(jax.grad(f))(P, B), _fd_grad(lambda P_: f(P_, B), P), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(jax.grad(f, 1)(P, B), _fd_grad(lambda B_: f(P, B_), B), rtol=1e-6, atol=1e-7)
+    d = RNG.normal(size=P.shape)
+    np.testing.assert_allclose(jax.jvp(lambda P_: f(P_, B), (P,), (d,))[1],
+                               (f(P + 1e-6 * d, B) - f(P - 1e-6 * d, B)) / 2e-6, rtol=1e-6)
+
+
+def test_spd_solve_batched_and_indefinite():
+    P = RNG.normal(size=(4, 6, 6))
+    As = P @ np.swapaxes(P, 1, 2) + np.eye(6)
+    Bs = RNG.normal(size=(4, 6, 15))
+    batched = jax.jit(jax.vmap(_linalg.spd_solve))(As, Bs)
+    loop = np.stack([np.asarray(jax.jit(_linalg.spd_solve)(a, b)) for a, b in zip(As, Bs)])
+    np.testing.assert_allclose(np.asarray(batched), loop, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(batched, np.linalg.solve(As, Bs), rtol=1e-9, atol=1e-10)
+    # not positive definite: NaN, not a wrong finite answer
+    assert np.all(np.isnan(np.asarray(_linalg.spd_solve(-As[0], Bs[0]))))
