@@ -11,8 +11,8 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
 
     L(x; λ, ν, ρ) = z + Σ λ_k h_k + ½ Σ ρ_k h_k² + Σ (max(0, ν_j + ρ_j g_j)² - ν_j²) / (2 ρ_j)
 
-by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and an Armijo backtracking line
-search whose trials evaluate L only; the accepted point is differentiated once) in the variables u = x / scale, then
+by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and
+Armijo backtracking) in the variables u = x / scale, then
 updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the penalty of every constraint whose
 violation did not shrink by ``reduction`` by ``growth``. Finite box bounds become inequality
 rows of the same Lagrangian.
@@ -20,9 +20,9 @@ rows of the same Lagrangian.
 Everything is fixed-shape and runs under ``jit`` + ``vmap`` over restarts (a leading batch
 axis on x0 and on the problem data). The work is bounded: at most ``outer_iterations`` x
 ``inner_iterations`` L-BFGS steps per lane; a lane stops as soon as it has converged, and the
-iteration counts are returned. A lane is a state machine advanced one tick at a time (one
-L-BFGS step, or the evaluation that starts an inner solve at new multipliers), so lanes at
-different outer iterations move together. Under ``vmap`` a finished lane idles while the others
+iteration counts are returned. A lane is a state machine advanced one tick at a time, one
+evaluation of L and ∇L per tick (a line-search trial, or the start of an inner solve at new
+multipliers), so lanes at different outer iterations or line-search trials move together. Under ``vmap`` a finished lane idles while the others
 run, so a batch costs as much as its slowest lane; with ``settings.lanes`` = B the starts stream
 through B lanes instead, a finished lane taking the next start at once, and the cost follows the
 mean work per start. A lane whose objective or constraints turn non-finite is frozen at its last
@@ -70,7 +70,7 @@ class ALSettings(NamedTuple):
       outer_iterations: multiplier/penalty updates (static).
       inner_iterations: L-BFGS steps per outer iteration (static).
       memory: L-BFGS memory (static).
-      linesearch_steps: backtracking steps per L-BFGS step (static).
+      linesearch_steps: backtracking steps per L-BFGS step (static); each trial is one tick.
       tol: constraint tolerance on max(|h|, g⁺, bound violation) in the problem's units.
       gtol: inner stopping test on the ∞-norm of ∇_u L.
       ftol: inner stopping test on the relative decrease of L over one step.
@@ -221,8 +221,8 @@ def _lbfgs_direction(grad, state: _LBFGSState, u, max_step) -> tuple[jax.Array, 
 
 
 class _Lane(NamedTuple):
-    """One lane's solver state between two ticks (one tick = one L-BFGS step or one restart of
-    the inner solve at new multipliers).
+    """One lane's solver state between two ticks (one tick = one line-search trial, an accepted
+    one being an L-BFGS step, or one restart of the inner solve at new multipliers).
 
     ``init`` marks the first tick of an outer iteration: it evaluates L and ∇L at u with the
     current multipliers (the inner solve's start) and takes no step."""
@@ -239,7 +239,9 @@ class _Lane(NamedTuple):
     u_start: jax.Array  # u at the start of this outer iteration
     init: jax.Array
     lbfgs: _LBFGSState
-    lr: jax.Array  # the last accepted step length (the next search starts at 1.5x it)
+    d: jax.Array  # the search direction from u
+    lr: jax.Array  # the step length of the next trial (a search starts at min(1.5 x the last accepted, 1))
+    trial: jax.Array  # trials rejected in this line search
     L: jax.Array
     g: jax.Array
     aux: tuple  # (z, components, violation, h, g incl. bounds) at u
@@ -278,8 +280,8 @@ def _final(s: _Lane) -> _Final:
 
 def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower, upper, scale) -> _LaneProgram:
     """The per-lane solver as a state machine: ``start`` a lane at x0, ``tick`` it until
-    ``finished``, ``finish`` it. One tick is one L-BFGS step (or the evaluation that starts an
-    inner solve), so lanes at different outer iterations advance together under ``vmap`` and a
+    ``finished``, ``finish`` it. One tick is one evaluation of L and ∇L: a line-search trial
+    (an accepted one is an L-BFGS step) or the start of an inner solve, so lanes at different outer iterations advance together under ``vmap`` and a
     finished lane can be refilled with a new start (:func:`al_solve` ``lanes``)."""
     dtype = x_like.dtype
     shapes = jax.eval_shape(fun, x_like, data_like)
@@ -304,36 +306,15 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
 
     value_and_grad = jax.value_and_grad(lagrangian, has_aux=True)
     # the search direction: L-BFGS (_lbfgs_direction), capped at max_step (2-norm in u), a trust
-    # region on every step; the step length: the Armijo backtracking of optax.scale_by_backtracking_linesearch
-    # (same rule and constants), written here so that a trial costs one forward evaluation of L and
-    # only the accepted point is differentiated. optax's version linearizes L at every trial and,
-    # under vmap, its lax.cond turns into a select that transposes every trial as well.
+    # region on every step; the step length: the Armijo backtracking of
+    # optax.scale_by_backtracking_linesearch (same rule and constants: trials from
+    # min(1.5 lr_prev, 1), halved up to linesearch_steps times, the last one taken whatever its
+    # decrease unless it is not finite). One trial per tick, each evaluating L and ∇L, so the
+    # accepted trial's gradient is the next step's and a lane that backtracks costs ticks of its
+    # own: under vmap a line search in a while_loop ran every lane for as many trials as the
+    # lane that needed most (on 4a, B = 16, a tick cost 70 µs per lane against 41 µs with a single
+    # trial).
     slope_rtol, decrease_factor, increase_factor = 1e-4, 0.5, 1.5
-
-    def line_search(u, d, L, grad, lr_prev, skip, lam, nu, rho_e, rho_i, data):
-        """Armijo backtracking from min(1.5 lr_prev, 1): at most linesearch_steps + 1 trials
-        (none where ``skip``: the step length is then 0)."""
-        slope = jnp.sum(d * grad)  # elementwise: no reduced-precision dot on GPUs
-
-        def decrease_error(lr, L_new):
-            err = L_new - L - lr * slope_rtol * slope
-            return jnp.maximum(jnp.where(jnp.isnan(err), jnp.inf, err), 0.0)
-
-        def cond(c):
-            _, err, k = c
-            return ~(err <= 0.0) & (k <= settings.linesearch_steps)
-
-        def body(c):
-            lr, _, k = c
-            lr = jnp.where(k > 0, decrease_factor * lr, lr)
-            L_new = lagrangian(u + lr * d, lam, nu, rho_e, rho_i, data)[0]
-            return lr, decrease_error(lr, L_new), k + 1
-
-        lr0 = jnp.minimum(increase_factor * lr_prev, 1.0)
-        err0 = jnp.where(skip, 0.0, jnp.full_like(L, jnp.inf))
-        lr, err, _ = jax.lax.while_loop(cond, body, (lr0, err0, jnp.zeros((), jnp.int32)))
-        # every trial non-finite: no step, and the lane is frozen (status NAN)
-        return jnp.where(jnp.isinf(err) | skip, 0.0, lr), jnp.isinf(err) & ~skip
 
     def start(x0) -> _Lane:
         u0 = (x0 / scale).astype(dtype)
@@ -345,7 +326,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         return _Lane(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
                      jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
                      jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), _lbfgs_init(u0, settings.memory),
-                     jnp.ones((), dtype), zero, jnp.zeros_like(u0), aux0, izero, false, false, false, false, hist0)
+                     jnp.zeros_like(u0), jnp.ones((), dtype), izero, zero, jnp.zeros_like(u0), aux0, izero, false, false,
+                     false, false, hist0)
 
     def finished(s: _Lane):
         return (s.k >= n_outer) | s.done | s.bad
@@ -370,41 +352,53 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
 
     def tick(s: _Lane, data) -> _Lane:
         mult = (s.lam, s.nu, s.rho_e, s.rho_i)
-        d, lbfgs = _lbfgs_direction(s.g, s.lbfgs, s.u, settings.max_step)
-        lr, failed = line_search(s.u, d, s.L, s.g, s.lr, s.init, *mult, data)
-        u_new = s.u + lr * d
-        (L_new, aux_new), g_new = value_and_grad(u_new, *mult, data)
-        # an inner solve's start (s.init): L and ∇L at u, no step (L-BFGS memory cleared)
-        start_bad = ~jnp.isfinite(L_new)
-        start = s._replace(lbfgs=_lbfgs_init(s.u, settings.memory), lr=jnp.ones((), dtype), L=L_new, g=g_new, aux=aux_new,
-                           i=jnp.zeros((), jnp.int32), converged=jnp.max(jnp.abs(g_new)) <= settings.gtol,
-                           bad=start_bad, init=jnp.zeros((), bool))
-        # a step
-        finite = ~failed & jnp.isfinite(L_new) & jnp.all(jnp.isfinite(g_new)) & jnp.all(jnp.isfinite(u_new))
-        small_grad = jnp.max(jnp.abs(g_new)) <= settings.gtol
-        stalled = jnp.abs(s.L - L_new) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_new))
+        # the one evaluation of this tick: at u to start an inner solve, else at the line search's trial
+        p = jnp.where(s.init, s.u, s.u + s.lr * s.d)
+        (L_p, aux_p), g_p = value_and_grad(p, *mult, data)
+        # the direction from p, should p become the lane's point (an inner solve starts with a
+        # cleared memory)
+        lbfgs_in = jax.tree.map(lambda a, b: jnp.where(s.init, a, b), _lbfgs_init(s.u, settings.memory), s.lbfgs)
+        d_p, lbfgs_p = _lbfgs_direction(g_p, lbfgs_in, p, settings.max_step)
+        one, izero = jnp.ones((), dtype), jnp.zeros((), jnp.int32)
+        # an inner solve's start (s.init): L and ∇L at u, no step
+        start = s._replace(lbfgs=lbfgs_p, d=d_p, lr=one, trial=izero, L=L_p, g=g_p, aux=aux_p, i=izero,
+                           converged=jnp.max(jnp.abs(g_p)) <= settings.gtol,
+                           bad=~jnp.isfinite(L_p) | ~jnp.all(jnp.isfinite(g_p)), init=jnp.zeros((), bool))
+        # a trial: Armijo's sufficient decrease, or the last trial
+        err = L_p - s.L - s.lr * slope_rtol * jnp.sum(s.d * s.g)  # elementwise: no reduced-precision dot on GPUs
+        err = jnp.maximum(jnp.where(jnp.isnan(err), jnp.inf, err), 0.0)
+        last = s.trial >= settings.linesearch_steps
+        accept = (err <= 0.0) | last
+        backtrack = s._replace(lr=decrease_factor * s.lr, trial=s.trial + 1)
+        # an accepted trial is a step, unless it or every trial was non-finite: the lane is then
+        # frozen at u (status NAN)
+        finite = ~(last & jnp.isinf(err)) & jnp.isfinite(L_p) & jnp.all(jnp.isfinite(g_p)) & jnp.all(jnp.isfinite(p))
+        small_grad = jnp.max(jnp.abs(g_p)) <= settings.gtol
+        stalled = jnp.abs(s.L - L_p) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_p))
         keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
-        aux_kept = keep(aux_new, s.aux)
+        aux_kept = keep(aux_p, s.aux)
         hist = s.hist
         if settings.history:
             idx = jnp.minimum(s.inner_total + s.i, T - 1)
             z_r, c_r, v_r = aux_kept[:3]
             hist = ALHistory(hist.objective.at[idx].set(z_r), hist.components.at[idx].set(c_r),
                              hist.violation.at[idx].set(v_r), idx + 1)
-        stepped = s._replace(u=keep(u_new, s.u), lbfgs=keep(lbfgs, s.lbfgs), lr=jnp.where(finite, lr, s.lr),
-                             L=jnp.where(finite, L_new, s.L), g=keep(g_new, s.g), aux=aux_kept, i=s.i + 1,
+        stepped = s._replace(u=keep(p, s.u), lbfgs=keep(lbfgs_p, s.lbfgs), d=keep(d_p, s.d),
+                             lr=jnp.where(finite, jnp.minimum(increase_factor * s.lr, 1.0), s.lr), trial=izero,
+                             L=jnp.where(finite, L_p, s.L), g=keep(g_p, s.g), aux=aux_kept, i=s.i + 1,
                              converged=finite & (small_grad | stalled), bad=~finite, hist=hist)
         if settings.history:  # a lane's very first evaluation fills the history until its first step
             first = s.init & (s.k == 0)
             start = start._replace(hist=ALHistory(
-                jnp.where(first, jnp.full((T,), aux_new[0]), s.hist.objective),
-                jnp.where(first, jnp.broadcast_to(aux_new[1], (T, n_comp)), s.hist.components),
+                jnp.where(first, jnp.full((T,), aux_p[0]), s.hist.objective),
+                jnp.where(first, jnp.broadcast_to(aux_p[1], (T, n_comp)), s.hist.components),
                 s.hist.violation, s.hist.length))
-        new = jax.tree.map(lambda a, b: jnp.where(s.init, a, b), start, stepped)
+        select = lambda c, a, b: jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
+        new = select(s.init, start, select(accept, stepped, backtrack))
         inner_stop = (new.i >= n_inner) | new.converged | new.bad
         # no freeze of finished lanes here: a vmapped while_loop keeps them as they are, and a
         # streamed solve records a lane the tick it finishes
-        return jax.tree.map(lambda a, b: jnp.where(inner_stop, a, b), outer_update(new), new)
+        return select(inner_stop, outer_update(new), new)
 
     def all_constraints(u, data):
         _, _, _, h, g = parts(u, data)
