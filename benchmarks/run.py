@@ -72,7 +72,8 @@ def compare(baseline: dict, current: dict, *, margin_ratio: float = 0.30, margin
     """Regressions of ``current`` against ``baseline`` (two scipy_baseline payloads).
 
     Returns (regressions, notes). A regression: a feasible fraction lower by more than
-    ``margin_feasible`` (absolute), a best F higher by more than ``margin_quality`` (relative) or
+    ``margin_feasible`` (absolute) and by more than one restart of the current run (the quick
+    subset's 6 restarts move in steps of 1/6, and rounding alone can flip one), a best F higher by more than ``margin_quality`` (relative) or
     lost altogether, a graspjax/SciPy ratio of feasible grasps per second lower by more than
     ``margin_ratio`` (relative). Ratios are compared only when both runs used the same kind of
     device (they are measured within one run, so the host's load cancels, but not the device).
@@ -85,8 +86,10 @@ def compare(baseline: dict, current: dict, *, margin_ratio: float = 0.30, margin
 
     def quality(where: str, b: dict, c: dict):
         bf, cf = b.get("feasible_fraction"), c.get("feasible_fraction")
-        if bf is not None and (cf is None or cf < bf - margin_feasible):
-            regressions.append(f"{where}: feasible fraction {cf} < baseline {bf} - {margin_feasible}")
+        n = c.get("restarts")
+        allowed = max(margin_feasible, 1.0 / n + 1e-9) if n else margin_feasible
+        if bf is not None and (cf is None or cf < bf - allowed):
+            regressions.append(f"{where}: feasible fraction {cf} < baseline {bf} - {allowed:.3g}")
         bF, cF = b.get("best_F_N"), c.get("best_F_N")
         if bF is not None and (cF is None or cF > bF * (1.0 + margin_quality)):
             regressions.append(f"{where}: best F {cF} > baseline {bF} (+{margin_quality:.0e})")

@@ -12,13 +12,14 @@ import pytest
 from benchmarks.run import compare
 
 
-def _payload(ratio=100.0, feasible=0.9, best_F=1.118034, slsqp_feasible=0.5, device="cpu"):
+def _payload(ratio=100.0, feasible=0.9, best_F=1.118034, slsqp_feasible=0.5, device="cpu", restarts=None):
     return {
         "machine": {"jax_backend": device, "date": "2026-01-01"},
         "device": {"device_kind": device},
         "problems": {"4b": {
             "scipy": {"SLSQP": {"feasible_fraction": slsqp_feasible, "best_F_N": 1.118034}},
-            "graspjax": [{"dtype": "float64", "batch": 16, "feasible_fraction": feasible, "best_F_N": best_F}],
+            "graspjax": [{"dtype": "float64", "batch": 16, "feasible_fraction": feasible, "best_F_N": best_F,
+                          **({"restarts": restarts} if restarts else {})}],
             "ratios": {"graspjax_float64/SLSQP": {"ratio": ratio, "batch": 16}},
         }},
     }
@@ -42,6 +43,13 @@ def test_check_passes_a_non_regression():
 def test_check_flags_a_regression(change, needle):
     regressions, _ = compare(_payload(), _payload(**change))
     assert regressions and any(needle in r for r in regressions), regressions
+
+
+def test_check_allows_one_restart_of_a_small_sample():
+    base = _payload(feasible=1.0, restarts=6)
+    assert compare(base, _payload(feasible=5 / 6, restarts=6))[0] == []  # one of six restarts flipped
+    regressions, _ = compare(base, _payload(feasible=4 / 6, restarts=6))
+    assert regressions and "feasible fraction" in regressions[0]
 
 
 def test_check_skips_ratios_across_devices():
