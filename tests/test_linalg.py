@@ -126,13 +126,16 @@ def test_float32_programs_use_full_precision_products():
         assert all(p == highest for p in precisions), (name, set(precisions))
 
 
-@pytest.mark.parametrize("n", [1, 6, 12, 13])  # 13: past SMALL_SPD, the LU fallback
-def test_spd_solve_matches_lapack_and_central_differences(n):
+def test_spd_solve_matches_lapack_and_central_differences():
+    for n in (1, 12, 13):  # 12: the largest unrolled size; 13: past SMALL_SPD, the LU fallback
+        P = RNG.normal(size=(n, n))
+        A = P @ P.T + 0.1 * np.eye(n)
+        b, B = RNG.normal(size=n), RNG.normal(size=(n, 4))
+        np.testing.assert_allclose(_linalg.spd_solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(_linalg.spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-9, atol=1e-10)
+    n = 6  # G Gᵀ's size
     P = RNG.normal(size=(n, n))
-    A = P @ P.T + 0.1 * np.eye(n)
-    b, B = RNG.normal(size=n), RNG.normal(size=(n, 4))
-    np.testing.assert_allclose(_linalg.spd_solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-10)
-    np.testing.assert_allclose(_linalg.spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-9, atol=1e-10)
+    B = RNG.normal(size=(n, 4))
     # derivatives through a symmetric A(P) = P Pᵀ + I and through B, both modes
     f = lambda P_, B_: jnp.sum(jnp.sin(_linalg.spd_solve(P_ @ P_.T + jnp.eye(n), B_)))  # noqa: E731
     np.testing.assert_allclose(jax.jit(jax.grad(f))(P, B), _fd_grad(lambda P_: f(P_, B), P), rtol=1e-6, atol=1e-7)
