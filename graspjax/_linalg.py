@@ -240,9 +240,10 @@ def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
     Up to :data:`SMALL_SPD` rows (the grasp matrix's G Gᵀ, 6 x 6) an unrolled Cholesky
     factorization and substitution in elementwise operations: no LAPACK call, no pivoting loop.
     On the CPU ``jnp.linalg.solve``'s LU runs as a getrf call plus a ``while`` loop that turns
-    pivots into a permutation, about a dozen small kernels per pivot; in the solver's tick that
-    was a third of the kernels launched. Larger A go to :func:`solve`. Derivatives as for
-    :func:`solve` (``custom_linear_solve``, symmetric). A that is not positive definite gives NaN.
+    pivots into a permutation, about a dozen small kernels per pivot; in the solver's tick on
+    problem 4a that was ~30 % of the kernels launched (~900 → ~640 per tick at B = 16). Larger A
+    go to :func:`solve`. Derivatives as for :func:`solve` (``custom_linear_solve``, symmetric).
+    A that is not positive definite gives NaN.
     """
     A = jnp.asarray(A)
     b = jnp.asarray(b, A.dtype)

@@ -22,11 +22,12 @@ axis on x0 and on the problem data). The work is bounded: at most ``outer_iterat
 ``inner_iterations`` L-BFGS steps per lane; a lane stops as soon as it has converged, and the
 iteration counts are returned. A lane is a state machine advanced one tick at a time, one
 evaluation of L and ∇L per tick (a line-search trial, or the start of an inner solve at new
-multipliers), so lanes at different outer iterations or line-search trials move together. Under ``vmap`` a finished lane idles while the others
-run, so a batch costs as much as its slowest lane; with ``settings.lanes`` = B the starts stream
-through B lanes instead, a finished lane taking the next start at once, and the cost follows the
-mean work per start. A lane whose objective or constraints turn non-finite is frozen at its last
-finite point with status ``NAN``; the other lanes are unaffected.
+multipliers), so lanes at different outer iterations or line-search trials move together. Under
+``vmap`` a finished lane idles while the others run, so a batch costs as much as its slowest
+lane; with ``settings.lanes`` = B the starts stream through B lanes instead, a finished lane
+taking the next start at once, and the cost follows the mean work per start. A lane whose
+objective or constraints turn non-finite is frozen at its last finite point with status
+``NAN``; the other lanes are unaffected.
 
 The problem is given as one function ``fun(x, data) -> (z, components, h, g)`` so that the
 objective and the constraints share their intermediate results (kinematics, grasp matrix);
@@ -190,8 +191,9 @@ def _lbfgs_direction(grad, state: _LBFGSState, u, max_step) -> tuple[jax.Array, 
     The arithmetic of ``optax.chain(optax.scale_by_lbfgs(memory), optax.scale(-1),
     optax.clip_by_global_norm(max_step))`` (same initial scaling γ = sᵀy / yᵀy, and min(1, 1/|∇L|)
     on the first step; curvature pairs kept whatever their sign), written with the memory as a
-    shift register and the two loops unrolled: optax's two ``lax.scan`` over a ring buffer cost, on
-    the CPU, about as much as the evaluation of L and ∇L (about 40 % of a tick on problem 4a).
+    shift register and the two loops unrolled instead of optax's two ``lax.scan`` over a ring
+    buffer: about 5 % of a solver tick on problem 4a on the CPU (B = 16). The memory itself costs
+    more: 10 pairs against 1, 6–9 µs of a ~38 µs lane-tick there.
     """
     first = state.count == 0
     ds, dy = u - state.u, grad - state.g
@@ -281,8 +283,9 @@ def _final(s: _Lane) -> _Final:
 def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower, upper, scale) -> _LaneProgram:
     """The per-lane solver as a state machine: ``start`` a lane at x0, ``tick`` it until
     ``finished``, ``finish`` it. One tick is one evaluation of L and ∇L: a line-search trial
-    (an accepted one is an L-BFGS step) or the start of an inner solve, so lanes at different outer iterations advance together under ``vmap`` and a
-    finished lane can be refilled with a new start (:func:`al_solve` ``lanes``)."""
+    (an accepted one is an L-BFGS step) or the start of an inner solve, so lanes at different outer
+    iterations advance together under ``vmap`` and a finished lane can be refilled with a new
+    start (:func:`al_solve` ``lanes``)."""
     dtype = x_like.dtype
     shapes = jax.eval_shape(fun, x_like, data_like)
     m_eq, n_ineq_general, n_comp = shapes[2].shape[0], shapes[3].shape[0], shapes[1].shape[0]
