@@ -126,6 +126,15 @@ def plain_solve_triangular(T: jax.Array, b: jax.Array, *, lower: bool) -> jax.Ar
     return _forward(T, b, unit=False) if lower else _backward(T, b)
 
 
+def _square_system(name: str, A, b):
+    """A (n, n) and b (n,) or (n, k) as arrays of A's dtype, or a ValueError naming ``name``."""
+    A = jnp.asarray(A)
+    b = jnp.asarray(b, A.dtype)
+    if A.ndim != 2 or A.shape[0] != A.shape[1] or b.ndim not in (1, 2) or b.shape[0] != A.shape[0]:
+        raise ValueError(f"{name}: expected A (n, n) and b (n,) or (n, k), got {A.shape} and {b.shape}")
+    return A, b
+
+
 def _solve_one(A, b):
     lu = plain_lu_factor(jax.lax.stop_gradient(A))
     return jax.lax.custom_linear_solve(
@@ -135,10 +144,7 @@ def _solve_one(A, b):
 def plain_solve(A: jax.Array, b: jax.Array) -> jax.Array:
     """x = A⁻¹ b for square A (b: (n,) or (n, k)), like :func:`jax.numpy.linalg.solve`
     without a batch axis (use ``vmap``). Singular A gives inf/NaN, as LAPACK does."""
-    A = jnp.asarray(A)
-    b = jnp.asarray(b, A.dtype)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or b.shape[0] != A.shape[0] or b.ndim > 2:
-        raise ValueError(f"solve: expected A (n, n) and b (n,) or (n, k), got {A.shape} and {b.shape}")
+    A, b = _square_system("solve", A, b)
     if b.ndim == 1:
         return _solve_one(A, b)
     return jax.vmap(lambda col: _solve_one(A, col), in_axes=1, out_axes=1)(b)
@@ -245,10 +251,7 @@ def spd_solve(A: jax.Array, b: jax.Array) -> jax.Array:
     go to :func:`solve`. Derivatives as for :func:`solve` (``custom_linear_solve``, symmetric).
     A that is not positive definite gives NaN.
     """
-    A = jnp.asarray(A)
-    b = jnp.asarray(b, A.dtype)
-    if A.ndim != 2 or A.shape[0] != A.shape[1] or b.shape[0] != A.shape[0] or b.ndim > 2:
-        raise ValueError(f"spd_solve: expected A (n, n) and b (n,) or (n, k), got {A.shape} and {b.shape}")
+    A, b = _square_system("spd_solve", A, b)
     if A.shape[0] > SMALL_SPD:
         return solve(A, b)
     L = _cholesky_unrolled(jax.lax.stop_gradient(A))

@@ -358,14 +358,16 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         # the one evaluation of this tick: at u to start an inner solve, else at the line search's trial
         p = jnp.where(s.init, s.u, s.u + s.lr * s.d)
         (L_p, aux_p), g_p = value_and_grad(p, *mult, data)
+        select = lambda c, a, b: jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
         # the direction from p, should p become the lane's point (an inner solve starts with a
         # cleared memory)
-        lbfgs_in = jax.tree.map(lambda a, b: jnp.where(s.init, a, b), _lbfgs_init(s.u, settings.memory), s.lbfgs)
+        lbfgs_in = select(s.init, _lbfgs_init(s.u, settings.memory), s.lbfgs)
         d_p, lbfgs_p = _lbfgs_direction(g_p, lbfgs_in, p, settings.max_step)
         one, izero = jnp.ones((), dtype), jnp.zeros((), jnp.int32)
+        small_grad = jnp.max(jnp.abs(g_p)) <= settings.gtol
         # an inner solve's start (s.init): L and ∇L at u, no step
         start = s._replace(lbfgs=lbfgs_p, d=d_p, lr=one, trial=izero, L=L_p, g=g_p, aux=aux_p, i=izero,
-                           converged=jnp.max(jnp.abs(g_p)) <= settings.gtol,
+                           converged=small_grad,
                            bad=~jnp.isfinite(L_p) | ~jnp.all(jnp.isfinite(g_p)), init=jnp.zeros((), bool))
         # a trial: Armijo's sufficient decrease, or the last trial
         err = L_p - s.L - s.lr * slope_rtol * jnp.sum(s.d * s.g)  # elementwise: no reduced-precision dot on GPUs
@@ -376,9 +378,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         # an accepted trial is a step, unless it or every trial was non-finite: the lane is then
         # frozen at u (status NAN)
         finite = ~(last & jnp.isinf(err)) & jnp.isfinite(L_p) & jnp.all(jnp.isfinite(g_p)) & jnp.all(jnp.isfinite(p))
-        small_grad = jnp.max(jnp.abs(g_p)) <= settings.gtol
         stalled = jnp.abs(s.L - L_p) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_p))
-        keep = lambda new, old: jax.tree.map(lambda a, b: jnp.where(finite, a, b), new, old)  # noqa: E731
+        keep = lambda new, old: select(finite, new, old)  # noqa: E731
         aux_kept = keep(aux_p, s.aux)
         hist = s.hist
         if settings.history:
@@ -396,7 +397,6 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
                 jnp.where(first, jnp.full((T,), aux_p[0]), s.hist.objective),
                 jnp.where(first, jnp.broadcast_to(aux_p[1], (T, n_comp)), s.hist.components),
                 s.hist.violation, s.hist.length))
-        select = lambda c, a, b: jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
         new = select(s.init, start, select(accept, stepped, backtrack))
         inner_stop = (new.i >= n_inner) | new.converged | new.bad
         # no freeze of finished lanes here: a vmapped while_loop keeps them as they are, and a
@@ -541,10 +541,10 @@ def al_solve(fun: Callable, x0, data=None, *, lower=None, upper=None, scale=None
         if v.shape != (n,):
             raise ValueError(f"{name}: expected shape ({n},), got {v.shape}")
     batch = x0.shape[:-1]
-    if not isinstance(settings.lanes, int) or isinstance(settings.lanes, bool) or settings.lanes < 0:
-        raise ValueError(f"settings.lanes: expected an integer >= 0, got {settings.lanes!r}")
-    if not isinstance(settings.memory, int) or isinstance(settings.memory, bool) or settings.memory < 1:
-        raise ValueError(f"settings.memory: expected an integer >= 1, got {settings.memory!r}")
+    for name, minimum in (("lanes", 0), ("memory", 1)):  # static counts: shapes and loop lengths
+        v = getattr(settings, name)
+        if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
+            raise ValueError(f"settings.{name}: expected an integer >= {minimum}, got {v!r}")
     n_starts = math.prod(batch)
     if batch and 0 < settings.lanes < n_starts:
         flat = lambda a: a.reshape((n_starts,) + a.shape[len(batch):])  # noqa: E731
