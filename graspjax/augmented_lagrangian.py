@@ -12,8 +12,8 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
     L(x; λ, ν, ρ) = z + Σ λ_k h_k + ½ Σ ρ_k h_k² + Σ (max(0, ν_j + ρ_j g_j)² - ν_j²) / (2 ρ_j)
 
 by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and
-Armijo backtracking) in the variables u = x / scale, then
-updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the penalty of every constraint whose
+Armijo backtracking) in the variables u = x / scale, until ∇L is small or L stalls (per step, or
+over a window of steps), then updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the penalty of every constraint whose
 violation did not shrink by ``reduction`` by ``growth``. Finite box bounds become inequality
 rows of the same Lagrangian.
 
@@ -75,6 +75,14 @@ class ALSettings(NamedTuple):
       tol: constraint tolerance on max(|h|, g⁺, bound violation) in the problem's units.
       gtol: inner stopping test on the ∞-norm of ∇_u L.
       ftol: inner stopping test on the relative decrease of L over one step.
+      stall_window, stall_rtol: inner stopping test on the progress of L over a window of
+        steps (static window; 0 turns it off): the inner solve stops when L fell by at most
+        stall_rtol x max(1, |L|) over the last stall_window steps (checked every stall_window
+        steps). An inner solve at fixed multipliers that has reached its minimizer to that
+        relative accuracy gains nothing from more steps, while the next multiplier update does:
+        on the thesis' 4b problem the inner solves spent about 200 of their 300 steps on such a
+        plateau (F unchanged in 4 digits, the violation constant), and per-step ``ftol`` never
+        fires there because L keeps creeping down.
       penalty: initial penalty ρ of every constraint.
       growth: penalty factor for constraints whose violation did not shrink enough.
       reduction: required violation ratio per outer iteration (0.25 is customary).
@@ -110,6 +118,8 @@ class ALSettings(NamedTuple):
     polish_steps: int = 4
     active_tol: float = 1e-6
     lanes: int = 0
+    stall_window: int = 25
+    stall_rtol: float = 1e-7
 
 
 class ALHistory(NamedTuple):
@@ -245,6 +255,7 @@ class _Lane(NamedTuple):
     lr: jax.Array  # the step length of the next trial (a search starts at min(1.5 x the last accepted, 1))
     trial: jax.Array  # trials rejected in this line search
     L: jax.Array
+    L_window: jax.Array  # L at the last window boundary of this inner solve (+inf before the first)
     g: jax.Array
     aux: tuple  # (z, components, violation, h, g incl. bounds) at u
     i: jax.Array  # L-BFGS steps in this outer iteration
@@ -329,7 +340,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         return _Lane(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
                      jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
                      jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), _lbfgs_init(u0, settings.memory),
-                     jnp.zeros_like(u0), jnp.ones((), dtype), izero, zero, jnp.zeros_like(u0), aux0, izero, false, false,
+                     jnp.zeros_like(u0), jnp.ones((), dtype), izero, zero, jnp.full((), jnp.inf, dtype), jnp.zeros_like(u0),
+                     aux0, izero, false, false,
                      false, false, hist0)
 
     def finished(s: _Lane):
@@ -366,7 +378,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         one, izero = jnp.ones((), dtype), jnp.zeros((), jnp.int32)
         small_grad = jnp.max(jnp.abs(g_p)) <= settings.gtol
         # an inner solve's start (s.init): L and ∇L at u, no step
-        start = s._replace(lbfgs=lbfgs_p, d=d_p, lr=one, trial=izero, L=L_p, g=g_p, aux=aux_p, i=izero,
+        start = s._replace(lbfgs=lbfgs_p, d=d_p, lr=one, trial=izero, L=L_p, L_window=jnp.full((), jnp.inf, dtype),
+                           g=g_p, aux=aux_p, i=izero,
                            converged=small_grad,
                            bad=~jnp.isfinite(L_p) | ~jnp.all(jnp.isfinite(g_p)), init=jnp.zeros((), bool))
         # a trial: Armijo's sufficient decrease, or the last trial
@@ -380,6 +393,12 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         finite = ~(last & jnp.isinf(err)) & jnp.isfinite(L_p) & jnp.all(jnp.isfinite(g_p)) & jnp.all(jnp.isfinite(p))
         stalled = jnp.abs(s.L - L_p) <= settings.ftol * jnp.maximum(1.0, jnp.abs(L_p))
         keep = lambda new, old: select(finite, new, old)  # noqa: E731
+        L_kept = jnp.where(finite, L_p, s.L)
+        L_window = s.L_window
+        if settings.stall_window > 0:  # the progress of L over the last stall_window steps
+            boundary = (s.i + 1) % settings.stall_window == 0
+            stalled = stalled | (boundary & (s.L_window - L_kept <= settings.stall_rtol * jnp.maximum(1.0, jnp.abs(L_kept))))
+            L_window = jnp.where(boundary, L_kept, s.L_window)
         aux_kept = keep(aux_p, s.aux)
         hist = s.hist
         if settings.history:
@@ -389,7 +408,7 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
                              hist.violation.at[idx].set(v_r), idx + 1)
         stepped = s._replace(u=keep(p, s.u), lbfgs=keep(lbfgs_p, s.lbfgs), d=keep(d_p, s.d),
                              lr=jnp.where(finite, jnp.minimum(increase_factor * s.lr, 1.0), s.lr), trial=izero,
-                             L=jnp.where(finite, L_p, s.L), g=keep(g_p, s.g), aux=aux_kept, i=s.i + 1,
+                             L=L_kept, L_window=L_window, g=keep(g_p, s.g), aux=aux_kept, i=s.i + 1,
                              converged=finite & (small_grad | stalled), bad=~finite, hist=hist)
         if settings.history:  # a lane's very first evaluation fills the history until its first step
             first = s.init & (s.k == 0)
@@ -541,7 +560,7 @@ def al_solve(fun: Callable, x0, data=None, *, lower=None, upper=None, scale=None
         if v.shape != (n,):
             raise ValueError(f"{name}: expected shape ({n},), got {v.shape}")
     batch = x0.shape[:-1]
-    for name, minimum in (("lanes", 0), ("memory", 1)):  # static counts: shapes and loop lengths
+    for name, minimum in (("lanes", 0), ("memory", 1), ("stall_window", 0)):  # static counts: shapes and loop lengths
         v = getattr(settings, name)
         if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
             raise ValueError(f"settings.{name}: expected an integer >= {minimum}, got {v!r}")

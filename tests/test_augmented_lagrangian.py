@@ -205,3 +205,34 @@ def test_lbfgs_direction_matches_optax():
         negative += bool(np.any(np.asarray(s_new.rho) < 0))
         u = u + (0.5 if k % 3 else 1.7) * d_ref  # steps off and beyond the direction's length
     assert capped > 0 and negative > 0
+
+
+def _creeping_solve(window: int, rtol: float):
+    """min 1/(1 + x) from x = 0, no constraints (L = z): L-BFGS steps at the step cap and L keeps
+    creeping down, by less and less, with a gradient that stays above gtol for ~10⁵ steps."""
+    def fun(x, _):
+        z = 1.0 / (1.0 + x[0])
+        return z, z[None], jnp.zeros((0,)), jnp.zeros((0,))
+
+    settings = ALSettings(outer_iterations=1, inner_iterations=200, history=True, polish_steps=0,
+                          stall_window=window, stall_rtol=rtol)
+    return jax.jit(lambda x0: al_solve(fun, x0, None, scale=jnp.array([10.0]), settings=settings,
+                                       batched_data=False))(jnp.zeros((1, 1)))
+
+
+def test_stall_window_stops_the_inner_solve_where_its_progress_says():
+    """The window test stops at the first window boundary n (a multiple of the window, after the
+    first full window) where L fell by at most rtol x max(1, |L|) since step n - window; the run up
+    to there is the run without the test, step for step."""
+    window, rtol = 25, 1e-3
+    off, on = _creeping_solve(0, rtol), _creeping_solve(window, rtol)
+    assert int(off.inner_iterations[0]) == 200 and int(off.status[0]) == ALStatus.MAX_ITERATIONS
+    z = np.asarray(off.history.objective[0])  # z[i]: L after step i + 1
+    assert np.all(np.diff(z) < 0)  # still descending at every step
+    expected = next(n for n in range(2 * window, 201, window) if z[n - window - 1] - z[n - 1] <= rtol * max(1.0, abs(z[n - 1])))
+    assert 2 * window < expected < 200  # the test neither fires at once nor never
+    assert int(on.inner_iterations[0]) == expected
+    assert int(on.status[0]) == ALStatus.CONVERGED
+    np.testing.assert_array_equal(np.asarray(on.history.objective[0, :expected]), z[:expected])
+    with pytest.raises(ValueError, match="stall_window"):
+        al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(stall_window=-1))
