@@ -200,7 +200,9 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {s['restarts']} | {_n(s['feasible_fraction'], '{:.2f}')} | {_n(s['best_F_N'])} "
                          f"| {_n(s['median_F_N'])} | {_n(s['time_per_restart_median_s'], '{:.3g}')} "
                          f"| {_n(s['compile_s'], '{:.1f}')} | {_n(s['median_nit'], '{:.0f}')} "
-                         f"| {_n(s['feasible_per_s'], '{:.3g}')} |")
+                         f"| {_n(s['feasible_per_s'], '{:.3g}')}"
+                         + (f" ({s['retimed_after_graspjax']['feasible_per_s']:.3g} timed again after graspjax)"
+                            if s.get("retimed_after_graspjax") else "") + " |")
         for r in p.get("graspjax", []):
             how = (f"batch 1, {r['restarts']} starts one after another" if r["batch"] == 1 and r["restarts"] > 1
                    else f"streamed through {r['lanes']} lanes" if r.get("lanes") else "batched")
@@ -394,7 +396,7 @@ def plot_all(files, path) -> None:
                             "o:" if dt == "float64" else "s:", label=f"graspjax {dt}, {dev}, starts streamed through the lanes")
             s = p["scipy"].get("SLSQP")
             if s and s["feasible_per_s"] > 0:
-                ax.axhline(s["feasible_per_s"], ls="--", color="k", lw=1,
+                ax.axhline(max(s["feasible_per_s"], s.get("retimed_after_graspjax", {}).get("feasible_per_s", 0.0)), ls="--", color="k", lw=1,
                            label=f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")

@@ -18,7 +18,10 @@ Figures per method: feasible fraction, best and median F (of feasible restarts),
 restart (median, compile excluded and reported separately), feasible grasps per second
 (feasible restarts / solve time). graspjax is timed per batch size and dtype with compile time
 separately; feasible grasps/s of graspjax over those of SLSQP in the same run is the headline
-ratio. Peak memory: device ``memory_stats()`` where the backend has them (GPU), else the
+ratio. The baselines are timed twice, before and after graspjax's runs (same starts, the same
+iterates: checked), and the ratios use the faster of the two timings: this machine's speed drifts
+by up to 2x within minutes, and a baseline timed only in a slow spell would flatter graspjax.
+Peak memory: device ``memory_stats()`` where the backend has them (GPU), else the
 process' peak RSS (monotone over the run: read it as "up to this row").
 
     python -m benchmarks.scipy_baseline                               # 4a, 4b, thesis constraints
@@ -385,6 +388,21 @@ def scipy_method(sp, x0, method, maxiter, checker, compile_s, gfo_s_per_start) -
     return out
 
 
+def retime_scipy(sp, x0, method, maxiter, gfo_s_per_start, first: dict) -> dict:
+    """Time a SciPy method again on the same starts (deterministic: the same iterates, checked);
+    the feasible count is the first run's."""
+    rows = run_scipy(sp, x0, method, maxiter)
+    total = float(sum(r["wall_s"] for r in rows) + gfo_s_per_start * len(rows))
+    same = all(np.array_equal(np.asarray(r["x"]), np.asarray(p["x"])) for r, p in zip(rows, first["per_restart"]))
+    return {"solve_s_total": total, "feasible_per_s": float(first["feasible"] / total), "same_iterates": bool(same)}
+
+
+def baseline_feasible_per_s(s: dict) -> float:
+    """A baseline's throughput for the ratios: the faster of its timings before and after graspjax."""
+    again = s.get("retimed_after_graspjax")
+    return max(s["feasible_per_s"], again["feasible_per_s"]) if again else s["feasible_per_s"]
+
+
 # --- graspjax --------------------------------------------------------------------------------------
 
 
@@ -549,7 +567,7 @@ def plot_throughput(payload: dict, path) -> None:
         for m, s in p["scipy"].items():
             if s["feasible_per_s"] > 0:
                 color, ls = styles.get(m, ("gray", "--"))
-                ax.axhline(s["feasible_per_s"], ls=ls, color=color, lw=1,
+                ax.axhline(baseline_feasible_per_s(s), ls=ls, color=color, lw=1,
                            label=f"SciPy {m}, one restart at a time (CPU)")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
@@ -625,7 +643,7 @@ def main(argv=None) -> dict:
             log(f"[{name}] λ start from the GFO ...")
             x0_gfo, solved, gfo_s = gfo_lambda_start(prob64, x0_all[:n_sp])
             entry["gfo_lambda_start_solved"] = int(solved.sum())
-            sps = {}
+            sps, retime = {}, {}
             for label in [m for m in args.methods.split(",") if m]:
                 method, start = METHODS[label]
                 n = args.trust_constr_restarts if method == "trust-constr" else args.scipy_restarts
@@ -644,6 +662,7 @@ def main(argv=None) -> dict:
                 r["lambda_start"] = "GFO optimum at the initial contacts" if start == "gfo" else "0 (graspjax's start)"
                 r["variant"] = label
                 entry["scipy"][label] = r
+                retime[label] = (sp, starts, method, gfo_s if start == "gfo" else 0.0)
                 log(f"[{name}] {label}: feasible {r['feasible']}/{r['restarts']}, best F {r['best_F_N']}, "
                     f"{r['time_per_restart_median_s']:.2f} s/restart (median), {r['feasible_per_s']:.3g} feasible/s")
         # graspjax, all lanes at once
@@ -661,6 +680,13 @@ def main(argv=None) -> dict:
                 f"{row['feasible']}/{row['restarts']}, {row['feasible_per_s']:.3g} feasible/s, best F {row['best_F_N']}")
             payload["problems"][name] = entry
             write_json_atomic(out, payload)
+        # the baselines once more, after graspjax: this machine's speed drifts by up to 2x within
+        # minutes, so each baseline is timed on both sides of graspjax's runs and the ratios use
+        # the faster of the two timings
+        for label, (sp, starts, method, gfo_per_start) in (retime.items() if n_sp > 0 else ()):
+            entry["scipy"][label]["retimed_after_graspjax"] = retime_scipy(sp, starts, method, args.maxiter, gfo_per_start,
+                                                                         entry["scipy"][label])
+            log(f"[{name}] {label} again: {entry['scipy'][label]['retimed_after_graspjax']['feasible_per_s']:.3g} feasible/s")
         if args.objects:
             radii = [float(r) for r in args.objects.split(",") if r]
             log(f"[{name}] graspjax, one batch over cylinders of radii {radii} ...")
@@ -684,7 +710,7 @@ def ratios(entry: dict) -> dict:
     batch-1 row over one start says nothing about throughput)."""
     out = {}
     for method, s in entry["scipy"].items():
-        base = s["feasible_per_s"]
+        base = baseline_feasible_per_s(s)
         for dt in sorted({r["dtype"] for r in entry["graspjax"]}):
             rows = [r for r in entry["graspjax"] if r["dtype"] == dt]
             eligible = [r for r in rows if r["restarts"] >= s["restarts"]] or rows
@@ -711,7 +737,9 @@ def print_table(payload: dict) -> None:
         for meth, s in p["scipy"].items():
             print(f"  {meth + ' (1 at a time)':24s} {s['restarts']:5d} {s['feasible_fraction']:6.2f} "
                   f"{_f(s['best_F_N'])} {_f(s['median_F_N'])} {s['time_per_restart_median_s']:9.3f} "
-                  f"{s['compile_s']:7.1f} {s['median_nit']:6.0f} {s['feasible_per_s']:9.3g}")
+                  f"{s['compile_s']:7.1f} {s['median_nit']:6.0f} {s['feasible_per_s']:9.3g}"
+                  + (f" (again after graspjax: {s['retimed_after_graspjax']['feasible_per_s']:.3g})"
+                     if s.get("retimed_after_graspjax") else ""))
         for r in p["graspjax"]:
             lanes = f" L={r['lanes']}" if r.get("lanes") else f" B={r['batch']}"
             print(f"  {'graspjax ' + r['dtype'] + lanes:24s} {r['restarts']:5d} "

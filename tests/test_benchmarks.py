@@ -64,6 +64,18 @@ def test_check_flags_a_missing_problem():
     assert regressions == ["4b: missing from the current run"]
 
 
+def test_ratios_use_the_faster_baseline_timing():
+    """A baseline timed before and after graspjax: the ratio divides by the faster timing."""
+    from benchmarks.scipy_baseline import ratios
+
+    row = {"dtype": "float64", "batch": 16, "restarts": 16, "feasible_per_s": 40.0}
+    slow_then_fast = {"restarts": 10, "feasible_per_s": 2.0, "retimed_after_graspjax": {"feasible_per_s": 4.0}}
+    fast_then_slow = {"restarts": 10, "feasible_per_s": 4.0, "retimed_after_graspjax": {"feasible_per_s": 2.0}}
+    once = {"restarts": 10, "feasible_per_s": 2.0}
+    out = ratios({"scipy": {"a": slow_then_fast, "b": fast_then_slow, "c": once}, "graspjax": [row]})
+    assert [out[f"graspjax_float64/{k}"]["ratio"] for k in "abc"] == [10.0, 10.0, 20.0]
+
+
 @pytest.mark.skipif(not os.environ.get("GRASPJAX_BENCH_TESTS"),
                     reason="~22 s on the 2-core CPU (JAX compile of the Jacobian and the checks), over CI's "
                            "budget for this file; set GRASPJAX_BENCH_TESTS=1 to run it")
@@ -94,3 +106,5 @@ def test_scipy_baseline_one_restart():
         assert r["best_F_N"] == pytest.approx(float(ev.components[0]), rel=1e-12)
         assert r["best_F_N"] >= sb.FLOOR * (1 - 1e-6)
     assert np.isfinite(r["time_per_restart_median_s"])
+    again = sb.retime_scipy(sp, x0, "SLSQP", 100, 0.0, r)  # deterministic: the same iterates
+    assert again["same_iterates"] and again["solve_s_total"] > 0
