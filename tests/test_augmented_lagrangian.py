@@ -236,3 +236,19 @@ def test_stall_window_stops_the_inner_solve_where_its_progress_says():
     np.testing.assert_array_equal(np.asarray(on.history.objective[0, :expected]), z[:expected])
     with pytest.raises(ValueError, match="stall_window"):
         al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(stall_window=-1))
+
+
+def test_float32_solve_matches_slsqp():
+    """The solver in float32 (x0's dtype), with a tolerance float32 can meet: the same optima as
+    SLSQP in float64 to float32 accuracy, every lane feasible, the arithmetic kept in float32."""
+    rng = np.random.default_rng(4)
+    x0 = 0.5 + 0.2 * rng.normal(size=(6, 2))
+    d = np.array([1.5, 1.5, 1.2, 0.8, 1.9, 1.0])
+    settings = ALSettings(outer_iterations=10, inner_iterations=80, tol=1e-5)
+    res = jax.jit(lambda x, dd: al_solve(_rosenbrock, x, dd, lower=jnp.asarray(LOWER, jnp.float32), settings=settings))(
+        jnp.asarray(x0, jnp.float32), jnp.asarray(d, jnp.float32))
+    assert res.x.dtype == jnp.float32 and res.objective.dtype == jnp.float32
+    assert np.all(ALStatus.feasible(np.asarray(res.status)))
+    assert np.all(np.asarray(res.violation) <= settings.tol)
+    for i in range(len(d)):
+        np.testing.assert_allclose(np.asarray(res.x[i], np.float64), _slsqp(d[i], [0.5, 0.5]), atol=5e-5)
