@@ -35,7 +35,9 @@ table                     keys
 ``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty``,
                           ``growth``, ``lanes`` (0: one solver lane per restart of a chunk; N: the
                           chunk's restarts stream through N lanes, a finished lane taking the
-                          next restart at once)
+                          next restart at once), ``stall_window``, ``stall_rtol`` (an inner solve
+                          stops once L fell by at most stall_rtol × max(1, |L|) over that many
+                          steps; window 0 turns the test off)
 ``[contact_check]``       the MJX contact check (:mod:`graspjax.mjx_check`): ``enabled``,
                           ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
                           ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
@@ -136,6 +138,8 @@ class SolverConfig:
     penalty: float = 10.0
     growth: float = 10.0
     lanes: int = 0
+    stall_window: int = 25
+    stall_rtol: float = 1e-7
 
 
 @dataclasses.dataclass(frozen=True)
@@ -444,6 +448,10 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
              "tol and penalty must be > 0, growth > 1")
     if not 0 <= s.lanes <= MAX_RESTARTS:
         fail("solver.lanes", f"must be between 0 (one lane per restart) and {MAX_RESTARTS:,}")
+    if not 0 <= s.stall_window <= s.inner_iterations:
+        fail("solver.stall_window", "must be between 0 (no stall test) and inner_iterations")
+    if not (math.isfinite(s.stall_rtol) and s.stall_rtol >= 0):
+        fail("solver.stall_rtol", "must be a finite number >= 0")
     w = cfg.sweep
     if not 1 <= w.restarts <= MAX_RESTARTS:
         fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")

@@ -234,6 +234,13 @@ def test_stall_window_stops_the_inner_solve_where_its_progress_says():
     assert int(on.inner_iterations[0]) == expected
     assert int(on.status[0]) == ALStatus.CONVERGED
     np.testing.assert_array_equal(np.asarray(on.history.objective[0, :expected]), z[:expected])
+    from graspjax import SweepConfig
+    from graspjax.grasp_optimization import settings_from_config
+
+    st = settings_from_config(SweepConfig().replace(solver={"stall_window": 0, "stall_rtol": 1e-5}))
+    assert (st.stall_window, st.stall_rtol) == (0, 1e-5)  # [solver] stall_window / stall_rtol reach the solver
+    assert (ALSettings().stall_window, ALSettings().stall_rtol) == (SweepConfig().solver.stall_window,
+                                                                  SweepConfig().solver.stall_rtol)
     with pytest.raises(ValueError, match="stall_window"):
         al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(stall_window=-1))
 
