@@ -328,7 +328,7 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
         for name, p in d["problems"].items():
             v = p.get("ratios", {})
             for k, r in v.items():
-                if k.endswith("/SLSQP"):
+                if k.endswith(("/SLSQP", "/SLSQP-lambda0")):
                     headline.append(f"| {f.name} | {d['device']['device_kind']} | {name} | {k} | {_x(r['ratio'])} "
                                     f"| {_batch(r)} | {_n(r['graspjax_feasible_per_s'], '{:.3g}')} "
                                     f"| {_n(r['baseline_feasible_per_s'], '{:.3g}')} |")
@@ -336,7 +336,9 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
         lines += ["## Headline: feasible grasps per second, graspjax (batched) / SciPy SLSQP (one restart at a time)",
                   "", "Issue 6's goal: ≥ 100× on the 2-core CPU, ≥ 10 000× on one GPU (SLSQP on one CPU core). The best "
                   "batch per dtype is shown, among rows over at least as many restarts as SLSQP's (runs with fewer than 10 "
-                  "SLSQP restarts are left out). float32 rows at 0x on the H200 predate the full-precision fix (TF32).",
+                  "SLSQP restarts are left out). SLSQP starts λ at the GFO optimum of the initial contacts (the issue's baseline); "
+                  "SLSQP-lambda0 from graspjax's own start, λ = 0, which is the faster baseline on 4b. float32 rows at 0x "
+                  "on the H200 predate the full-precision fix (TF32).",
                   "", "| run | device | problem | ratio | value | graspjax batch | graspjax feasible/s | SLSQP feasible/s |",
                   "|---|---|---|---|---|---|---|---|", *headline, ""]
     if (results / "throughput_vs_batch.png").exists() or sb:
