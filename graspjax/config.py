@@ -448,8 +448,8 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
              "tol and penalty must be > 0, growth > 1")
     if not 0 <= s.lanes <= MAX_RESTARTS:
         fail("solver.lanes", f"must be between 0 (one lane per restart) and {MAX_RESTARTS:,}")
-    if not 0 <= s.stall_window <= s.inner_iterations:
-        fail("solver.stall_window", "must be between 0 (no stall test) and inner_iterations")
+    if s.stall_window < 0:  # a window longer than an inner solve never closes: no test, as with 0
+        fail("solver.stall_window", "must be >= 0 (0: no stall test)")
     if not (math.isfinite(s.stall_rtol) and s.stall_rtol >= 0):
         fail("solver.stall_rtol", "must be a finite number >= 0")
     w = cfg.sweep

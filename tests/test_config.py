@@ -51,7 +51,7 @@ def test_round_trip():
         ("[problem]\nclearance = 'mjx'\nnon_penetration = false\n[hand]\nfingertip_radius = 0.0\n",
          r"bad\.toml: problem\.clearance: 'mjx' is a non-penetration model"),
         ("[solver]\nlanes = -4\n", r"bad\.toml: solver\.lanes: must be between 0"),
-        ("[solver]\nstall_window = 301\n", r"bad\.toml: solver\.stall_window: must be between 0"),
+        ("[solver]\nstall_window = -1\n", r"bad\.toml: solver\.stall_window: must be >= 0"),
         ("[solver]\nstall_rtol = -1e-7\n", r"bad\.toml: solver\.stall_rtol: must be a finite number >= 0"),
         ("[objective]\ndisturbance = -1.0\n", r"bad\.toml: objective\.disturbance: weights must be >= 0"),
         ("[objective]\ndisturbance = 1.0\ndisturbance_accel = 0.0\n", r"bad\.toml: objective\.disturbance_accel: must be > 0"),
