@@ -5,7 +5,8 @@
 # toolz clarabel absl-py etils glfw pyopengl` for the machine's Python). Each step has its own time
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
 #   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of
-#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6), f32, lanes, f32lanes and synergy (not yet run)
+#   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6),
+#   f32lanes, mjx, table, baseline (run 2026-12-15 20:12 on one H100: baseline ran out of its then 120 s in 4b), f32, lanes and synergy (not yet run)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -27,7 +28,7 @@ case ",$STEPS," in *,sharded,*)
 case ",$STEPS," in *,contact,*)
   run 200 -m benchmarks.contact_physics --restarts 1024 --chunk 1024 --out "$OUT/contact_physics_gpu.json" ;; esac
 case ",$STEPS," in *,baseline,*)
-  run 120 -m benchmarks.scipy_baseline --batches 1,16,256,4096,16384 --scipy-restarts 10 --trust-constr-restarts 0 \
+  run 240 -m benchmarks.scipy_baseline --batches 1,16,256,4096,16384 --scipy-restarts 10 --trust-constr-restarts 0 \
       --no-plot --out "$OUT/scipy_baseline_gpu_thesis.json" ;; esac
 case ",$STEPS," in *,rest,*)
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6,6s --modes thesis,physical \
