@@ -369,6 +369,8 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
 def plot_all(files, path) -> None:
     """Feasible grasps/s vs batch size, one panel per problem, a line per (device, dtype) over the
     stored scipy_baseline runs in thesis mode (quick runs excluded), SLSQP as dashed lines."""
+    from benchmarks.scipy_baseline import baseline_feasible_per_s
+
     from matplotlib.figure import Figure
 
     from graspjax.outputs import savefig_atomic
@@ -398,7 +400,7 @@ def plot_all(files, path) -> None:
                             "o:" if dt == "float64" else "s:", label=f"graspjax {dt}, {dev}, starts streamed through the lanes")
             s = p["scipy"].get("SLSQP")
             if s and s["feasible_per_s"] > 0:
-                ax.axhline(max(s["feasible_per_s"], s.get("retimed_after_graspjax", {}).get("feasible_per_s", 0.0)), ls="--", color="k", lw=1,
+                ax.axhline(baseline_feasible_per_s(s), ls="--", color="k", lw=1,
                            label=f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")

@@ -639,11 +639,12 @@ def main(argv=None) -> dict:
                  "scipy": {}, "graspjax": []}
         # SciPy, one restart at a time, CPU, float64
         n_sp = max(args.scipy_restarts, args.trust_constr_restarts)
+        retime = {}  # label: what it takes to time that baseline again after graspjax
         if n_sp > 0:
             log(f"[{name}] λ start from the GFO ...")
             x0_gfo, solved, gfo_s = gfo_lambda_start(prob64, x0_all[:n_sp])
             entry["gfo_lambda_start_solved"] = int(solved.sum())
-            sps, retime = {}, {}
+            sps = {}
             for label in [m for m in args.methods.split(",") if m]:
                 method, start = METHODS[label]
                 n = args.trust_constr_restarts if method == "trust-constr" else args.scipy_restarts
@@ -683,7 +684,7 @@ def main(argv=None) -> dict:
         # the baselines once more, after graspjax: this machine's speed drifts by up to 2x within
         # minutes, so each baseline is timed on both sides of graspjax's runs and the ratios use
         # the faster of the two timings
-        for label, (sp, starts, method, gfo_per_start) in (retime.items() if n_sp > 0 else ()):
+        for label, (sp, starts, method, gfo_per_start) in retime.items():
             entry["scipy"][label]["retimed_after_graspjax"] = retime_scipy(sp, starts, method, args.maxiter, gfo_per_start,
                                                                          entry["scipy"][label])
             log(f"[{name}] {label} again: {entry['scipy'][label]['retimed_after_graspjax']['feasible_per_s']:.3g} feasible/s")

@@ -13,9 +13,9 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
 
 by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and
 Armijo backtracking) in the variables u = x / scale, until ∇L is small or L stalls (per step, or
-over a window of steps), then updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the penalty of every constraint whose
-violation did not shrink by ``reduction`` by ``growth``. Finite box bounds become inequality
-rows of the same Lagrangian.
+over a window of steps), then updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the
+penalty of every constraint whose violation did not shrink by ``reduction`` by ``growth``.
+Finite box bounds become inequality rows of the same Lagrangian.
 
 Everything is fixed-shape and runs under ``jit`` + ``vmap`` over restarts (a leading batch
 axis on x0 and on the problem data). The work is bounded: at most ``outer_iterations`` x
