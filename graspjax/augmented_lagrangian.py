@@ -444,7 +444,11 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
             A = jnp.where(active[:, None], A, 0.0)
             r = jnp.where(active, c, 0.0)
             AAt = A @ A.T
-            delta = jnp.maximum(1e3 * finfo.eps * jnp.max(jnp.abs(jnp.diagonal(AAt))), finfo.tiny)
+            # δ: a rank guard, far below the curvature of any row that matters. 1e3 eps (the earlier
+            # factor) halved each step along rows 100x smaller than the largest in float32: on 4a
+            # (1024 starts, CPU) 856 of 925 solver-feasible float32 restarts passed the checks at
+            # 1e-6 against 912 of 938 with 10 eps; 4b 930 -> 1001; float64 counts unchanged
+            delta = jnp.maximum(1e1 * finfo.eps * jnp.max(jnp.abs(jnp.diagonal(AAt))), finfo.tiny)
             M = AAt + delta * jnp.eye(AAt.shape[0], dtype=dtype) + jnp.diag(jnp.where(active, 0.0, 1.0))
             u_new = u - A.T @ _linalg.solve(M, r)
             u_next = jnp.where(stop | ~jnp.all(jnp.isfinite(u_new)), u, u_new)

@@ -259,3 +259,19 @@ def test_float32_solve_matches_slsqp():
     assert np.all(np.asarray(res.violation) <= settings.tol)
     for i in range(len(d)):
         np.testing.assert_allclose(np.asarray(res.x[i], np.float64), _slsqp(d[i], [0.5, 0.5]), atol=5e-5)
+
+
+def test_float32_restoration_polish_reaches_rounding_level():
+    """The Gauss-Newton restoration in float32 on linear constraints of very different scale (row
+    norms 100 and 1.4): its regularization δ must stay far below the small row's curvature, or
+    each step only closes part of that row's residual (δ = 1e3 eps max diag(A Aᵀ) closed ~half)."""
+    def fun(x, _):
+        z = 0.01 * jnp.sum(x * x)
+        return z, z[None], jnp.stack([100.0 * (x[0] - 0.3), x[0] + x[1] - 1.0]), jnp.zeros((0,), x.dtype)
+
+    settings = ALSettings(outer_iterations=1, inner_iterations=1, polish_steps=4, tol=1e-5)
+    x0 = jnp.asarray([[0.31, 0.6], [0.25, 0.8]], jnp.float32)
+    res = jax.jit(lambda x: al_solve(fun, x, None, settings=settings, batched_data=False))(x0)
+    assert res.x.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(res.x, np.float64), [[0.3, 0.7], [0.3, 0.7]], atol=1e-6)
+    assert np.all(np.asarray(res.violation) <= 1e-5)
