@@ -73,8 +73,8 @@ def compare(baseline: dict, current: dict, *, margin_ratio: float = 0.30, margin
 
     Returns (regressions, notes). A regression: a feasible fraction lower by more than
     ``margin_feasible`` (absolute) and by more than one restart of the current run (the quick
-    subset's 6 restarts move in steps of 1/6, and rounding alone can flip one), a best F higher by more than ``margin_quality`` (relative) or
-    lost altogether, a graspjax/SciPy ratio of feasible grasps per second lower by more than
+    subset's 6 restarts move in steps of 1/6, and rounding alone can flip one), a best F higher
+    by more than ``margin_quality`` (relative) or lost altogether, a graspjax/SciPy ratio of feasible grasps per second lower by more than
     ``margin_ratio`` (relative). Ratios are compared only when both runs used the same kind of
     device (they are measured within one run, so the host's load cancels, but not the device).
     """

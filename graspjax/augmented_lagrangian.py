@@ -341,8 +341,7 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
                      jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
                      jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), _lbfgs_init(u0, settings.memory),
                      jnp.zeros_like(u0), jnp.ones((), dtype), izero, zero, jnp.full((), jnp.inf, dtype), jnp.zeros_like(u0),
-                     aux0, izero, false, false,
-                     false, false, hist0)
+                     aux0, izero, false, false, false, false, hist0)
 
     def finished(s: _Lane):
         return (s.k >= n_outer) | s.done | s.bad
