@@ -84,12 +84,17 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, ph
     row = {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
            "restarts": restarts, "seed": seed,
            "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
-           "sweep_s": t_sweep, "sweep_compile_s": res.timings["compile_s"], "sweep_solve_s": res.timings["solve_s"],
+           "sweep_s": t_sweep, "sweep_setup_s": res.timings["setup_s"], "sweep_compile_s": res.timings["compile_s"],
+           "sweep_solve_s": res.timings["solve_s"],
            "mjx_check_s": t_check, "mjx_check_first_s": t_check_first, "analytic_pairs": cc["analytic_pairs"],
            "feasible_mjx_pass": int((feas & mjx_ok).sum()),
            "mjx_pass_of_feasible": float(mjx_ok[feas].mean()) if feas.any() else None,
-           # feasible, MJX-checked grasps per second of solve + check, compilation excluded
-           "feasible_mjx_pass_per_s": float((feas & mjx_ok).sum() / (res.timings["solve_s"] + t_check))}
+           # feasible, MJX-checked grasps per second of solve + check, compilation excluded; the
+           # sweep's setup (problem arrays, the random starts' rejection sampling, and the first
+           # call's compilation of those helpers) separately, and in the second figure
+           "feasible_mjx_pass_per_s": float((feas & mjx_ok).sum() / (res.timings["solve_s"] + t_check)),
+           "feasible_mjx_pass_per_s_with_setup": float((feas & mjx_ok).sum()
+                                                       / (res.timings["setup_s"] + res.timings["solve_s"] + t_check))}
     idx = np.flatnonzero(feas)
     if idx.size and physics_test:
         t0 = time.perf_counter()

@@ -54,6 +54,7 @@ def run_one(cfg, chunk):
         "median_iterations_feasible": float(np.median(res.inner_iterations[feas])) if feas.any() else None,
         "iteration_bound": cfg.solver.outer_iterations * cfg.solver.inner_iterations,
         "status_counts": {n: int(np.sum(res.status == k)) for k, n in enumerate(graspjax.ALStatus.names)},
+        "setup_s": res.timings["setup_s"],
         "compile_s": res.timings["compile_s"],
         "solve_s": res.timings["solve_s"],
         "restarts_per_s": float(feas.shape[0] / max(res.timings["solve_s"], 1e-9)),

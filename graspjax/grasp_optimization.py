@@ -182,10 +182,13 @@ def _obj_from_config(cfg: SweepConfig, dtype):
     return ellipsoid(o.semi_axes, **kw)
 
 
+@jax.jit
 def reference_log_manipulability(hand: HandModel) -> jax.Array:
     """log M at the middle of the joint range (wrist at the origin): the M_ref of z's wM term.
 
     For the square hard-finger J (15 x 15) M = |det J| does not depend on the contact frames.
+    Jitted: run op by op it cost every first :func:`build_problem` of a process about 3 s of
+    eager dispatch (2-core CPU), more than compiling it.
     """
     q = hand.q_mid
     R = jnp.broadcast_to(jnp.eye(3, dtype=q.dtype), (hand.n_fingers, 3, 3))
@@ -743,7 +746,8 @@ class SweepResult(NamedTuple):
       checks: :class:`GraspChecks`; feasible (B,) = solver finished feasibly and the checks pass.
       best: index of the feasible restart with the lowest objective (-1 if none).
       history: dict of (B, T) arrays (objective, violation, F, inv_M, C, F_push) or None.
-      timings: dict of seconds (compile, solve, total).
+      timings: dict of seconds: setup_s (the problem's arrays and the random starts, host side),
+        compile_s (the solver program), solve_s (the chunks), total_s.
       contact_check: None, or after :func:`apply_contact_check` a dict with the MJX
         :class:`graspjax.mjx_check.ContactReport` (NumPy), ``collision`` (B,) bool (lanes that
         fail it: status "collision"), ``feasible_analytic`` (B,) (``feasible`` before the check),
@@ -902,6 +906,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     prob = build_problem(cfg, synergies=synergies)
     n = cfg.sweep.restarts
     x0, q0, wrist0 = initial_guesses(prob, cfg, n, cfg.sweep.seed)
+    t_setup = time.perf_counter() - t_start  # the problem's arrays and the random starts (host side)
     settings = settings_from_config(cfg, history)
     chunk = min(n, 256) if chunk is None else min(int(chunk), n)
     n_chunks = math.ceil(n / chunk)
@@ -987,7 +992,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat("components"),
         violation=cat("violation"), status=res_status, outer_iterations=cat("outer_iterations"),
         inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
-        history_length=hist_len, timings={"compile_s": t_compile, "solve_s": t_total - t_compile, "total_s": t_total},
+        history_length=hist_len, timings={"setup_s": t_setup, "compile_s": t_compile,
+                                                "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
         complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=sharding,
     )
 
