@@ -9,17 +9,24 @@
     graspjax evaluate DIR          physics validation (C MuJoCo, six pushes) of a sweep's grasps
 
 Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback).
+
+Compiled programs are kept in JAX's persistent compilation cache, so that a second ``graspjax
+sweep`` of the same problem and chunk size loads its solver instead of compiling it again
+(:func:`enable_compile_cache`; ``--no-compile-cache`` or ``GRASPJAX_COMPILE_CACHE=off`` turn it
+off, ``GRASPJAX_CACHE_DIR`` moves it, a ``JAX_COMPILATION_CACHE_DIR`` of the user's is used as is).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import pathlib
 import sys
 import tomllib
 from typing import Any
 
-__all__ = ["main", "DEFAULT_GRASP"]
+__all__ = ["main", "DEFAULT_GRASP", "enable_compile_cache", "compile_cache_dir"]
 
 # A grasp of the thesis' cylinder (⌀4 cm x 15 cm, 200 g, axis along y, μ = 0.8) with the point
 # fingertip: fingertips on the surface within the joint limits (found by least squares on the
@@ -254,6 +261,46 @@ def _print_table(rep: dict) -> None:
         print("\nNote: links penetrate -- this grasp satisfies the thesis' constraints only (reproduction mode).")
 
 
+def compile_cache_dir() -> pathlib.Path | None:
+    """Where the command line keeps compiled programs: ``$GRASPJAX_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/graspjax/jax`` (``~/.cache/graspjax/jax``); None when
+    ``GRASPJAX_COMPILE_CACHE`` is ``off`` (or ``0``, ``false``, ``no``)."""
+    if os.environ.get("GRASPJAX_COMPILE_CACHE", "").strip().lower() in ("off", "0", "false", "no"):
+        return None
+    if os.environ.get("GRASPJAX_CACHE_DIR"):
+        return pathlib.Path(os.environ["GRASPJAX_CACHE_DIR"]).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return pathlib.Path(base) / "graspjax" / "jax"
+
+
+def enable_compile_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache for this process at :func:`compile_cache_dir`.
+
+    A sweep's solver takes 15-20 s to compile on a 2-core CPU; from the cache it loads in well
+    under that (tracing it still takes a few seconds). JAX keys every entry by the program, the
+    compile options, the backend and the jax/jaxlib versions, so a changed problem, chunk size,
+    setting or version compiles anew. A cache directory the user has configured for JAX
+    (``JAX_COMPILATION_CACHE_DIR`` or ``jax_compilation_cache_dir``) is left as it is. A
+    directory that cannot be created leaves the cache off (with a note on stderr): caching
+    never stops a run. Returns the directory in use, or None.
+    """
+    import jax
+
+    current = jax.config.jax_compilation_cache_dir
+    if current:
+        return str(current)
+    target = compile_cache_dir()
+    if target is None:
+        return None
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        print(f"graspjax: note: compilation cache off ({target}: {exc.strerror or exc})", file=sys.stderr)
+        return None
+    jax.config.update("jax_compilation_cache_dir", str(target))
+    return str(target)
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2
         self.exit(2, f"graspjax: error: {message}\n")
@@ -262,6 +309,9 @@ class _Parser(argparse.ArgumentParser):
 def _parser() -> argparse.ArgumentParser:
     ap = _Parser(prog="graspjax", description="JAX-differentiable grasp synthesis for the DLR/HIT II hand.")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    ap.add_argument("--no-compile-cache", action="store_true",
+                    help="do not keep compiled programs in the persistent cache (default: $GRASPJAX_CACHE_DIR, "
+                    "else ~/.cache/graspjax/jax)")
     sub = ap.add_subparsers(dest="cmd")
     g = sub.add_parser("grasp", help="evaluate a grasp and print a table (default command)")
     g.add_argument("file", nargs="?", help="TOML file with [hand], [object], [contact], [grasp] tables; "
@@ -310,6 +360,9 @@ def _parser() -> argparse.ArgumentParser:
     mj.add_argument("--fingertip-radius", type=float, default=0.0)
     for p in (g, mj, sw, im, ev):
         p.error = _Parser.error.__get__(p)  # type: ignore[method-assign]
+        # also after the command (graspjax sweep --no-compile-cache); SUPPRESS keeps the top-level value
+        p.add_argument("--no-compile-cache", action="store_true", default=argparse.SUPPRESS,
+                       help="do not keep compiled programs in the persistent cache")
     return ap
 
 
@@ -318,6 +371,8 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the command line works in float64 throughout
+    if not args.no_compile_cache:
+        enable_compile_cache()
     if getattr(args, "cmd", None) == "sweep":
         try:
             _setup_devices(args)
@@ -417,7 +472,8 @@ def _print_sweep_table(result, paths) -> None:
                  ("best F [N]", f"{result.components[result.best, 0]:.6f}"), ("median F [N] (feasible)", f"{np.median(Ff):.6f}")]
     rows += [("iterations (median / max / bound)", f"{int(np.median(result.inner_iterations))} / "
               f"{int(result.inner_iterations.max())} / {cfg.solver.outer_iterations * cfg.solver.inner_iterations}"),
-             ("time [s] (compile / solve / total)", "{compile_s:.1f} / {solve_s:.1f} / {total_s:.1f}".format(**result.timings))]
+             ("time [s] (setup / compile / solve / total)",
+              " / ".join(f"{result.timings.get(k, float('nan')):.1f}" for k in ("setup_s", "compile_s", "solve_s", "total_s")))]
     width = max(len(a) for a, _ in rows)
     for a, b in rows:
         print(f"  {a:{width}s}  {b}")

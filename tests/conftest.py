@@ -6,6 +6,11 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 
 import os  # noqa: E402
 
+# The command line's persistent compilation cache (graspjax.cli.enable_compile_cache) stays off
+# in tests, so that no test writes into the user's ~/.cache or reads a stale entry from it;
+# tests/test_cli.py turns it on in a temporary directory to test it.
+os.environ.setdefault("GRASPJAX_COMPILE_CACHE", "off")
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402

@@ -119,3 +119,67 @@ def test_example_configs_place_their_fingertips_on_the_surface():
         assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < 1e-9, path
         assert all(f["within_limits"] for f in rep["fingers"]), path
         assert rep["metrics"]["rank_G"] == 6
+
+
+@pytest.fixture
+def no_jax_cache():
+    """Leave JAX's persistent-cache configuration as this test found it (it is process-wide)."""
+    import jax
+    from jax.experimental.compilation_cache import compilation_cache
+
+    saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
+    jax.config.update("jax_compilation_cache_dir", None)
+    compilation_cache.reset_cache()
+    yield
+    jax.config.update("jax_compilation_cache_dir", saved[0])
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", saved[1])
+    compilation_cache.reset_cache()
+
+
+def test_compile_cache_directory_follows_the_environment(monkeypatch, tmp_path):
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.delenv("GRASPJAX_CACHE_DIR", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert cli.compile_cache_dir() == tmp_path / "xdg" / "graspjax" / "jax"
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "mine"))
+    assert cli.compile_cache_dir() == tmp_path / "mine"
+    for off in ("off", "0", "False", " no "):
+        monkeypatch.setenv("GRASPJAX_COMPILE_CACHE", off)
+        assert cli.compile_cache_dir() is None
+
+
+def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys, no_jax_cache):
+    import jax
+    import jax.numpy as jnp
+
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
+    # --no-compile-cache (before or after the command) leaves JAX's configuration alone
+    assert cli.main(["grasp", "--no-compile-cache"]) == 0
+    assert cli.main(["--no-compile-cache", "grasp"]) == 0
+    assert jax.config.jax_compilation_cache_dir is None and not (tmp_path / "cache").exists()
+    assert cli.main(["grasp"]) == 0
+    capsys.readouterr()
+    assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
+    # the cache is live: a compiled program lands in it (any compile time counts here)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    before = set((tmp_path / "cache").iterdir())
+    x = jnp.arange(7.0)
+    assert float(jax.jit(lambda v: jnp.sum(jnp.sin(v) * 3.25))(x)) == pytest.approx(3.25 * float(np.sum(np.sin(np.arange(7.0)))))
+    assert set((tmp_path / "cache").iterdir()) - before
+    # a directory the user configured for JAX is kept, whatever graspjax's variables say
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "other"))
+    assert cli.enable_compile_cache() == str(tmp_path / "cache") and not (tmp_path / "other").exists()
+
+
+def test_an_unwritable_cache_directory_leaves_the_cache_off(monkeypatch, tmp_path, capsys, no_jax_cache):
+    import jax
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(blocker / "jax"))
+    assert cli.main(["grasp"]) == 0  # the run goes on
+    assert jax.config.jax_compilation_cache_dir is None
+    err = capsys.readouterr().err
+    assert "compilation cache off" in err and str(blocker / "jax") in err
