@@ -309,7 +309,9 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
 
     def parts(u, data):
         x = u * scale
-        z, comps, h, g = fun(x, data)
+        # in the solver's dtype: a fun that returns, say, a float64 constant for a float32 start
+        # (x64 on) would otherwise change the loop carry's dtype
+        z, comps, h, g = (jnp.asarray(v).astype(dtype) for v in fun(x, data))
         return x, z, comps, h, jnp.concatenate([g, _bound_rows(x, lower, upper)])
 
     def lagrangian(u, lam, nu, rho_e, rho_i, data):

@@ -275,3 +275,19 @@ def test_float32_restoration_polish_reaches_rounding_level():
     assert res.x.dtype == jnp.float32
     np.testing.assert_allclose(np.asarray(res.x, np.float64), [[0.3, 0.7], [0.3, 0.7]], atol=1e-6)
     assert np.all(np.asarray(res.violation) <= 1e-5)
+
+
+def test_float32_start_with_float64_outputs_of_fun():
+    """x64 on, a float32 start and a fun whose outputs are float64 (a constant ``jnp.zeros((0,))``
+    for no constraints, a float64 weight): the solve runs in x0's dtype, to the optimum."""
+    w = jnp.asarray([1.0, 2.0, 3.0], jnp.float64)
+
+    def fun(x, _):
+        z = jnp.sum(w * (x - 1.0) ** 2)
+        return z, z[None], jnp.zeros((0,)), jnp.zeros((0,))
+
+    res = al_solve(fun, jnp.zeros((2, 3), jnp.float32), settings=ALSettings(outer_iterations=2, inner_iterations=40),
+                   batched_data=False)
+    assert res.x.dtype == jnp.float32 and res.objective.dtype == jnp.float32
+    assert np.all(np.asarray(res.status) == ALStatus.CONVERGED)
+    np.testing.assert_allclose(np.asarray(res.x), 1.0, atol=1e-5)
