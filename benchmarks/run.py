@@ -356,7 +356,7 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
             lines += table_kinematics(f, d)
         elif f.name.startswith("sharded_sweep"):
             lines += table_sharded_sweep(f, d)
-        elif f.name.startswith("contact_physics"):
+        elif f.name.startswith(("contact_physics", "contact_mjx")):
             lines += table_contact_physics(f, d)
         else:
             lines += table_generic(f, d)
