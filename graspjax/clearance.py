@@ -372,8 +372,8 @@ def _closest_params(a0, a1, b0, b1):
     to [0, 1]; t = the best t for that s, and where it leaves [0, 1] it is clamped and s is
     recomputed as the best s for the clamped t. Exact for crossing, parallel and zero-length
     segments (one or both): against a brute-force grid and the earlier best-of-five-candidates
-    form to 1e-15 (3000 random pairs, a tenth parallel, a tenth degenerate), at two thirds of
-    its cost in the solver's tick.
+    form to 1e-15 (3000 random pairs, a tenth parallel, a tenth degenerate), and 15-30 %
+    cheaper than it (value and gradient of the hand's 160 pairs, 16 lanes, CPU).
     """
     d1, d2, r = a1 - a0, b1 - b0, a0 - b0
     a, e, b = _dot(d1, d1), _dot(d2, d2), _dot(d1, d2)

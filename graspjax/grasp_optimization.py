@@ -992,8 +992,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat("components"),
         violation=cat("violation"), status=res_status, outer_iterations=cat("outer_iterations"),
         inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
-        history_length=hist_len, timings={"setup_s": t_setup, "compile_s": t_compile,
-                                                "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
+        history_length=hist_len,
+        timings={"setup_s": t_setup, "compile_s": t_compile, "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
         complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=sharding,
     )
 
