@@ -375,15 +375,28 @@ def plot_all(files, path) -> None:
 
     from graspjax.outputs import savefig_atomic
 
-    runs = [json.loads(pathlib.Path(f).read_text()) for f in files if "quick" not in pathlib.Path(f).name]
+    # superseded runs (kept as *_before_<date>_<change>.json for the record) stay in the tables only
+    runs = [json.loads(pathlib.Path(f).read_text()) for f in files
+            if "quick" not in pathlib.Path(f).name and "_before_" not in pathlib.Path(f).name]
     runs = [d for d in runs if d.get("args", {}).get("scipy_restarts", 10) >= 10]  # not the diagnostic runs
     runs = [r for r in runs if r["mode"] == "thesis"]
     if not runs:
         return
     names = sorted({n for r in runs for n in r["problems"]})
-    fig = Figure(figsize=(5.0 * len(names), 4.0))
+    fig = Figure(figsize=(5.5 * len(names), 7.0))
+    colors: dict = {}  # one colour per label, the same in every panel
+
+    def style(label):
+        return colors.setdefault(label, f"C{len(colors) % 10}")
+
     for i, name in enumerate(names):
         ax = fig.add_subplot(1, len(names), i + 1)
+        seen: set = set()
+
+        def plot(xs, ys, fmt, label, ax=ax, seen=seen):  # one legend entry per label
+            ax.plot(xs, ys, fmt, color=style(label), label=None if label in seen else label)
+            seen.add(label)
+
         for r in runs:
             p = r["problems"].get(name)
             if not p:
@@ -392,24 +405,26 @@ def plot_all(files, path) -> None:
             for dt in sorted({g["dtype"] for g in p["graspjax"]}):
                 rows = [g for g in p["graspjax"] if g["dtype"] == dt and g["feasible_per_s"] > 0 and not g.get("lanes")]
                 if rows:  # batches without a feasible grasp are left out (see the table)
-                    ax.plot([g["batch"] for g in rows], [g["feasible_per_s"] for g in rows],
-                            "o-" if dt == "float64" else "s--", label=f"graspjax {dt}, {dev}")
+                    plot([g["batch"] for g in rows], [g["feasible_per_s"] for g in rows],
+                         "o-" if dt == "float64" else "s--", f"graspjax {dt}, {dev}")
                 streamed = [g for g in p["graspjax"] if g["dtype"] == dt and g["feasible_per_s"] > 0 and g.get("lanes")]
                 if streamed:
-                    ax.plot([g["lanes"] for g in streamed], [g["feasible_per_s"] for g in streamed],
-                            "o:" if dt == "float64" else "s:", label=f"graspjax {dt}, {dev}, starts streamed through the lanes")
+                    plot([g["lanes"] for g in streamed], [g["feasible_per_s"] for g in streamed],
+                         "o:" if dt == "float64" else "s:", f"graspjax {dt}, {dev}, starts streamed through the lanes")
             s = p["scipy"].get("SLSQP")
             if s and s["feasible_per_s"] > 0:
-                ax.axhline(baseline_feasible_per_s(s), ls="--", color="k", lw=1,
-                           label=f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})")
+                label = f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})"
+                ax.axhline(baseline_feasible_per_s(s), ls="--", color=style(label), lw=1,
+                           label=None if label in seen else label)
+                seen.add(label)
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xlabel("batch size / lanes")
         ax.set_ylabel("feasible grasps / s")
         ax.set_title(f"{name}, thesis constraints")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=6)
-    fig.tight_layout()
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=1, frameon=False)
+    fig.subplots_adjust(left=0.07, right=0.98, top=0.95, bottom=0.42, wspace=0.25)
     savefig_atomic(fig, path, dpi=110)
 
 
