@@ -6,7 +6,9 @@
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
 #   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of
 #   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6),
-#   f32lanes, mjx, table, baseline (run 2026-12-15 20:12 on one H100: baseline ran out of its then 120 s in 4b), f32, lanes and synergy (not yet run)
+#   f32lanes, mjx, table, baseline (run 2026-12-15 20:12 on one H100: baseline ran out of its then 120 s in 4b),
+#   mjx, f32lanes (run 2026-12-15 22:30 on one H100), batches4b (run 2026-12-15 22:57 on one H200),
+#   f32, lanes and synergy (not yet run)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -30,6 +32,9 @@ case ",$STEPS," in *,contact,*)
 case ",$STEPS," in *,baseline,*)
   run 240 -m benchmarks.scipy_baseline --batches 1,16,256,4096,16384 --scipy-restarts 10 --trust-constr-restarts 0 \
       --no-plot --out "$OUT/scipy_baseline_gpu_thesis.json" ;; esac
+case ",$STEPS," in *,batches4b,*)  # the 4b half of the baseline step's batch curve, on its own
+  run 200 -m benchmarks.scipy_baseline --problems 4b --batches 1,16,256,4096,16384 --scipy-restarts 10 \
+      --trust-constr-restarts 0 --no-plot --out "$OUT/scipy_baseline_gpu_thesis_batches_4b.json" ;; esac
 case ",$STEPS," in *,rest,*)
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6,6s --modes thesis,physical \
       --bilevel-restarts 256 --out "$OUT/grasp_sweep_gpu_rest.json" ;; esac
