@@ -376,8 +376,8 @@ def plot_all(files, path) -> None:
     from graspjax.outputs import savefig_atomic
 
     # superseded runs (kept as *_before_<date>_<change>.json for the record) stay in the tables only
-    runs = [json.loads(pathlib.Path(f).read_text()) for f in files
-            if "quick" not in pathlib.Path(f).name and "_before_" not in pathlib.Path(f).name]
+    paths = [pathlib.Path(f) for f in files]
+    runs = [json.loads(f.read_text()) for f in paths if "quick" not in f.name and "_before_" not in f.name]
     runs = [d for d in runs if d.get("args", {}).get("scipy_restarts", 10) >= 10]  # not the diagnostic runs
     runs = [r for r in runs if r["mode"] == "thesis"]
     if not runs:
@@ -393,9 +393,13 @@ def plot_all(files, path) -> None:
         ax = fig.add_subplot(1, len(names), i + 1)
         seen: set = set()
 
-        def plot(xs, ys, fmt, label, ax=ax, seen=seen):  # one legend entry per label
-            ax.plot(xs, ys, fmt, color=style(label), label=None if label in seen else label)
+        def once(label, seen=seen):  # one legend entry per label and panel
+            first = label not in seen
             seen.add(label)
+            return label if first else None
+
+        def plot(xs, ys, fmt, label, ax=ax):
+            ax.plot(xs, ys, fmt, color=style(label), label=once(label))
 
         for r in runs:
             p = r["problems"].get(name)
@@ -414,9 +418,7 @@ def plot_all(files, path) -> None:
             s = p["scipy"].get("SLSQP")
             if s and s["feasible_per_s"] > 0:
                 label = f"SLSQP one at a time ({r['machine']['cpu_count']}-core host of {dev})"
-                ax.axhline(baseline_feasible_per_s(s), ls="--", color=style(label), lw=1,
-                           label=None if label in seen else label)
-                seen.add(label)
+                ax.axhline(baseline_feasible_per_s(s), ls="--", color=style(label), lw=1, label=once(label))
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xlabel("batch size / lanes")
