@@ -76,6 +76,7 @@ __all__ = [
     "clearances",
     "clearance_vector",
     "min_clearance",
+    "self_clearance",
 ]
 
 # Capsules of one finger, in the order of ``HandCapsules.segments[:, k]``.
@@ -639,20 +640,56 @@ class Clearances(NamedTuple):
     link_mount: jax.Array
 
 
+def _endpoints(caps: HandCapsules):
+    """Coordinate-major endpoints: P0[:, i, k], P1[:, i, k] of capsule k of finger i (3, nf, 4),
+    and M0, M1 of the mounts (3, nf)."""
+    P0, P1 = (jnp.transpose(caps.segments[:, :, e], (2, 0, 1)) for e in (0, 1))
+    return P0, P1, caps.mount_segments[:, 0].T, caps.mount_segments[:, 1].T
+
+
+def _flat(P):
+    return P.reshape(3, -1)
+
+
+def _beyond(P):  # the medial, distal and tip capsules of every finger (the proximal ones sit on the palm)
+    return P[:, :, MEDIAL:].reshape(3, -1)
+
+
+def _self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Array]:
+    """``finger_finger`` (P,) and ``link_mount`` (nf, nf, 3): one closed-form batch of capsule pairs,
+    every capsule of finger i vs every capsule of finger j > i, then the medial, distal and tip
+    capsules of finger i vs the mount of finger j."""
+    radii, r_mount = caps.radii, caps.mount_radius
+    nf = radii.shape[0]
+    idx = finger_pair_index(nf)
+    ia, ib = 4 * idx[:, 0] + idx[:, 2], 4 * idx[:, 1] + idx[:, 3]  # static flat capsule indices
+    shape = (3, nf, nf, 3)  # [:, i, j, k]: capsule MEDIAL + k of finger i vs the mount of finger j
+    link = lambda P: jnp.broadcast_to(P[:, :, None, MEDIAL:], shape).reshape(3, -1)  # noqa: E731
+    mount = lambda M: jnp.broadcast_to(M[:, None, :, None], shape).reshape(3, -1)  # noqa: E731
+    d_pairs = _segments_segments_distance(
+        jnp.concatenate([_flat(P0)[:, ia], link(P0)], 1),
+        jnp.concatenate([_flat(P1)[:, ia], link(P1)], 1),
+        jnp.concatenate([_flat(P0)[:, ib], mount(M0)], 1),
+        jnp.concatenate([_flat(P1)[:, ib], mount(M1)], 1),
+    )
+    n_pairs = idx.shape[0]
+    radii_flat = radii.reshape(-1)
+    finger_finger = d_pairs[:n_pairs] - radii_flat[ia] - radii_flat[ib]
+    link_mount = d_pairs[n_pairs:].reshape(nf, nf, 3) - radii[:, None, MEDIAL:] - r_mount
+    return finger_finger, link_mount
+
+
 def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Clearances:
     nf = hand.n_fingers
     caps = _hand_capsules_core(hand, q, wrist)
     radii, r_mount = caps.radii, caps.mount_radius
-    # coordinate-major endpoints: P0[:, i, k], P1[:, i, k] of capsule k of finger i; M0, M1 of the mounts
-    P0, P1 = (jnp.transpose(caps.segments[:, :, e], (2, 0, 1)) for e in (0, 1))  # (3, nf, 4)
-    M0, M1 = caps.mount_segments[:, 0].T, caps.mount_segments[:, 1].T  # (3, nf)
+    P0, P1, M0, M1 = _endpoints(caps)
     palm = _palm_box(hand, wrist)
     palm_vs_object, palm_vs_box, palm_radius = _box_object_queries(palm, obj)
 
     # one search against the object: all four capsules of every finger, the mounts and the
     # palm's own queries
-    flat = lambda P: P.reshape(3, 4 * nf)  # noqa: E731
-    starts, ends = [flat(P0), M0], [flat(P1), M1]
+    starts, ends = [_flat(P0), M0], [_flat(P1), M1]
     if palm_vs_object is not None:
         starts.append(palm_vs_object[0])
         ends.append(palm_vs_object[1])
@@ -662,9 +699,8 @@ def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Cl
     mount_object = d_object[4 * nf : 5 * nf] - r_mount
 
     # one search against the palm box: medial, distal and tip capsules, and the palm's queries
-    beyond = lambda P: P[:, :, MEDIAL:].reshape(3, 3 * nf)  # noqa: E731
     d_palm = _segments_object_distance(
-        palm, jnp.concatenate([beyond(P0), palm_vs_box[0]], 1), jnp.concatenate([beyond(P1), palm_vs_box[1]], 1)
+        palm, jnp.concatenate([_beyond(P0), palm_vs_box[0]], 1), jnp.concatenate([_beyond(P1), palm_vs_box[1]], 1)
     )
     link_palm = d_palm[: 3 * nf].reshape(nf, 3) - radii[:, MEDIAL:]
     palm_object = jnp.min(d_palm[3 * nf :])
@@ -672,24 +708,25 @@ def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Cl
         palm_object = jnp.minimum(palm_object, jnp.min(d_object[5 * nf :]))
     palm_object = palm_object - palm_radius
 
-    # one closed-form batch of capsule pairs: every capsule of finger i vs every capsule of
-    # finger j > i, then the medial, distal and tip capsules of finger i vs the mount of finger j
-    idx = finger_pair_index(nf)
-    ia, ib = 4 * idx[:, 0] + idx[:, 2], 4 * idx[:, 1] + idx[:, 3]  # static flat capsule indices
-    shape = (3, nf, nf, 3)  # [:, i, j, k]: capsule MEDIAL + k of finger i vs the mount of finger j
-    link = lambda P: jnp.broadcast_to(P[:, :, None, MEDIAL:], shape).reshape(3, -1)  # noqa: E731
-    mount = lambda M: jnp.broadcast_to(M[:, None, :, None], shape).reshape(3, -1)  # noqa: E731
-    d_pairs = _segments_segments_distance(
-        jnp.concatenate([flat(P0)[:, ia], link(P0)], 1),
-        jnp.concatenate([flat(P1)[:, ia], link(P1)], 1),
-        jnp.concatenate([flat(P0)[:, ib], mount(M0)], 1),
-        jnp.concatenate([flat(P1)[:, ib], mount(M1)], 1),
-    )
-    n_pairs = idx.shape[0]
-    radii_flat = radii.reshape(-1)
-    finger_finger = d_pairs[:n_pairs] - radii_flat[ia] - radii_flat[ib]
-    link_mount = d_pairs[n_pairs:].reshape(nf, nf, 3) - radii[:, None, MEDIAL:] - r_mount
+    finger_finger, link_mount = _self_pairs(caps, P0, P1, M0, M1)
     return Clearances(link_object, tip_object, mount_object, palm_object, finger_finger, link_palm, link_mount)
+
+
+def _self_pair_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
+    """min(``finger_finger``, ``link_mount``) of a posture (the wrist at the origin): the closed-form
+    part of the hand's self-clearance, no object and no iterative search."""
+    caps = _hand_capsules_core(hand, q, jnp.zeros((6,), q.dtype))
+    finger_finger, link_mount = _self_pairs(caps, *_endpoints(caps))
+    return jnp.minimum(jnp.min(finger_finger), jnp.min(link_mount))
+
+
+def _link_palm_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
+    """min(``link_palm``) of a posture (the wrist at the origin): the palm-box search alone."""
+    wrist = jnp.zeros((6,), q.dtype)
+    caps = _hand_capsules_core(hand, q, wrist)
+    P0, P1, _, _ = _endpoints(caps)
+    d_palm = _segments_object_distance(_palm_box(hand, wrist), _beyond(P0), _beyond(P1))
+    return jnp.min(d_palm.reshape(hand.n_fingers, 3) - caps.radii[:, MEDIAL:])
 
 
 @full_precision
@@ -732,3 +769,24 @@ def clearance_vector(c: Clearances) -> jax.Array:
 def min_clearance(c: Clearances) -> jax.Array:
     """The least entry of :func:`clearance_vector` (..., ); >= 0 means collision-free."""
     return jnp.min(clearance_vector(c), axis=-1)
+
+
+@full_precision
+def self_clearance(hand: HandModel, q: jax.Array) -> jax.Array:
+    """The hand's least clearance from itself [m]: the minimum of ``finger_finger``, ``link_palm``
+    and ``link_mount`` of :func:`clearances`, which depend neither on the object nor on the wrist.
+
+    Cheaper than :func:`clearances` (no object search); >= 0 means no link of the posture touches
+    another finger, the palm box or a mount.
+
+    Args:
+      hand: the hand model.
+      q: (..., nq) actuated joint angles [rad].
+    Returns:
+      (...,) [m].
+    """
+    if not isinstance(hand, HandModel):
+        raise TypeError(f"hand: expected a HandModel, got {type(hand).__name__}")
+    q = as_array("q", q, (hand.n_q,))
+    return vectorize(lambda q_: jnp.minimum(_self_pair_margin_core(hand, q_), _link_palm_margin_core(hand, q_)),
+                     "(n)->()", q)

@@ -609,34 +609,75 @@ def _initial_guesses(prob: GraspProblem, cfg: SweepConfig, n: int, seed: int):
 
 def _self_clear_postures(prob: GraspProblem, rng, n: int, lo, hi, margin: float = 1e-3) -> np.ndarray:
     """n joint vectors uniform in [lo, hi] whose fingers are clear of each other, of the palm and
-    of the mounts by ``margin`` (rejection sampling; only ~4 % of uniform postures are). Falls
-    back to the least-overlapping candidates if too few are found in 16 rounds."""
-    keep, worst = [], []
+    of the mounts by ``margin`` (rejection sampling; only ~2 % of uniform postures are). Falls
+    back to the least-overlapping candidates if too few are found in 16 rounds.
+
+    Each round draws max(64, 8 n) candidates and tests them in two stages: the closed-form capsule
+    pairs (finger-finger and link-mount, which reject ~98 %), then the palm-box search for the
+    survivors only, each in blocks of a power-of-two size (a few compilations serve every n). The
+    accepted postures are those of testing every candidate at once with :func:`clearances` (the
+    object is not involved; the wrist is at the origin).
+    """
+    dtype = prob.mu.dtype
+    hand = prob.hand
+    keep, rejected = [], []
     found = 0
     for _ in range(16):
-        cand = rng.uniform(lo, hi, size=(max(64, 8 * n), prob.hand.n_q))
-        m = np.asarray(_self_clearance(prob.hand, prob.obj, jnp.asarray(cand, prob.mu.dtype)))
+        cand = rng.uniform(lo, hi, size=(max(64, 8 * n), hand.n_q))
+        m = _padded_call(_self_pair_margin, hand, cand, _sample_block(cand.shape[0]), dtype)
+        survivors = np.flatnonzero(m >= margin)
+        if survivors.size:
+            m[survivors] = np.minimum(m[survivors], _padded_call(
+                _link_palm_margin, hand, cand[survivors], _sample_block(survivors.size), dtype))
         ok = m >= margin
         keep.append(cand[ok])
-        worst.append((cand[~ok], m[~ok]))
+        rejected.append(cand[~ok])
         found += int(ok.sum())
         if found >= n:
             break
     q = np.concatenate(keep)
-    if q.shape[0] < n:
-        rest = np.concatenate([c for c, _ in worst])
-        order = np.argsort(-np.concatenate([v for _, v in worst]))
+    if q.shape[0] < n:  # rare: rank the rejected candidates by their full self-clearance
+        rest = np.concatenate(rejected)
+        block = _sample_block(rest.shape[0])
+        m_rest = np.minimum(_padded_call(_self_pair_margin, hand, rest, block, dtype),
+                            _padded_call(_link_palm_margin, hand, rest, block, dtype))
+        order = np.argsort(-m_rest, kind="stable")
         q = np.concatenate([q, rest[order[: n - q.shape[0]]]])
     return q[:n]
 
 
-@jax.jit
-def _self_clearance(hand, obj, q):
-    from graspjax.clearance import clearances
+def _sample_block(k: int) -> int:
+    """The block size of the start sampler's clearance tests: a power of two from 256 to 16 384, so
+    that a few compiled shapes serve every restart count."""
+    return int(min(16384, max(256, 1 << max(0, k - 1).bit_length())))
 
-    c = clearances(hand, obj, q, jnp.zeros(q.shape[:-1] + (6,), q.dtype))
-    parts = [c.finger_finger, c.link_palm.reshape(q.shape[:-1] + (-1,)), c.link_mount.reshape(q.shape[:-1] + (-1,))]
-    return jnp.min(jnp.concatenate(parts, axis=-1), axis=-1)
+
+def _padded_call(fn, hand, q: np.ndarray, block: int, dtype) -> np.ndarray:
+    """fn(hand, q) over q in blocks of ``block`` rows (the last padded by repeating its last row)."""
+    out = []
+    for start in range(0, q.shape[0], block):
+        c = q[start:start + block]
+        pad = block - c.shape[0]
+        if pad:
+            c = np.concatenate([c, np.repeat(c[-1:], pad, axis=0)])
+        out.append(np.asarray(fn(hand, jnp.asarray(c, dtype)))[: block - pad])
+    return np.concatenate(out) if out else np.zeros((0,))
+
+
+@jax.jit
+@full_precision
+def _self_pair_margin(hand, q):
+    from graspjax.clearance import _self_pair_margin_core
+
+    return jax.vmap(lambda q_: _self_pair_margin_core(hand, q_))(q)
+
+
+@jax.jit
+@full_precision
+def _link_palm_margin(hand, q):
+    from graspjax.clearance import _link_palm_margin_core
+
+    return jax.vmap(lambda q_: _link_palm_margin_core(hand, q_))(q)
 
 
 @jax.jit

@@ -450,6 +450,29 @@ def test_jit_vmap_equals_python_loop(hand_r):
             np.testing.assert_allclose(getattr(batched, field)[b], x, atol=1e-15, err_msg=field)
 
 
+def test_self_clearance_is_the_self_part_of_clearances(hand_r):
+    # postures with and without self-contact, each with its own (non-zero) wrist pose: the
+    # self-clearance does not depend on the wrist or on the object
+    q, wrist = _postures(hand_r, np.random.default_rng(11), n=64)
+    c = clearances_jit(hand_r, _OBJECTS["box"], q, wrist)
+    ref = np.min(np.concatenate([np.asarray(c.finger_finger), np.asarray(c.link_palm).reshape(64, -1),
+                                 np.asarray(c.link_mount).reshape(64, -1)], axis=1), axis=1)
+    assert (ref < 0).any() and (ref > 0).any()
+    ours = np.asarray(jax.jit(gj.self_clearance)(hand_r, q))
+    np.testing.assert_allclose(ours, ref, atol=_EXACT_TOL)
+    # its two stages (the start sampler calls them apart): the capsule pairs, the palm search
+    pairs = jax.vmap(lambda q_: gc._self_pair_margin_core(hand_r, q_))(q)
+    palm = jax.vmap(lambda q_: gc._link_palm_margin_core(hand_r, q_))(q)
+    np.testing.assert_allclose(pairs, np.minimum(np.min(c.finger_finger, axis=1), np.min(c.link_mount, axis=(1, 2, 3))),
+                               atol=_EXACT_TOL)
+    np.testing.assert_allclose(palm, np.min(c.link_palm, axis=(1, 2)), atol=_EXACT_TOL)
+    np.testing.assert_allclose(gj.self_clearance(hand_r, q[3]), ours[3], atol=1e-15)
+    with pytest.raises(ValueError, match="^q:"):
+        gj.self_clearance(hand_r, q[:, :14])
+    with pytest.raises(TypeError, match="^hand:"):
+        gj.self_clearance(_OBJECTS["box"], q)
+
+
 def test_float32_runs_without_nan(hand_r):
     hand32 = gj.dlr_hit2(fingertip_radius=_FINGERTIP_RADIUS, dtype=jnp.float32)
     o = _OBJECTS["ellipsoid"]

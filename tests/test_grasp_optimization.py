@@ -291,3 +291,36 @@ def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
     # the returned grasp is the best iterate of the history (SGI never returns a worse grasp)
     np.testing.assert_allclose(rep["p_final"], p_hist[int(np.argmin(z))], atol=1e-12)
     assert cli.main(["improve", str(default_sweep_dir / "nothing_here")]) == 2
+
+
+def test_collision_free_starts_are_the_first_clear_candidates():
+    # the start sampler tests its candidates in two stages and in blocks; the postures it keeps
+    # must be those that the full clearances (checked against MuJoCo in test_clearance.py) pass,
+    # in the order drawn; with a margin no candidate meets, the least-overlapping ones
+    from graspjax.grasp_optimization import _self_clear_postures
+
+    prob = build_problem(load_config(CONFIGS / "default.toml"))
+    hand = prob.hand
+    full = jax.jit(lambda q: graspjax.clearances(hand, prob.obj, q, jnp.zeros(q.shape[:-1] + (6,), q.dtype)))
+
+    def reference(seed, n, margin, lo, hi):
+        rng = np.random.default_rng(seed)
+        q = np.concatenate([rng.uniform(lo, hi, size=(64, hand.n_q)) for _ in range(16)])  # 16 rounds of 64
+        c = full(jnp.asarray(q))
+        m = np.min(np.concatenate([np.asarray(c.finger_finger), np.asarray(c.link_palm).reshape(len(q), -1),
+                                   np.asarray(c.link_mount).reshape(len(q), -1)], axis=1), axis=1)
+        clear = np.flatnonzero(m >= margin)
+        if clear.size >= n:
+            return q[clear[:n]]
+        return np.concatenate([q[clear], q[np.argsort(-np.where(m >= margin, -np.inf, m))[: n - clear.size]]])
+
+    limits = (np.asarray(hand.q_min), np.asarray(hand.q_max))
+    # a flexed thumb over extended fingers: a third of the postures that pass the capsule pairs
+    # hit the palm, so the second stage decides
+    thumb_in = (np.array([-0.2, 0.75, 1.0] + [-0.05, 0.1, 0.1] * 4), np.array([0.2, 0.9, 1.13] + [0.05, 0.4, 0.4] * 4))
+    for seed, n, margin, (lo, hi) in ((5, 6, 1e-3, limits), (6, 3, 0.05, limits), (7, 8, 1e-3, thumb_in)):
+        ours = _self_clear_postures(prob, np.random.default_rng(seed), n, lo, hi, margin)
+        ref = reference(seed, n, margin, lo, hi)
+        np.testing.assert_array_equal(ours, ref)
+        if margin < 0.01:
+            assert np.all(np.asarray(graspjax.self_clearance(hand, ours)) >= margin)
