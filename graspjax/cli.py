@@ -279,7 +279,9 @@ def enable_compile_cache() -> str | None:
     A sweep's solver takes 15-20 s to compile on a 2-core CPU; from the cache it loads in well
     under that (tracing it still takes a few seconds). JAX keys every entry by the program, the
     compile options, the backend and the jax/jaxlib versions, so a changed problem, chunk size,
-    setting or version compiles anew. A cache directory the user has configured for JAX
+    setting or version compiles anew. Programs that took >= 0.1 s to compile are kept (JAX's
+    default is 1 s), unless ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set. A cache
+    directory the user has configured for JAX
     (``JAX_COMPILATION_CACHE_DIR`` or ``jax_compilation_cache_dir``) is left as it is. A
     directory that cannot be created leaves the cache off (with a note on stderr): caching
     never stops a run. Returns the directory in use, or None.
@@ -298,6 +300,10 @@ def enable_compile_cache() -> str | None:
         print(f"graspjax: note: compilation cache off ({target}: {exc.strerror or exc})", file=sys.stderr)
         return None
     jax.config.update("jax_compilation_cache_dir", str(target))
+    if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
+        # JAX keeps only programs that took >= 1 s to compile; the start sampler's tests and the
+        # reference log M take 0.5-1 s each on a 2-core CPU
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
     return str(target)
 
 

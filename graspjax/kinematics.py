@@ -15,6 +15,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from graspjax._validation import as_array, check_choice, check_rotations, vectorize
 from graspjax.hand_model import HandModel
@@ -71,6 +72,18 @@ def rotation_xyz_fixed(angles: jax.Array) -> jax.Array:
     """
     angles = as_array("angles", angles, (3,))
     return _mm(_mm(_rot_z(angles[..., 2]), _rot_y(angles[..., 1])), _rot_x(angles[..., 0]))
+
+
+def _rotation_xyz_fixed_host(angles: np.ndarray) -> np.ndarray:
+    """:func:`rotation_xyz_fixed` of concrete (3,) angles in NumPy float64: for host-side set-up,
+    where the same few jnp operations run op by op would each compile on first use (about 0.9 s
+    for a process's first object on a 2-core CPU)."""
+    a, b, g = (float(v) for v in np.asarray(angles, np.float64))
+    ca, sa, cb, sb, cg, sg = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(g), np.sin(g)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
+    Ry = np.array([[cb, 0.0, sb], [0.0, 1.0, 0.0], [-sb, 0.0, cb]])
+    Rz = np.array([[cg, -sg, 0.0], [sg, cg, 0.0], [0.0, 0.0, 1.0]])
+    return Rz @ Ry @ Rx
 
 
 def _homogeneous(R: jax.Array, p: jax.Array) -> jax.Array:

@@ -58,7 +58,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from graspjax._validation import as_array, check_positive, is_concrete
-from graspjax.kinematics import rotation_xyz_fixed
+from graspjax.kinematics import _rotation_xyz_fixed_host, rotation_xyz_fixed
 from graspjax._linalg import full_precision
 
 __all__ = [
@@ -195,7 +195,10 @@ def _object_rotation(rotation, orientation, dtype) -> jax.Array:
     if rotation is not None and orientation is not None:
         raise ValueError("rotation, orientation: give at most one of them")
     if orientation is not None:
-        return rotation_xyz_fixed(_object_field("orientation", orientation, (3,), dtype))
+        angles = _object_field("orientation", orientation, (3,), dtype)
+        if is_concrete(angles):  # host-side, no op-by-op dispatch
+            return jnp.asarray(_rotation_xyz_fixed_host(np.asarray(angles)), dtype=angles.dtype)
+        return rotation_xyz_fixed(angles)
     if rotation is None:
         return jnp.eye(3, dtype=dtype)
     R = _object_field("rotation", rotation, (3, 3), dtype)
@@ -708,6 +711,9 @@ def weight_wrench(obj: AnalyticObject, gravity=(0.0, -9.81, 0.0)) -> jax.Array:
     """
     _check_object(obj)
     g = as_array("gravity", gravity, (3,), dtype=obj.mass.dtype)
+    if is_concrete(g) and is_concrete(obj.mass):  # host-side, no op-by-op dispatch
+        force = np.asarray(obj.mass, np.float64) * np.asarray(g, np.float64)
+        return jnp.asarray(np.concatenate([force, np.zeros_like(force)], axis=-1), dtype=g.dtype)
     force = obj.mass * g
     return jnp.concatenate([force, jnp.zeros_like(force)], axis=-1)
 

@@ -153,6 +153,7 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
     import jax.numpy as jnp
 
     monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.delenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", raising=False)
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
     # --no-compile-cache (before or after the command) leaves JAX's configuration alone
     assert cli.main(["grasp", "--no-compile-cache"]) == 0
@@ -161,6 +162,8 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
     assert cli.main(["grasp"]) == 0
     capsys.readouterr()
     assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
+    # programs of >= 0.1 s are kept (JAX's own threshold, 1 s, misses most of a sweep's pieces)
+    assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.1
     # the cache is live: a compiled program lands in it (any compile time counts here)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     before = set((tmp_path / "cache").iterdir())
@@ -170,6 +173,17 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
     # a directory the user configured for JAX is kept, whatever graspjax's variables say
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "other"))
     assert cli.enable_compile_cache() == str(tmp_path / "cache") and not (tmp_path / "other").exists()
+
+
+def test_a_threshold_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_jax_cache):
+    import jax
+
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "2.5")
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.5)  # as JAX read it at start-up
+    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_persistent_cache_min_compile_time_secs == 2.5
 
 
 def test_an_unwritable_cache_directory_leaves_the_cache_off(monkeypatch, tmp_path, capsys, no_jax_cache):

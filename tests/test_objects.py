@@ -411,6 +411,12 @@ def test_orientation_keyword_and_rotation_agree():
     b = gj.cylinder(0.02, 0.15, rotation=R)
     c = gj.cylinder(0.02, 0.15, rotation=R + 1e-8)  # slightly off: accepted, re-orthonormalized
     np.testing.assert_allclose(np.asarray(a.rotation), np.asarray(b.rotation), atol=1e-15)
+    # concrete angles take a NumPy path; traced ones (and float32) the jnp one
+    traced = jax.jit(lambda ang: gj.cylinder(0.02, 0.15, orientation=ang).rotation)(jnp.asarray(_ANGLES))
+    np.testing.assert_allclose(np.asarray(traced), R, atol=1e-15)
+    a32 = gj.cylinder(0.02, 0.15, orientation=_ANGLES, dtype=jnp.float32).rotation
+    assert a32.dtype == jnp.float32
+    np.testing.assert_allclose(np.asarray(a32), R, atol=1e-7)
     Rc = np.asarray(c.rotation)
     np.testing.assert_allclose(Rc.T @ Rc, np.eye(3), atol=1e-15)
     np.testing.assert_allclose(Rc, R, atol=1e-7)
