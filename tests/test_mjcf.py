@@ -1,5 +1,7 @@
 """The MJCF model against the JAX kinematics: MuJoCo's own FK (mj_kinematics) must equal
 graspjax's link frames and fingertip positions to 1e-9 m for random postures and wrists."""
+import xml.etree.ElementTree as ET
+
 import jax
 import mujoco
 import numpy as np
@@ -17,10 +19,38 @@ def model():
     return mujoco.MjModel.from_xml_path(str(mjcf.DEFAULT_MJCF_PATH))
 
 
+def _same_xml(a: ET.Element, b: ET.Element, path: str = "") -> None:
+    """Same elements and attributes; numbers equal to 1e-12 (the last digit of a product of
+    rotations differs between CPUs: NumPy's matmul kernels round differently)."""
+    where = f"{path}/{a.tag}[{a.get('name', '')}]"
+    assert a.tag == b.tag and sorted(a.attrib) == sorted(b.attrib), where
+    for k, va in a.attrib.items():
+        vb = b.attrib[k]
+        try:
+            xa, xb = np.array(va.split(), float), np.array(vb.split(), float)
+        except ValueError:
+            assert va == vb, f"{where} {k}"
+            continue
+        np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12, err_msg=f"{where} {k}")
+    assert len(a) == len(b), where
+    for ca, cb in zip(a, b):
+        _same_xml(ca, cb, where)
+
+
 def test_shipped_model_is_generated_from_the_hand_parameters(hand):
-    assert mjcf.DEFAULT_MJCF_PATH.read_text() == graspjax.hand_mjcf(hand), (
-        "graspjax/assets/dlr_hit2.xml is stale: regenerate with `graspjax mjcf --out graspjax/assets/dlr_hit2.xml`"
-    )
+    stale = "graspjax/assets/dlr_hit2.xml is stale: regenerate with `graspjax mjcf --out graspjax/assets/dlr_hit2.xml`"
+    shipped, generated = mjcf.DEFAULT_MJCF_PATH.read_text(), graspjax.hand_mjcf(hand)
+    try:
+        _same_xml(ET.fromstring(shipped), ET.fromstring(generated))
+    except AssertionError as exc:
+        raise AssertionError(f"{stale}: {exc}") from None
+    # the test is not blind: a changed number or a missing element fails it
+    for broken in (generated.replace('name="thumb_knuckle"', 'name="thumb_knuckle_"'),
+                   generated.replace('fromto="0.015 ', 'fromto="0.0150001 ', 1),
+                   generated.replace('<site name="wrist" pos="0 0 0" size="0.004" />', '')):
+        assert broken != generated
+        with pytest.raises(AssertionError):
+            _same_xml(ET.fromstring(shipped), ET.fromstring(broken))
 
 
 def test_structure(model, hand):
