@@ -8,6 +8,7 @@
 #   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6),
 #   f32lanes, mjx, table, baseline (run 2026-12-15 20:12 on one H100: baseline ran out of its then 120 s in 4b),
 #   mjx, f32lanes (run 2026-12-15 22:30 on one H100), batches4b (run 2026-12-15 22:57 on one H200),
+#   mjx, f32lanes4b (run 2026-12-17 08:51 on one H200; f32lanes4b again with stall_rtol 1e-7 for comparison),
 #   f32, lanes and synergy (not yet run)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
@@ -68,6 +69,10 @@ case ",$STEPS," in *,f32lanes,*)  # one run: float64 and float32 at 16384, each 
   run 420 -m benchmarks.scipy_baseline --problems 4a,4b --batches 16384 --float32 --float32-batches 16384 --stream 4 \
       --scipy-restarts 10 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
       --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes.json" ;; esac
+case ",$STEPS," in *,f32lanes4b,*)  # the 4b half of f32lanes, on its own
+  run 300 -m benchmarks.scipy_baseline --problems 4b --batches 16384 --float32 --float32-batches 16384 --stream 4 \
+      --scipy-restarts 10 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
+      --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes_4b.json" ;; esac
 case ",$STEPS," in *,synergy,*)  # ch. 5 and the synergistic ch. 6 hand with the current posture set
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6s --modes thesis,physical \
       --bilevel-restarts 0 --out "$OUT/grasp_sweep_gpu_synergy.json" ;; esac
