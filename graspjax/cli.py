@@ -280,7 +280,9 @@ def enable_compile_cache() -> str | None:
     under that (tracing it still takes a few seconds). JAX keys every entry by the program, the
     compile options, the backend and the jax/jaxlib versions, so a changed problem, chunk size,
     setting or version compiles anew. Programs that took >= 0.1 s to compile are kept (JAX's
-    default is 1 s), unless ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set. A cache
+    default is 1 s), unless ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set. The MJX
+    contact check's traced program is kept too, in ``traces/`` (:mod:`graspjax._trace_cache`):
+    tracing MJX's collision code is most of the check's cost from the cache. A cache
     directory the user has configured for JAX
     (``JAX_COMPILATION_CACHE_DIR`` or ``jax_compilation_cache_dir``) is left as it is. A
     directory that cannot be created leaves the cache off (with a note on stderr): caching
@@ -300,6 +302,9 @@ def enable_compile_cache() -> str | None:
         print(f"graspjax: note: compilation cache off ({target}: {exc.strerror or exc})", file=sys.stderr)
         return None
     jax.config.update("jax_compilation_cache_dir", str(target))
+    from graspjax import _trace_cache
+
+    _trace_cache.set_directory(target / "traces")  # the MJX check's traced program (jax.export)
     if "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS" not in os.environ:
         # JAX keeps only programs that took >= 1 s to compile; the start sampler's tests and the
         # reference log M take 0.5-1 s each on a 2-core CPU

@@ -56,6 +56,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import enum
+import hashlib
 import xml.etree.ElementTree as ET
 from typing import NamedTuple
 
@@ -64,6 +65,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from graspjax import _trace_cache
 from graspjax._linalg import full_precision
 from graspjax._validation import is_concrete
 from graspjax.hand_model import HandModel
@@ -546,13 +548,32 @@ def _compiled(hm: HandMJX, obj, q, wrist):
     if key not in hm._compiled:
         data0 = mjx.make_data(hm.mjx_model)
         run = functools.partial(_check_batch, hm)
-        # MJX's own code relies on NumPy rank promotion (e.g. box vertices (8, 3) x size (3,)):
-        # allow it while tracing even where the caller's strict mode raises
-        with jax.numpy_rank_promotion("allow"):
-            lowered = jax.jit(run).lower(hm.mjx_model, data0, obj, q, wrist)
         options = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True} \
             if hm.fast_compile else None
-        hm._compiled[key] = (lowered.compile(compiler_options=options), data0)
+        # MJX's own code relies on NumPy rank promotion (e.g. box vertices (8, 3) x size (3,)):
+        # allow it while tracing even where the caller's strict mode raises
+        leaves, treedef = jax.tree.flatten((hm.mjx_model, data0, obj))
+
+        def flat_run(leaves_, q_, wrist_):
+            return tuple(run(*jax.tree.unflatten(treedef, leaves_), q_, wrist_))
+
+        hand_digest = hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(hm.hand))).hexdigest()
+        fields = {"xml": hm.xml, "hand": hand_digest, "object_type": hm.object_type, "analytic_pairs": hm.analytic_pairs,
+                  "report_range": hm.report_range, "penetration_tol": hm.penetration_tol,
+                  "tip_gap_tol": hm.tip_gap_tol, "probes": hm.probes, "pair_names": hm.pair_names}
+        exp = _trace_cache.exported("mjx_check", flat_run, (leaves, q, wrist), fields,
+                                    trace_context=lambda: jax.numpy_rank_promotion("allow"))
+        if exp is None:
+            with jax.numpy_rank_promotion("allow"):
+                lowered = jax.jit(run).lower(hm.mjx_model, data0, obj, q, wrist)
+            hm._compiled[key] = (lowered.compile(compiler_options=options), data0)
+        else:  # the traced program from the trace cache (graspjax._trace_cache): no MJX tracing
+            flat = jax.jit(exp.call).lower(leaves, q, wrist).compile(compiler_options=options)
+
+            def compiled_from_export(mjx_model, data0_, obj_, q_, wrist_):
+                return ContactReport(*flat(jax.tree.leaves((mjx_model, data0_, obj_)), q_, wrist_))
+
+            hm._compiled[key] = (compiled_from_export, data0)
     compiled, data0 = hm._compiled[key]
     return compiled(hm.mjx_model, data0, obj, q, wrist)
 

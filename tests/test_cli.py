@@ -127,12 +127,16 @@ def no_jax_cache():
     import jax
     from jax.experimental.compilation_cache import compilation_cache
 
-    saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs)
+    from graspjax import _trace_cache
+
+    saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs,
+             _trace_cache.directory())
     jax.config.update("jax_compilation_cache_dir", None)
     compilation_cache.reset_cache()
     yield
     jax.config.update("jax_compilation_cache_dir", saved[0])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", saved[1])
+    _trace_cache.set_directory(saved[2])
     compilation_cache.reset_cache()
 
 

@@ -239,3 +239,21 @@ def test_the_check_traces_full_precision_products(setup):
         jpr = jax.make_jaxpr(lambda *a: mc._check_batch(hm, *a))(*args)
     precisions = dot_precisions(jpr.jaxpr)
     assert precisions and all(p == (jax.lax.Precision.HIGHEST,) * 2 for p in precisions), set(precisions)
+
+
+def test_the_trace_cache_gives_the_same_report_without_tracing_again(setup, tmp_path, monkeypatch):
+    """The CLI keeps the check's traced program on disk (graspjax._trace_cache); a new model of the
+    same scene must load it, not trace MJX again, and report exactly what the traced check does."""
+    from graspjax import _trace_cache
+
+    hand, obj, _, qs, wrists, report = setup
+    monkeypatch.setattr(_trace_cache, "_directory", tmp_path)  # restored after the test
+    fresh = lambda: mc.make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)  # noqa: E731
+    first = jax.device_get(mc.check_contacts(fresh(), obj, qs, wrists))
+    files = list(tmp_path.glob("mjx_check-*.jaxexport"))
+    assert len(files) == 1
+    monkeypatch.setattr(jax.export, "export", lambda *a, **k: pytest.fail("the check was traced again"))
+    second = jax.device_get(mc.check_contacts(fresh(), obj, qs, wrists))
+    for name, ref in zip(mc.ContactReport._fields, report):
+        np.testing.assert_array_equal(getattr(first, name), ref, err_msg=name)
+        np.testing.assert_array_equal(getattr(second, name), ref, err_msg=name)

@@ -1,0 +1,114 @@
+"""Traced programs kept on disk (``jax.export``), so that a new process skips the tracing.
+
+JAX's persistent compilation cache (turned on by the command line) keeps compiled programs, but
+every process still traces its functions before it can look them up. For the MJX contact check
+that tracing is most of its cost on a warm start: MJX's collision driver takes 6-9 s to trace on
+a 2-core CPU, its compilation loads from the cache in well under a second. This module stores
+the traced program (StableHLO, serialized by ``jax.export``) under a key of everything it
+depends on; a later process deserializes it and only lowers and compiles the call.
+
+The key holds the caller's own fields (the model's XML, tolerances, shapes and dtypes), the
+structure of the arguments (their pytree definition), the JAX, jaxlib, MuJoCo and MJX versions,
+the backend, and a hash of graspjax's own source files: any change to the code that builds the
+program makes a new entry. A file that cannot be read or deserialized is traced anew and
+replaced; one that cannot be written leaves the run as it was. Files are written atomically
+(a temporary file, then a rename).
+
+Off unless a directory is set (:func:`set_directory`; the CLI uses a subdirectory of its compile
+cache): library use writes nothing.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import pathlib
+import tempfile
+
+import jax
+
+_directory: pathlib.Path | None = None
+
+
+def set_directory(path) -> None:
+    """Keep traced programs under ``path`` (created on first write); None turns it off."""
+    global _directory
+    _directory = None if path is None else pathlib.Path(path)
+
+
+def directory() -> pathlib.Path | None:
+    return _directory
+
+
+@functools.lru_cache(maxsize=1)
+def _source_digest() -> str:
+    root = pathlib.Path(__file__).parent
+    h = hashlib.sha256()
+    for p in sorted(root.rglob("*.py")):
+        h.update(str(p.relative_to(root)).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def _versions() -> dict:
+    import jaxlib
+    import mujoco
+
+    out = {"jax": jax.__version__, "jaxlib": jaxlib.__version__, "mujoco": mujoco.__version__,
+           "backend": jax.default_backend(), "x64": bool(jax.config.jax_enable_x64)}
+    try:
+        from importlib.metadata import version
+
+        out["mujoco_mjx"] = version("mujoco-mjx")
+    except Exception:  # pragma: no cover - not installed from a distribution
+        out["mujoco_mjx"] = None
+    return out
+
+
+def key(name: str, fields: dict, args) -> str:
+    """The entry's file name: ``name`` and a SHA-256 of fields, argument structure, shapes and dtypes,
+    versions and graspjax's source."""
+    leaves, treedef = jax.tree.flatten(args)
+    payload = {"fields": fields, "treedef": str(treedef), "avals": [(tuple(x.shape), str(x.dtype)) for x in leaves],
+               "versions": _versions(), "source": _source_digest()}
+    digest = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
+    return f"{name}-{digest[:32]}.jaxexport"
+
+
+def exported(name: str, fn, args, fields: dict, *, trace_context=None):
+    """The ``jax.export.Exported`` of ``jax.jit(fn)(*args)``: read from the directory if there, else
+    traced, exported and written there. None when no directory is set or serialization is not
+    available (JAX needs the ``flatbuffers`` package). ``fn`` must take and return flat
+    sequences or tuples of arrays (no custom pytree nodes); ``trace_context`` is an optional
+    context manager entered while tracing."""
+    if _directory is None:
+        return None
+    try:
+        from jax._src.export import serialization  # noqa: F401  (raises ImportError without flatbuffers)
+    except ImportError:
+        return None
+    path = _directory / key(name, fields, args)
+    if path.is_file():
+        try:
+            return jax.export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # a damaged or foreign file: trace anew and replace it
+            pass
+    specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), args)
+    if trace_context is not None:
+        with trace_context():
+            exp = jax.export.export(jax.jit(fn))(*specs)
+    else:
+        exp = jax.export.export(jax.jit(fn))(*specs)
+    tmp = None
+    try:
+        _directory.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=_directory, prefix=".tmp-", suffix=".jaxexport")
+        with os.fdopen(fd, "wb") as f:
+            f.write(exp.serialize())
+        os.replace(tmp, path)
+    except OSError:  # not writable: this process still has its program
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+    return exp
