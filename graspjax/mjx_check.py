@@ -541,33 +541,40 @@ def _check_batch(hm: HandMJX, mjx_model, data0, obj, q, wrist) -> ContactReport:
     return jax.vmap(lambda a, b: _check_one(hm, data0, mjx_model, obj, a, b))(q, wrist)
 
 
+def _exported_check(hm: HandMJX, data0, obj, q, wrist):
+    """(the check's traced program from the trace cache (graspjax._trace_cache) or None when the
+    cache is off, the flat argument list it takes)."""
+    run = functools.partial(_check_batch, hm)
+    leaves, treedef = jax.tree.flatten((hm.mjx_model, data0, obj))
+
+    def flat_run(leaves_, q_, wrist_):
+        return tuple(run(*jax.tree.unflatten(treedef, leaves_), q_, wrist_))
+
+    hand_digest = hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(hm.hand))).hexdigest()
+    fields = {"xml": hm.xml, "hand": hand_digest, "object_type": hm.object_type, "analytic_pairs": hm.analytic_pairs,
+              "report_range": hm.report_range, "penetration_tol": hm.penetration_tol,
+              "tip_gap_tol": hm.tip_gap_tol, "probes": hm.probes, "pair_names": hm.pair_names}
+    # MJX's own code relies on NumPy rank promotion (e.g. box vertices (8, 3) x size (3,)):
+    # allow it while tracing even where the caller's strict mode raises
+    exp = _trace_cache.exported("mjx_check", flat_run, (leaves, q, wrist), fields,
+                                trace_context=lambda: jax.numpy_rank_promotion("allow"))
+    return exp, leaves
+
+
 def _compiled(hm: HandMJX, obj, q, wrist):
     mjx = _import_mjx()
 
     key = (q.shape, str(q.dtype))
     if key not in hm._compiled:
         data0 = mjx.make_data(hm.mjx_model)
-        run = functools.partial(_check_batch, hm)
         options = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True} \
             if hm.fast_compile else None
-        # MJX's own code relies on NumPy rank promotion (e.g. box vertices (8, 3) x size (3,)):
-        # allow it while tracing even where the caller's strict mode raises
-        leaves, treedef = jax.tree.flatten((hm.mjx_model, data0, obj))
-
-        def flat_run(leaves_, q_, wrist_):
-            return tuple(run(*jax.tree.unflatten(treedef, leaves_), q_, wrist_))
-
-        hand_digest = hashlib.sha256(b"".join(np.asarray(x).tobytes() for x in jax.tree.leaves(hm.hand))).hexdigest()
-        fields = {"xml": hm.xml, "hand": hand_digest, "object_type": hm.object_type, "analytic_pairs": hm.analytic_pairs,
-                  "report_range": hm.report_range, "penetration_tol": hm.penetration_tol,
-                  "tip_gap_tol": hm.tip_gap_tol, "probes": hm.probes, "pair_names": hm.pair_names}
-        exp = _trace_cache.exported("mjx_check", flat_run, (leaves, q, wrist), fields,
-                                    trace_context=lambda: jax.numpy_rank_promotion("allow"))
+        exp, leaves = _exported_check(hm, data0, obj, q, wrist)
         if exp is None:
             with jax.numpy_rank_promotion("allow"):
-                lowered = jax.jit(run).lower(hm.mjx_model, data0, obj, q, wrist)
+                lowered = jax.jit(functools.partial(_check_batch, hm)).lower(hm.mjx_model, data0, obj, q, wrist)
             hm._compiled[key] = (lowered.compile(compiler_options=options), data0)
-        else:  # the traced program from the trace cache (graspjax._trace_cache): no MJX tracing
+        else:  # the traced program from the trace cache: no MJX tracing in this process
             flat = jax.jit(exp.call).lower(leaves, q, wrist).compile(compiler_options=options)
 
             def compiled_from_export(mjx_model, data0_, obj_, q_, wrist_):

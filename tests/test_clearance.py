@@ -451,22 +451,26 @@ def test_jit_vmap_equals_python_loop(hand_r):
 
 
 def test_self_clearance_is_the_self_part_of_clearances(hand_r):
-    # postures with and without self-contact, each with its own (non-zero) wrist pose: the
-    # self-clearance does not depend on the wrist or on the object
-    q, wrist = _postures(hand_r, np.random.default_rng(11), n=64)
+    # random postures (all in self-contact), one clear posture and a flexed thumb in the palm,
+    # each with its own (non-zero) wrist pose: the self-clearance depends neither on the wrist nor
+    # on the object. The batch shape is the module's, so clearances_jit is already compiled.
+    q, wrist = _postures(hand_r, np.random.default_rng(11))
+    lo, hi = np.asarray(hand_r.q_min), np.asarray(hand_r.q_max)
+    q[-2] = lo + 0.05 * (hi - lo)
+    q[-1] = [0.0, 0.85, 1.1] + [0.0, 0.25, 0.25] * 4
     c = clearances_jit(hand_r, _OBJECTS["box"], q, wrist)
-    ref = np.min(np.concatenate([np.asarray(c.finger_finger), np.asarray(c.link_palm).reshape(64, -1),
-                                 np.asarray(c.link_mount).reshape(64, -1)], axis=1), axis=1)
-    assert (ref < 0).any() and (ref > 0).any()
+    pairs_ref = np.minimum(np.min(c.finger_finger, axis=1), np.min(c.link_mount, axis=(1, 2, 3)))
+    palm_ref = np.min(c.link_palm, axis=(1, 2))
+    ref = np.minimum(pairs_ref, palm_ref)
+    assert ref[-2] > 0 and (ref[:-2] < 0).all() and palm_ref[-1] < min(pairs_ref[-1], 0.0)
     ours = np.asarray(jax.jit(gj.self_clearance)(hand_r, q))
     np.testing.assert_allclose(ours, ref, atol=_EXACT_TOL)
-    # its two stages (the start sampler calls them apart): the capsule pairs, the palm search
-    pairs = jax.vmap(lambda q_: gc._self_pair_margin_core(hand_r, q_))(q)
-    palm = jax.vmap(lambda q_: gc._link_palm_margin_core(hand_r, q_))(q)
-    np.testing.assert_allclose(pairs, np.minimum(np.min(c.finger_finger, axis=1), np.min(c.link_mount, axis=(1, 2, 3))),
-                               atol=_EXACT_TOL)
-    np.testing.assert_allclose(palm, np.min(c.link_palm, axis=(1, 2)), atol=_EXACT_TOL)
     np.testing.assert_allclose(gj.self_clearance(hand_r, q[3]), ours[3], atol=1e-15)
+    # its two stages (the start sampler calls them apart): the capsule pairs, the palm search
+    pairs = jax.jit(jax.vmap(lambda q_: gc._self_pair_margin_core(hand_r, q_)))(q)
+    palm = jax.jit(jax.vmap(lambda q_: gc._link_palm_margin_core(hand_r, q_)))(q)
+    np.testing.assert_allclose(pairs, pairs_ref, atol=_EXACT_TOL)
+    np.testing.assert_allclose(palm, palm_ref, atol=_EXACT_TOL)
     with pytest.raises(ValueError, match="^q:"):
         gj.self_clearance(hand_r, q[:, :14])
     with pytest.raises(TypeError, match="^hand:"):

@@ -295,20 +295,19 @@ def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
 
 def test_collision_free_starts_are_the_first_clear_candidates():
     # the start sampler tests its candidates in two stages and in blocks; the postures it keeps
-    # must be those that the full clearances (checked against MuJoCo in test_clearance.py) pass,
-    # in the order drawn; with a margin no candidate meets, the least-overlapping ones
+    # must be those that pass the hand's self-clearance (graspjax.self_clearance, checked against
+    # clearances() and so against MuJoCo in test_clearance.py), in the order drawn; with a margin
+    # no candidate meets, the least-overlapping ones
     from graspjax.grasp_optimization import _self_clear_postures
 
     prob = build_problem(load_config(CONFIGS / "default.toml"))
     hand = prob.hand
-    full = jax.jit(lambda q: graspjax.clearances(hand, prob.obj, q, jnp.zeros(q.shape[:-1] + (6,), q.dtype)))
+    full = jax.jit(lambda q: graspjax.self_clearance(hand, q))
 
     def reference(seed, n, margin, lo, hi):
         rng = np.random.default_rng(seed)
         q = np.concatenate([rng.uniform(lo, hi, size=(64, hand.n_q)) for _ in range(16)])  # 16 rounds of 64
-        c = full(jnp.asarray(q))
-        m = np.min(np.concatenate([np.asarray(c.finger_finger), np.asarray(c.link_palm).reshape(len(q), -1),
-                                   np.asarray(c.link_mount).reshape(len(q), -1)], axis=1), axis=1)
+        m = np.asarray(full(jnp.asarray(q)))
         clear = np.flatnonzero(m >= margin)
         if clear.size >= n:
             return q[clear[:n]]
@@ -323,4 +322,4 @@ def test_collision_free_starts_are_the_first_clear_candidates():
         ref = reference(seed, n, margin, lo, hi)
         np.testing.assert_array_equal(ours, ref)
         if margin < 0.01:
-            assert np.all(np.asarray(graspjax.self_clearance(hand, ours)) >= margin)
+            assert np.all(np.asarray(full(jnp.asarray(np.resize(ours, (1024, hand.n_q))))) >= margin)

@@ -17,6 +17,7 @@ import json
 import pathlib
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
@@ -248,12 +249,18 @@ def test_the_trace_cache_gives_the_same_report_without_tracing_again(setup, tmp_
 
     hand, obj, _, qs, wrists, report = setup
     monkeypatch.setattr(_trace_cache, "_directory", tmp_path)  # restored after the test
-    fresh = lambda: mc.make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)  # noqa: E731
-    first = jax.device_get(mc.check_contacts(fresh(), obj, qs, wrists))
+    hm = mc.make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)  # a fresh model
+    first = jax.device_get(mc.check_contacts(hm, obj, qs, wrists))  # traced, exported, then compiled
     files = list(tmp_path.glob("mjx_check-*.jaxexport"))
     assert len(files) == 1
-    monkeypatch.setattr(jax.export, "export", lambda *a, **k: pytest.fail("the check was traced again"))
-    second = jax.device_get(mc.check_contacts(fresh(), obj, qs, wrists))
     for name, ref in zip(mc.ContactReport._fields, report):
         np.testing.assert_array_equal(getattr(first, name), ref, err_msg=name)
-        np.testing.assert_array_equal(getattr(second, name), ref, err_msg=name)
+    # a fresh model of the same scene finds the entry and does not trace (its compilation, of the
+    # same program as above, is left out: about 20 s here)
+    from mujoco import mjx
+
+    monkeypatch.setattr(jax.export, "export", lambda *a, **k: pytest.fail("the check was traced again"))
+    hm2 = mc.make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)
+    exp, leaves = mc._exported_check(hm2, mjx.make_data(hm2.mjx_model), obj, jnp.asarray(qs), jnp.asarray(wrists))
+    assert exp.serialize() == files[0].read_bytes()
+    assert [a.shape for a in exp.in_avals[: len(leaves)]] == [np.shape(x) for x in leaves]
