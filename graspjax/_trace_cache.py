@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.util
 import json
 import os
 import pathlib
@@ -85,9 +86,7 @@ def exported(name: str, fn, args, fields: dict, *, trace_context=None):
     context manager entered while tracing."""
     if _directory is None:
         return None
-    try:
-        from jax._src.export import serialization  # noqa: F401  (raises ImportError without flatbuffers)
-    except ImportError:
+    if importlib.util.find_spec("flatbuffers") is None:  # what jax.export's serialization needs
         return None
     path = _directory / key(name, fields, args)
     if path.is_file():

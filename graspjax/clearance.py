@@ -712,21 +712,35 @@ def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Cl
     return Clearances(link_object, tip_object, mount_object, palm_object, finger_finger, link_palm, link_mount)
 
 
-def _self_pair_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
-    """min(``finger_finger``, ``link_mount``) of a posture (the wrist at the origin): the closed-form
-    part of the hand's self-clearance, no object and no iterative search."""
-    caps = _hand_capsules_core(hand, q, jnp.zeros((6,), q.dtype))
+def _self_caps(hand: HandModel, q: jax.Array) -> HandCapsules:
+    return _hand_capsules_core(hand, q, jnp.zeros((6,), q.dtype))  # self-clearances do not depend on the wrist
+
+
+def _pair_margin(caps: HandCapsules) -> jax.Array:
     finger_finger, link_mount = _self_pairs(caps, *_endpoints(caps))
     return jnp.minimum(jnp.min(finger_finger), jnp.min(link_mount))
 
 
+def _palm_margin(hand: HandModel, caps: HandCapsules) -> jax.Array:
+    P0, P1, _, _ = _endpoints(caps)
+    d_palm = _segments_object_distance(_palm_box(hand, jnp.zeros((6,), P0.dtype)), _beyond(P0), _beyond(P1))
+    return jnp.min(d_palm.reshape(hand.n_fingers, 3) - caps.radii[:, MEDIAL:])
+
+
+def _self_pair_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
+    """min(``finger_finger``, ``link_mount``) of a posture (the wrist at the origin): the closed-form
+    part of the hand's self-clearance, no object and no iterative search."""
+    return _pair_margin(_self_caps(hand, q))
+
+
 def _link_palm_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
     """min(``link_palm``) of a posture (the wrist at the origin): the palm-box search alone."""
-    wrist = jnp.zeros((6,), q.dtype)
-    caps = _hand_capsules_core(hand, q, wrist)
-    P0, P1, _, _ = _endpoints(caps)
-    d_palm = _segments_object_distance(_palm_box(hand, wrist), _beyond(P0), _beyond(P1))
-    return jnp.min(d_palm.reshape(hand.n_fingers, 3) - caps.radii[:, MEDIAL:])
+    return _palm_margin(hand, _self_caps(hand, q))
+
+
+def _self_clearance_core(hand: HandModel, q: jax.Array) -> jax.Array:
+    caps = _self_caps(hand, q)
+    return jnp.minimum(_pair_margin(caps), _palm_margin(hand, caps))
 
 
 @full_precision
@@ -788,5 +802,4 @@ def self_clearance(hand: HandModel, q: jax.Array) -> jax.Array:
     if not isinstance(hand, HandModel):
         raise TypeError(f"hand: expected a HandModel, got {type(hand).__name__}")
     q = as_array("q", q, (hand.n_q,))
-    return vectorize(lambda q_: jnp.minimum(_self_pair_margin_core(hand, q_), _link_palm_margin_core(hand, q_)),
-                     "(n)->()", q)
+    return vectorize(lambda q_: _self_clearance_core(hand, q_), "(n)->()", q)

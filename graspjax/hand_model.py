@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax._validation import is_concrete
+
 __all__ = [
     "HandModel",
     "FINGER_NAMES",
@@ -142,7 +144,7 @@ class HandModel:
     @property
     def q_mid(self) -> jax.Array:
         """Middle of the joint range, q̄ of eq. 2.36."""
-        if not isinstance(self.q_min, jax.core.Tracer) and not isinstance(self.q_max, jax.core.Tracer):
+        if is_concrete(self.q_min) and is_concrete(self.q_max):
             # host-side: op by op, the two jnp operations would each compile on first use
             return jnp.asarray(0.5 * (np.asarray(self.q_min) + np.asarray(self.q_max)), dtype=self.q_min.dtype)
         return 0.5 * (self.q_min + self.q_max)
