@@ -703,8 +703,9 @@ def settings_from_config(cfg: SweepConfig, history: bool = True) -> ALSettings:
 def solve_grasps(prob: GraspProblem, x0, settings: ALSettings = ALSettings()) -> tuple[ALResult, GraspEvaluation]:
     """Run the augmented-Lagrangian solver from every row of x0 and evaluate the final grasps.
 
-    Jittable (``settings`` static); batched over the leading axis of x0. Returns the solver's
-    :class:`ALResult` and the batched :class:`GraspEvaluation` of its solutions.
+    Jittable (in ``settings`` the counts and switches are static, the numbers may be traced);
+    batched over the leading axis of x0. Returns the solver's :class:`ALResult` and the batched
+    :class:`GraspEvaluation` of its solutions.
     """
     lower, upper, scale = variable_bounds_and_scale(prob)
     res = al_solve(_al_fun, x0, prob, lower=lower, upper=upper, scale=scale, settings=settings, batched_data=False)
@@ -834,16 +835,43 @@ class SweepResult(NamedTuple):
 
 _COMPILED: dict = {}
 
+# The solver settings that are numbers inside the program (tolerances, penalties, the trust
+# radius): arguments of the compiled solver, not constants in it, so that sweeps that differ only
+# in them (say, configs with another stall_rtol) run one compilation. Counts and switches fix
+# shapes and loops and stay in the cache key.
+_TRACED_SETTINGS = ("tol", "gtol", "ftol", "penalty", "growth", "reduction", "max_penalty", "max_step",
+                    "active_tol", "stall_rtol")
+
+
+def _split_settings(settings: ALSettings, dtype) -> tuple[ALSettings, dict]:
+    """(the static settings with the numbers set to None, {name: 0-d array of dtype})."""
+    static = settings._replace(**dict.fromkeys(_TRACED_SETTINGS, None))
+    return static, {k: np.asarray(getattr(settings, k), dtype) for k in _TRACED_SETTINGS}
+
+
+def _compiled_program(packed, static: ALSettings, x0):
+    """The compiled :func:`_solve_packed` for ``packed`` = (problem, numbers), keyed by the problem
+    structure, the static settings and the batch's shape, dtype and devices (not by the numbers)."""
+    key = (jax.tree.structure(packed), static, x0.shape, str(x0.dtype), tuple(sorted(d.id for d in x0.devices())),
+           _linalg.use_plain(),
+           tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(packed)))
+    if key not in _COMPILED:
+        _COMPILED[key] = jax.jit(functools.partial(_solve_packed, settings=static)).lower(packed, x0).compile()
+    return _COMPILED[key]
+
 
 def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
-    """The compiled solve + check for this problem structure, settings and batch shape (cached:
-    every sweep of the same formulation, switches and chunk size reuses one compilation)."""
-    key = (jax.tree.structure(prob), settings, x0.shape, str(x0.dtype), tuple(sorted(d.id for d in x0.devices())),
-           _linalg.use_plain(),
-           tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(prob)))
-    if key not in _COMPILED:
-        _COMPILED[key] = jax.jit(functools.partial(_solve_and_check, settings=settings)).lower(prob, x0).compile()
-    return _COMPILED[key]
+    """``run(prob, x0)``: the compiled solve + check for this problem structure, settings and batch
+    shape (cached: every sweep of the same formulation, switches and chunk size reuses one
+    compilation, whatever its tolerances and penalties)."""
+    static, numbers = _split_settings(settings, x0.dtype)
+    exe = _compiled_program((prob, numbers), static, x0)
+    return lambda p, x: exe((p, numbers), x)
+
+
+def _solve_packed(packed, x0, settings: ALSettings):
+    prob, numbers = packed
+    return _solve_and_check(prob, x0, settings._replace(**numbers))
 
 
 def _solve_and_check(prob: GraspProblem, x0, settings: ALSettings):
@@ -989,9 +1017,10 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         x_step = np.concatenate([x0_padded[k * chunk:(k + 1) * chunk] for k in slots]).astype(prob.mu.dtype)
         if runner is None:
             t0 = time.perf_counter()
-            runner = StepRunner(functools.partial(_solve_and_check, settings=settings),
-                                lambda p, x: _compiled_solver(p, settings, x), devs, sharding)
-            runner.compile(prob, jnp.asarray(x_step[:chunk]))
+            static, numbers = _split_settings(settings, prob.mu.dtype)
+            runner = StepRunner(functools.partial(_solve_packed, settings=static),
+                                lambda p, x: _compiled_program(p, static, x), devs, sharding)
+            runner.compile((prob, numbers), jnp.asarray(x_step[:chunk]))
             t_compile = time.perf_counter() - t0
         for k, out in zip(ks, runner(x_step)):
             arrays = _chunk_arrays(out)

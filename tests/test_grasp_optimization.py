@@ -156,6 +156,20 @@ def test_sweep_runs_in_float64_when_the_caller_has_x64_off(surface_sweep):
     np.testing.assert_array_equal(again.feasible, res.feasible)
 
 
+def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
+    """A sweep that changes only the solver's tolerances reuses the compiled program, and the new
+    numbers take effect (a looser stall test ends the inner solves sooner)."""
+    from graspjax import grasp_optimization as go
+
+    cfg, res = surface_sweep
+    n_programs = len(go._COMPILED)
+    loose = sweep(cfg.replace(solver={"stall_rtol": 1e-2, "tol": 1e-6}))
+    assert len(go._COMPILED) == n_programs
+    assert loose.inner_iterations.sum() < res.inner_iterations.sum()
+    solved = ALStatus.feasible(loose.status)
+    assert solved.any() and np.all(loose.violation[solved] <= 1e-6)
+
+
 def test_surface_formulation_reaches_the_floor(surface_sweep):
     """4a under the thesis' constraints (a reproduction): feasible restarts at or near 1.118 N."""
     cfg, res = surface_sweep
