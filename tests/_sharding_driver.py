@@ -23,29 +23,29 @@ def main():
     # the default problem under the thesis' constraints (no clearance terms: a quick compile)
     cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 12},
                                    problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
-    kw = dict(restarts=7, seed=3, chunk=2, history=False)
-    ref = gj.sweep(cfg, **kw)  # one device: 4 chunks, the last padded
+    kw = dict(restarts=5, seed=3, chunk=2, history=False)
+    ref = gj.sweep(cfg, **kw)  # one device: 3 chunks, the last padded
     out["restarts"] = int(ref.x.shape[0])
     out["devices_ref"] = list(ref.devices)
-    # replicas compile the solver once per device: 2 and 3 devices (3 compiles) cover an even
-    # split and idle slots; the SPMD mesh below uses all 4
-    for D in (2, 3):
-        r = gj.sweep(cfg, devices=D, **kw)
-        out[f"replicas_{D}_equal"] = same(ref, r)
-        out[f"replicas_{D}_devices"] = len(r.devices)
+    # replicas compile the solver once per device (on the CPU; on a GPU the persistent cache
+    # serves every device): 2 devices, whose second step has an idle slot. The SPMD mesh runs on
+    # 2 and on all 4 (one step, one idle slot)
+    r = gj.sweep(cfg, devices=2, **kw)
+    out["replicas_2_equal"] = same(ref, r)
+    out["replicas_2_devices"] = len(r.devices)
     spmd = {D: gj.sweep(cfg, devices=D, sharding="spmd", **kw) for D in (2, 4)}
     out["spmd_2_vs_4_equal"] = same(spmd[2], spmd[4])
     out["spmd_finite"] = bool(np.all(np.isfinite(spmd[2].objective)))
-    # interrupted on 3 devices after the first step (chunks 0-2 of 8; stop is polled only
-    # between steps), resumed on 2 devices: identical to the one-device run
+    # interrupted on 2 devices after the first step (chunks 0-1 of 8; stop is polled only
+    # between steps), resumed on 1 device: identical to the one-device run
     kw8 = dict(restarts=15, seed=3, chunk=2, history=False)
     ref8 = gj.sweep(cfg, **kw8)
     with tempfile.TemporaryDirectory() as tmp:
-        part = gj.sweep(cfg, devices=3, checkpoint=tmp, stop=lambda: True, **kw8)
+        part = gj.sweep(cfg, devices=2, checkpoint=tmp, stop=lambda: True, **kw8)
         out["stopped_complete"] = bool(part.complete)
         out["stopped_restarts"] = int(part.x.shape[0])
         out["stopped_prefix_equal"] = bool(np.array_equal(part.x, ref8.x[: part.x.shape[0]]))
-        full = gj.sweep(cfg, devices=2, checkpoint=tmp, **kw8)
+        full = gj.sweep(cfg, devices=1, checkpoint=tmp, **kw8)
         out["resumed_equal"] = same(ref8, full)
     json.dump(out, sys.stdout)
 

@@ -181,8 +181,14 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     pair analytic), and their JVP along a joint-angle direction matches central differences."""
     hand, obj, hm, qs, wrists, rep = setup
     clr = mc.MJXClearance(hm, mc._import_mjx().make_data(hm.mjx_model))
-    rows_fn = jax.jit(jax.vmap(lambda q, w: mc.clearance_distances(clr, obj, q, w)))
-    rows = rows_fn(qs, wrists)
+    # one compiled program gives rows and JVPs, (rows, d rows along dq) per posture, compiled
+    # like the fixture's check (fast_compile: XLA's CPU optimizations off; MJX compiles slowly)
+    dq = np.linspace(-1.0, 1.0, qs.shape[1])
+    dqs = np.broadcast_to(dq, qs.shape)
+    rows_and_jvp = jax.jit(jax.vmap(lambda q, w, dq: jax.jvp(
+        lambda q_: mc.clearance_distances(clr, obj, q_, w), (q,), (dq,)))).lower(qs, wrists, dqs).compile(
+        compiler_options={"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True})
+    rows, tangents = rows_and_jvp(qs, wrists, dqs)
     t = hm._tables
     pairs = np.flatnonzero(t["finger_finger"] | t["finger_palm"])
     assert rows.shape == (qs.shape[0], clr.n_rows)
@@ -192,20 +198,17 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     body = np.asarray(rows[:, pairs.size:])
     np.testing.assert_allclose(np.maximum(-body, 0.0), rep.object_penetration, atol=1e-12)
     assert np.any(body[2] < -1e-3)  # the palm inside the object (posture 2) is a violated row
-    q0, w0 = jax.numpy.asarray(qs[1]), jax.numpy.asarray(wrists[1])
-    dq = jax.numpy.asarray(np.linspace(-1.0, 1.0, q0.shape[0]))
-    _, tangent = jax.jit(lambda q: jax.jvp(lambda q_: mc.clearance_distances(clr, obj, q_, w0), (q,), (dq,)))(q0)
+    # central differences at posture 1 through the same program (same shapes: no new compile)
     eps = 1e-6
-    # central differences through the batched function compiled above (same shapes: no new compile)
     q_fd = np.array(qs)
-    q_fd[0], q_fd[1] = q0 + eps * dq, q0 - eps * dq
+    q_fd[0], q_fd[1] = qs[1] + eps * dq, qs[1] - eps * dq
     w_fd = np.array(wrists)
-    w_fd[:2] = np.asarray(w0)
-    plus_minus = np.asarray(rows_fn(q_fd, w_fd))
+    w_fd[:2] = wrists[1]
+    plus_minus = np.asarray(rows_and_jvp(q_fd, w_fd, dqs)[0])
     fd = (plus_minus[0] - plus_minus[1]) / (2 * eps)
     closed = np.array([hm.pair_kind[k] == "closed_form" for k in pairs])
     assert np.abs(fd[:pairs.size][closed]).max() > 1e-2  # the direction moves the fingers
-    np.testing.assert_allclose(np.asarray(tangent)[:pairs.size][closed], fd[:pairs.size][closed], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(tangents[1])[:pairs.size][closed], fd[:pairs.size][closed], atol=1e-6)
 
 
 def test_missing_mjx_pair_raises_at_setup():

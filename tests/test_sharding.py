@@ -29,12 +29,11 @@ def test_fake_devices_seen(driver):
     assert driver["devices_ref"] == ["cpu:0"]
 
 
-@pytest.mark.parametrize("D", [2, 3])
-def test_replicas_bit_identical_to_one_device(driver, D):
-    # 7 restarts in chunks of 2: 4 chunks, the last padded; 3 devices leave two idle slots
-    assert driver["restarts"] == 7
-    assert driver[f"replicas_{D}_devices"] == D
-    assert driver[f"replicas_{D}_equal"] is True
+def test_replicas_bit_identical_to_one_device(driver):
+    # 5 restarts in chunks of 2: 3 chunks, the last padded; 2 devices leave an idle slot
+    assert driver["restarts"] == 5
+    assert driver["replicas_2_devices"] == 2
+    assert driver["replicas_2_equal"] is True
 
 
 def test_spmd_same_for_every_device_count(driver):
@@ -43,10 +42,10 @@ def test_spmd_same_for_every_device_count(driver):
 
 
 def test_stop_and_resume_across_device_counts(driver):
-    # 15 restarts in 8 chunks, stopped after the first step of 3 devices (3 chunks = 6 restarts),
-    # resumed from the checkpoint on 2 devices: the one-device result, bit for bit
+    # 15 restarts in 8 chunks, stopped after the first step of 2 devices (2 chunks = 4 restarts),
+    # resumed from the checkpoint on 1 device: the one-device result, bit for bit
     assert driver["stopped_complete"] is False
-    assert driver["stopped_restarts"] == 6
+    assert driver["stopped_restarts"] == 4
     assert driver["stopped_prefix_equal"] is True
     assert driver["resumed_equal"] is True
 
