@@ -273,6 +273,9 @@ def compile_cache_dir() -> pathlib.Path | None:
     return pathlib.Path(base) / "graspjax" / "jax"
 
 
+COMPILE_CACHE_MAX_BYTES = 2 << 30  # the compile cache's bound (a default sweep's programs take ~5 MB)
+
+
 def enable_compile_cache() -> str | None:
     """Turn on JAX's persistent compilation cache for this process at :func:`compile_cache_dir`.
 
@@ -280,7 +283,10 @@ def enable_compile_cache() -> str | None:
     under that (tracing it still takes a few seconds). JAX keys every entry by the program, the
     compile options, the backend and the jax/jaxlib versions, so a changed problem, chunk size,
     setting or version compiles anew. Programs that took >= 0.1 s to compile are kept (JAX's
-    default is 1 s), unless ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set. The MJX
+    default is 1 s), unless ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set. The cache is
+    bounded to :data:`COMPILE_CACHE_MAX_BYTES` (least recently used entries go first), which also
+    makes JAX lock it around reads and writes, so that concurrent runs can share it; unless
+    ``JAX_COMPILATION_CACHE_MAX_SIZE`` (or ``jax_compilation_cache_max_size``) is set. The MJX
     contact check's traced program is kept too, in ``traces/`` (:mod:`graspjax._trace_cache`):
     tracing MJX's collision code is most of the check's cost from the cache. A cache
     directory the user has configured for JAX
@@ -309,7 +315,30 @@ def enable_compile_cache() -> str | None:
         # JAX keeps only programs that took >= 1 s to compile; the start sampler's tests and the
         # reference log M take 0.5-1 s each on a 2-core CPU
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
+    if "JAX_COMPILATION_CACHE_MAX_SIZE" not in os.environ and jax.config.jax_compilation_cache_max_size == -1:
+        # JAX's default (-1: unbounded) writes entries without a lock: a second run reading an
+        # entry while the first writes it gets a damaged file, and since JAX never replaces an
+        # existing entry every later run would compile that program again. With a bound, JAX
+        # locks the directory (filelock) around reads and writes and evicts the least recently used.
+        jax.config.update("jax_compilation_cache_max_size", COMPILE_CACHE_MAX_BYTES)
+        _stamp_unbounded_entries(target)
     return str(target)
+
+
+def _stamp_unbounded_entries(directory: pathlib.Path) -> None:
+    """Give entries written by an unbounded cache (graspjax < 2026-12-17) the access-time file
+    JAX's eviction reads (``<key>-atime`` next to ``<key>-cache``, jax/_src/lru_cache.py); without
+    it every later write of that cache would fail with a warning. Best effort."""
+    import time
+
+    stamp = time.time_ns().to_bytes(8, "little")
+    try:
+        for entry in directory.glob("*-cache"):
+            atime = entry.with_name(entry.name[: -len("-cache")] + "-atime")
+            if not atime.exists():
+                atime.write_bytes(stamp)
+    except OSError:
+        pass
 
 
 class _Parser(argparse.ArgumentParser):

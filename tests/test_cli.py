@@ -3,6 +3,7 @@ import json
 import pathlib
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -130,13 +131,14 @@ def no_jax_cache():
     from graspjax import _trace_cache
 
     saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs,
-             _trace_cache.directory())
+             _trace_cache.directory(), jax.config.jax_compilation_cache_max_size)
     jax.config.update("jax_compilation_cache_dir", None)
     compilation_cache.reset_cache()
     yield
     jax.config.update("jax_compilation_cache_dir", saved[0])
     jax.config.update("jax_persistent_cache_min_compile_time_secs", saved[1])
     _trace_cache.set_directory(saved[2])
+    jax.config.update("jax_compilation_cache_max_size", saved[3])
     compilation_cache.reset_cache()
 
 
@@ -168,12 +170,19 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
     assert jax.config.jax_compilation_cache_dir == str(tmp_path / "cache")
     # programs of >= 0.1 s are kept (JAX's own threshold, 1 s, misses most of a sweep's pieces)
     assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.1
-    # the cache is live: a compiled program lands in it (any compile time counts here)
+    # bounded, so that JAX locks it (concurrent runs never read a half-written entry)
+    assert jax.config.jax_compilation_cache_max_size == cli.COMPILE_CACHE_MAX_BYTES
+    # the cache is live: a compiled program lands in it (any compile time counts here), written
+    # through JAX's locked LRU path (its lock file and the entry's access time)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     before = set((tmp_path / "cache").iterdir())
     x = jnp.arange(7.0)
-    assert float(jax.jit(lambda v: jnp.sum(jnp.sin(v) * 3.25))(x)) == pytest.approx(3.25 * float(np.sum(np.sin(np.arange(7.0)))))
-    assert set((tmp_path / "cache").iterdir()) - before
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a failed cache write is only a warning in JAX
+        assert float(jax.jit(lambda v: jnp.sum(jnp.sin(v) * 3.25))(x)) == pytest.approx(3.25 * float(np.sum(np.sin(np.arange(7.0)))))
+    new = {p.name for p in set((tmp_path / "cache").iterdir()) - before}
+    assert any(n.endswith("-cache") for n in new) and any(n.endswith("-atime") for n in new)
+    assert (tmp_path / "cache" / ".lockfile").exists()
     # a directory the user configured for JAX is kept, whatever graspjax's variables say
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "other"))
     assert cli.enable_compile_cache() == str(tmp_path / "cache") and not (tmp_path / "other").exists()
@@ -188,6 +197,44 @@ def test_a_threshold_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_jax_
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.5)  # as JAX read it at start-up
     assert cli.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_persistent_cache_min_compile_time_secs == 2.5
+
+
+def test_a_cache_bound_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_jax_cache):
+    import jax
+
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_MAX_SIZE", "-1")
+    jax.config.update("jax_compilation_cache_max_size", -1)  # as JAX read it at start-up
+    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_compilation_cache_max_size == -1
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE")
+    jax.config.update("jax_compilation_cache_dir", None)
+    jax.config.update("jax_compilation_cache_max_size", 12345)  # set in code, not the environment
+    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_compilation_cache_max_size == 12345
+
+
+def test_entries_of_an_unbounded_cache_get_their_access_time(monkeypatch, tmp_path, no_jax_cache):
+    """A cache written before the bound (no <key>-atime files) stays writable: JAX's eviction reads
+    every entry's access time on each write."""
+    import jax
+    import jax.numpy as jnp
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    (cache / "oldkey-cache").write_bytes(b"x")
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE", raising=False)
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(cache))
+    assert cli.enable_compile_cache() == str(cache)
+    assert (cache / "oldkey-atime").stat().st_size == 8
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert float(jax.jit(lambda v: jnp.sum(jnp.cos(v) * 1.75))(jnp.arange(5.0))) == pytest.approx(
+            1.75 * float(np.sum(np.cos(np.arange(5.0)))))
+    assert any(p.name.startswith("jit__lambda") for p in cache.glob("*-cache"))  # written, no warning
 
 
 def test_an_unwritable_cache_directory_leaves_the_cache_off(monkeypatch, tmp_path, capsys, no_jax_cache):
