@@ -19,6 +19,7 @@ off, ``GRASPJAX_CACHE_DIR`` moves it, a ``JAX_COMPILATION_CACHE_DIR`` of the use
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import pathlib
@@ -285,8 +286,10 @@ def enable_compile_cache() -> str | None:
     setting or version compiles anew. Programs that took >= 0.1 s to compile are kept (JAX's
     default is 1 s), unless ``JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS`` is set. The cache is
     bounded to :data:`COMPILE_CACHE_MAX_BYTES` (least recently used entries go first), which also
-    makes JAX lock it around reads and writes, so that concurrent runs can share it; unless
-    ``JAX_COMPILATION_CACHE_MAX_SIZE`` (or ``jax_compilation_cache_max_size``) is set. The MJX
+    makes JAX lock it around reads and writes, so that concurrent runs can share it; not when
+    ``JAX_COMPILATION_CACHE_MAX_SIZE`` is set (-1: unbounded, unlocked) or
+    ``jax_compilation_cache_max_size`` was set to a bound, nor for a directory this process cannot
+    write (a lock and access times need writes) or without the filelock package. The MJX
     contact check's traced program is kept too, in ``traces/`` (:mod:`graspjax._trace_cache`):
     tracing MJX's collision code is most of the check's cost from the cache. A cache
     directory the user has configured for JAX
@@ -315,19 +318,22 @@ def enable_compile_cache() -> str | None:
         # JAX keeps only programs that took >= 1 s to compile; the start sampler's tests and the
         # reference log M take 0.5-1 s each on a 2-core CPU
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.1)
-    if "JAX_COMPILATION_CACHE_MAX_SIZE" not in os.environ and jax.config.jax_compilation_cache_max_size == -1:
-        # JAX's default (-1: unbounded) writes entries without a lock: a second run reading an
-        # entry while the first writes it gets a damaged file, and since JAX never replaces an
-        # existing entry every later run would compile that program again. With a bound, JAX
-        # locks the directory (filelock) around reads and writes and evicts the least recently used.
+    if "JAX_COMPILATION_CACHE_MAX_SIZE" not in os.environ and jax.config.jax_compilation_cache_max_size == -1 \
+            and os.access(target, os.W_OK) and importlib.util.find_spec("filelock") is not None:
+        # JAX's default (-1: unbounded) reads and writes entries without a lock: a run can read
+        # an entry another run is still writing (JAX then warns and compiles), and two runs can
+        # write one entry at once (JAX never replaces an existing entry, so a damaged one would
+        # stay). With a bound, JAX locks the directory (filelock) around every read and write and
+        # evicts the least recently used entries.
         jax.config.update("jax_compilation_cache_max_size", COMPILE_CACHE_MAX_BYTES)
+    if jax.config.jax_compilation_cache_max_size != -1:
         _stamp_unbounded_entries(target)
     return str(target)
 
 
 def _stamp_unbounded_entries(directory: pathlib.Path) -> None:
-    """Give entries written by an unbounded cache (graspjax < 2026-12-17) the access-time file
-    JAX's eviction reads (``<key>-atime`` next to ``<key>-cache``, jax/_src/lru_cache.py); without
+    """Give entries written by an unbounded cache (graspjax before 2026-12-17, or JAX's default)
+    the access-time file JAX's eviction reads (``<key>-atime`` next to ``<key>-cache``, jax/_src/lru_cache.py); without
     it every later write of that cache would fail with a warning. Best effort."""
     import time
 

@@ -866,6 +866,7 @@ def _compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
     compilation, whatever its tolerances and penalties)."""
     static, numbers = _split_settings(settings, x0.dtype)
     exe = _compiled_program((prob, numbers), static, x0)
+    numbers = jax.device_put(numbers, next(iter(x0.devices())))  # once, not per call
     return lambda p, x: exe((p, numbers), x)
 
 

@@ -27,9 +27,9 @@ def main():
     ref = gj.sweep(cfg, **kw)  # one device: 3 chunks, the last padded
     out["restarts"] = int(ref.x.shape[0])
     out["devices_ref"] = list(ref.devices)
-    # replicas compile the solver once per device (on the CPU; on a GPU the persistent cache
-    # serves every device): 2 devices, whose second step has an idle slot. The SPMD mesh runs on
-    # 2 and on all 4 (one step, one idle slot)
+    # replicas compile the solver once per device (JAX's CPU cache key holds the device
+    # assignment): 2 devices, whose second step has an idle slot. The SPMD mesh runs on 2 and on
+    # all 4 (one step, one idle slot)
     r = gj.sweep(cfg, devices=2, **kw)
     out["replicas_2_equal"] = same(ref, r)
     out["replicas_2_devices"] = len(r.devices)

@@ -211,8 +211,36 @@ def test_a_cache_bound_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_ja
     monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE")
     jax.config.update("jax_compilation_cache_dir", None)
     jax.config.update("jax_compilation_cache_max_size", 12345)  # set in code, not the environment
+    (tmp_path / "cache" / "oldkey-cache").write_bytes(b"x")
     assert cli.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_compilation_cache_max_size == 12345
+    assert (tmp_path / "cache" / "oldkey-atime").exists()  # a bounded cache of theirs is stamped too
+
+
+def test_no_bound_where_jax_could_not_lock(monkeypatch, tmp_path, no_jax_cache):
+    """A directory this process cannot write (a lock and access times are writes), or no filelock:
+    JAX's unbounded default, which still reads a read-only cache."""
+    import importlib.util
+
+    import jax
+
+    monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE", raising=False)
+    monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
+    jax.config.update("jax_compilation_cache_max_size", -1)
+    with monkeypatch.context() as m:
+        m.setattr(cli.os, "access", lambda path, mode: False)
+        assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_compilation_cache_max_size == -1
+    jax.config.update("jax_compilation_cache_dir", None)
+    find_spec = importlib.util.find_spec
+    with monkeypatch.context() as m:
+        m.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "filelock" else find_spec(name, *a))
+        assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_compilation_cache_max_size == -1
+    jax.config.update("jax_compilation_cache_dir", None)
+    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_compilation_cache_max_size == cli.COMPILE_CACHE_MAX_BYTES
 
 
 def test_entries_of_an_unbounded_cache_get_their_access_time(monkeypatch, tmp_path, no_jax_cache):

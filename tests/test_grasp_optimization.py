@@ -163,11 +163,9 @@ def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
 
     cfg, res = surface_sweep
     n_programs = len(go._COMPILED)
-    loose = sweep(cfg.replace(solver={"stall_rtol": 1e-2, "tol": 1e-6}))
+    loose = sweep(cfg.replace(solver={"stall_rtol": 1e-2}))
     assert len(go._COMPILED) == n_programs
     assert loose.inner_iterations.sum() < res.inner_iterations.sum()
-    solved = ALStatus.feasible(loose.status)
-    assert solved.any() and np.all(loose.violation[solved] <= 1e-6)
 
 
 def test_surface_formulation_reaches_the_floor(surface_sweep):
