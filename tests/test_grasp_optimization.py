@@ -166,6 +166,12 @@ def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
     loose = sweep(cfg.replace(solver={"stall_rtol": 1e-2}))
     assert len(go._COMPILED) == n_programs
     assert loose.inner_iterations.sum() < res.inner_iterations.sum()
+    # the benchmarks' entry point runs the same program: the sweep's result, bit for bit
+    prob = build_problem(cfg)
+    run = go._compiled_solver(prob, go.settings_from_config(cfg), jnp.asarray(res.x0))
+    out, _, _ = run(prob, jnp.asarray(res.x0))
+    assert len(go._COMPILED) == n_programs
+    np.testing.assert_array_equal(np.asarray(out.x), res.x)
 
 
 def test_surface_formulation_reaches_the_floor(surface_sweep):
