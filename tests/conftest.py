@@ -11,6 +11,21 @@ import os  # noqa: E402
 # tests/test_cli.py turns it on in a temporary directory to test it.
 os.environ.setdefault("GRASPJAX_COMPILE_CACHE", "off")
 
+# One JAX compilation cache for this test run, shared by both pytest-xdist workers and the
+# subprocesses they start, in a fresh temporary directory (so nothing stale is read and nothing
+# is left behind): a program that tests in two processes compile (the default sweep's solver,
+# the improvement step's KKT system, ...) compiles once. Bounded, so that JAX locks it between
+# the processes. The pytest process that made the directory removes it at the end.
+import tempfile  # noqa: E402
+
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ and os.environ.get("GRASPJAX_TEST_SHARED_CACHE", "1") != "0":
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = tempfile.mkdtemp(prefix="graspjax-tests-jax-cache-")
+    os.environ["GRASPJAX_TEST_CACHE_OWNER"] = str(os.getpid())
+    os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(4 << 30))
+if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+    jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+    jax.config.update("jax_compilation_cache_max_size", int(os.environ.get("JAX_COMPILATION_CACHE_MAX_SIZE", "-1")))
+
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
@@ -49,3 +64,10 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group(_SHARED_WORKER.get(name, name)))
+
+
+def pytest_unconfigure(config):
+    if os.environ.get("GRASPJAX_TEST_CACHE_OWNER") == str(os.getpid()):
+        import shutil
+
+        shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)

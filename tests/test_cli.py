@@ -133,6 +133,7 @@ def no_jax_cache():
     saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs,
              _trace_cache.directory(), jax.config.jax_compilation_cache_max_size)
     jax.config.update("jax_compilation_cache_dir", None)
+    jax.config.update("jax_compilation_cache_max_size", -1)  # JAX's defaults, not the test run's cache
     compilation_cache.reset_cache()
     yield
     jax.config.update("jax_compilation_cache_dir", saved[0])
@@ -160,6 +161,7 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
 
     monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
     monkeypatch.delenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", raising=False)
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE", raising=False)
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
     # --no-compile-cache (before or after the command) leaves JAX's configuration alone
     assert cli.main(["grasp", "--no-compile-cache"]) == 0

@@ -62,13 +62,14 @@ def reference(workdir):
 
     out = workdir / "reference"
     min_time = jax.config.jax_persistent_cache_min_compile_time_secs
+    saved_dir = jax.config.jax_compilation_cache_dir  # the test run's shared cache (conftest.py)
     compilation_cache.reset_cache()
     jax.config.update("jax_compilation_cache_dir", str(workdir / "jax_cache"))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     try:
         assert cli.main(["sweep", str(workdir / "small.toml"), *FLAGS, "--out", str(out)]) == 0
     finally:
-        jax.config.update("jax_compilation_cache_dir", None)
+        jax.config.update("jax_compilation_cache_dir", saved_dir)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", min_time)
         compilation_cache.reset_cache()
     return out
