@@ -333,8 +333,9 @@ def enable_compile_cache() -> str | None:
 
 def _stamp_unbounded_entries(directory: pathlib.Path) -> None:
     """Give entries written by an unbounded cache (graspjax before 2026-12-17, or JAX's default)
-    the access-time file JAX's eviction reads (``<key>-atime`` next to ``<key>-cache``, jax/_src/lru_cache.py); without
-    it every later write of that cache would fail with a warning. Best effort."""
+    the access-time file JAX's eviction reads (``<key>-atime`` next to ``<key>-cache``,
+    jax/_src/lru_cache.py); without it every later write of that cache would fail with a
+    warning. Best effort."""
     import time
 
     stamp = time.time_ns().to_bytes(8, "little")
