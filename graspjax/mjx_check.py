@@ -561,14 +561,18 @@ def _exported_check(hm: HandMJX, data0, obj, q, wrist):
     return exp, leaves
 
 
+# XLA's CPU backend optimizations off (make_hand_mjx(fast_compile=True)): about 40 % less compile
+# time for about twice the run time
+FAST_COMPILE_OPTIONS = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True}
+
+
 def _compiled(hm: HandMJX, obj, q, wrist):
     mjx = _import_mjx()
 
     key = (q.shape, str(q.dtype))
     if key not in hm._compiled:
         data0 = mjx.make_data(hm.mjx_model)
-        options = {"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True} \
-            if hm.fast_compile else None
+        options = FAST_COMPILE_OPTIONS if hm.fast_compile else None
         exp, leaves = _exported_check(hm, data0, obj, q, wrist)
         if exp is None:
             with jax.numpy_rank_promotion("allow"):

@@ -187,7 +187,7 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     dqs = np.broadcast_to(dq, qs.shape)
     rows_and_jvp = jax.jit(jax.vmap(lambda q, w, dq: jax.jvp(
         lambda q_: mc.clearance_distances(clr, obj, q_, w), (q,), (dq,)))).lower(qs, wrists, dqs).compile(
-        compiler_options={"xla_backend_optimization_level": 0, "xla_llvm_disable_expensive_passes": True})
+        compiler_options=mc.FAST_COMPILE_OPTIONS)
     rows, tangents = rows_and_jvp(qs, wrists, dqs)
     t = hm._tables
     pairs = np.flatnonzero(t["finger_finger"] | t["finger_palm"])
