@@ -44,7 +44,8 @@ def directory() -> pathlib.Path | None:
 
 
 @functools.lru_cache(maxsize=1)
-def _source_digest() -> str:
+def source_digest() -> str:
+    """SHA-256 over graspjax's own source files (their paths and bytes)."""
     root = pathlib.Path(__file__).parent
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
@@ -73,7 +74,7 @@ def key(name: str, fields: dict, args) -> str:
     versions and graspjax's source."""
     leaves, treedef = jax.tree.flatten(args)
     payload = {"fields": fields, "treedef": str(treedef), "avals": [(tuple(x.shape), str(x.dtype)) for x in leaves],
-               "versions": _versions(), "source": _source_digest()}
+               "versions": _versions(), "source": source_digest()}
     digest = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()
     return f"{name}-{digest[:32]}.jaxexport"
 

@@ -4,7 +4,10 @@ Host-side only (NumPy, JSON), never traced. :func:`graspjax.sweep` with ``checkp
 writes every finished chunk of restarts to ``DIR/chunk_<k>.npz`` (atomically: write, fsync,
 rename) and then records it, with its SHA-256 and size, in ``DIR/manifest.json``, which also
 holds the sweep's *fingerprint*: the configuration, the number of restarts, the chunk size, the
-history switch and digests of the problem data and of all initial guesses. A later call with
+history switch, digests of the problem data and of all initial guesses, and the graspjax build
+that solved the chunks (:func:`build_id`: version and a digest of its source files, so that a
+checkpoint is never finished by a changed solver, which would mix two programs' results in one
+sweep; a move to another machine, backend or device count is allowed). A later call with
 the same fingerprint loads the recorded chunks instead of recomputing them, so an interrupted
 sweep continues where it stopped and ends with bit-identical arrays (the starts depend only on
 the configuration, the number of restarts and the seed: they are drawn all at once, up front,
@@ -25,7 +28,7 @@ import threading
 
 import numpy as np
 
-__all__ = ["CheckpointError", "ChunkStore", "StopOnSignals", "file_digest", "verify_file", "array_digest"]
+__all__ = ["CheckpointError", "ChunkStore", "StopOnSignals", "build_id", "file_digest", "verify_file", "array_digest"]
 
 MANIFEST = "manifest.json"
 _FORMAT = 1
@@ -69,6 +72,14 @@ def array_digest(*arrays) -> str:
         h.update(f"{a.dtype.str}{a.shape}".encode())
         h.update(a.tobytes())
     return h.hexdigest()
+
+
+def build_id() -> dict:
+    """The graspjax build: ``{"graspjax": version, "source_sha256": digest of its .py files}``."""
+    from graspjax import __version__
+    from graspjax._trace_cache import source_digest
+
+    return {"graspjax": __version__, "source_sha256": source_digest()}
 
 
 class ChunkStore:
@@ -121,6 +132,13 @@ class ChunkStore:
         if manifest["fingerprint"] != self.fingerprint or manifest.get("n_chunks") != self.n_chunks:
             differ = sorted(k for k in set(manifest["fingerprint"]) | set(self.fingerprint)
                             if manifest["fingerprint"].get(k) != self.fingerprint.get(k))
+            if differ == ["build"]:
+                theirs = manifest["fingerprint"].get("build")
+                version = theirs.get("graspjax") if isinstance(theirs, dict) else None
+                raise CheckpointError(
+                    f"{self.manifest_path}: the checkpoint was written by another graspjax build (version "
+                    f"{version or 'unknown'}, other source files); finishing it with this one would mix two solvers' "
+                    f"results in one sweep: finish it with that build, or remove it and start again")
             raise CheckpointError(f"{self.manifest_path}: the checkpoint is of another sweep (differs in: "
                                   f"{', '.join(differ) or 'n_chunks'}); use another directory or remove it")
         out = {}

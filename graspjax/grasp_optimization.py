@@ -984,12 +984,12 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     x0_padded = np.concatenate([x0, np.repeat(x0[-1:], pad, axis=0)]) if pad else x0
     store, loaded = None, {}
     if checkpoint is not None:
-        from graspjax.checkpoint import ChunkStore, array_digest
+        from graspjax.checkpoint import ChunkStore, array_digest, build_id
         from graspjax.config import config_to_dict
 
         fingerprint = {"config": config_to_dict(cfg), "restarts": n, "chunk": chunk, "history": bool(history),
                        "problem_sha256": array_digest(*jax.tree.leaves(prob)),
-                       "x0_sha256": array_digest(x0, q0, wrist0)}
+                       "x0_sha256": array_digest(x0, q0, wrist0), "build": build_id()}
         if sharding == "spmd" and len(devs) > 1:  # its chunks differ from one-device chunks
             fingerprint["spmd"] = True
         store = ChunkStore(checkpoint, fingerprint, n_chunks)

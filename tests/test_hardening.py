@@ -125,6 +125,19 @@ def test_interrupted_sweep_resumes_to_bit_identical_results(interrupted, referen
     assert cli.main(["sweep", "--resume", str(broken)]) == 2
     assert "truncated" in capsys.readouterr().err
 
+    # a checkpoint of another graspjax build (its source digest differs) is refused, not finished
+    other = out.parent / "other_build"
+    shutil.copytree(out, other)
+    manifest_path = other / "checkpoint" / "manifest.json"
+    m = json.loads(manifest_path.read_text())
+    assert m["fingerprint"]["build"]["graspjax"] == graspjax.__version__
+    m["fingerprint"]["build"]["source_sha256"] = "0" * 64
+    manifest_path.write_text(json.dumps(m))
+    assert cli.main(["sweep", "--resume", str(other)]) == 2
+    msg = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "another graspjax build" in msg and "manifest.json" in msg, msg
+    assert not (other / "grasps.npz").exists()
+
     assert cli.main(["sweep", "--resume", str(out), "--no-plots"]) == 0
     assert (out / "grasps.npz").read_bytes() == (reference / "grasps.npz").read_bytes()
     assert not (out / "checkpoint").exists()
