@@ -661,20 +661,30 @@ def _self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Arra
     capsules of finger i vs the mount of finger j."""
     radii, r_mount = caps.radii, caps.mount_radius
     nf = radii.shape[0]
-    idx = finger_pair_index(nf)
-    ia, ib = 4 * idx[:, 0] + idx[:, 2], 4 * idx[:, 1] + idx[:, 3]  # static flat capsule indices
+    # FINGER_PAIR_INDEX's rows, one block per first finger i: rows (j, k, l), j > i, are capsule
+    # k of finger i broadcast against capsule l of finger j. Static slices and broadcasts, not a
+    # gather with the index table, whose gradient is a scatter-add: on a GPU that adds the
+    # repeated indices' cotangents with atomics, in no fixed order
+
+    def first(P):  # P (3, nf, 4) or radii (1, nf, 4)
+        return [jnp.broadcast_to(P[:, i, None, :, None], (P.shape[0], nf - i - 1, 4, 4)).reshape(P.shape[0], -1)
+                for i in range(nf - 1)]
+
+    def second(P):
+        return [jnp.broadcast_to(P[:, i + 1:, None, :], (P.shape[0], nf - i - 1, 4, 4)).reshape(P.shape[0], -1)
+                for i in range(nf - 1)]
+
     shape = (3, nf, nf, 3)  # [:, i, j, k]: capsule MEDIAL + k of finger i vs the mount of finger j
     link = lambda P: jnp.broadcast_to(P[:, :, None, MEDIAL:], shape).reshape(3, -1)  # noqa: E731
     mount = lambda M: jnp.broadcast_to(M[:, None, :, None], shape).reshape(3, -1)  # noqa: E731
     d_pairs = _segments_segments_distance(
-        jnp.concatenate([_flat(P0)[:, ia], link(P0)], 1),
-        jnp.concatenate([_flat(P1)[:, ia], link(P1)], 1),
-        jnp.concatenate([_flat(P0)[:, ib], mount(M0)], 1),
-        jnp.concatenate([_flat(P1)[:, ib], mount(M1)], 1),
+        jnp.concatenate(first(P0) + [link(P0)], 1),
+        jnp.concatenate(first(P1) + [link(P1)], 1),
+        jnp.concatenate(second(P0) + [mount(M0)], 1),
+        jnp.concatenate(second(P1) + [mount(M1)], 1),
     )
-    n_pairs = idx.shape[0]
-    radii_flat = radii.reshape(-1)
-    finger_finger = d_pairs[:n_pairs] - radii_flat[ia] - radii_flat[ib]
+    n_pairs = 8 * nf * (nf - 1)  # 16 per finger pair
+    finger_finger = d_pairs[:n_pairs] - jnp.concatenate(first(radii[None]), 1)[0] - jnp.concatenate(second(radii[None]), 1)[0]
     link_mount = d_pairs[n_pairs:].reshape(nf, nf, 3) - radii[:, None, MEDIAL:] - r_mount
     return finger_finger, link_mount
 

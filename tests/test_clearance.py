@@ -513,6 +513,33 @@ def test_layout_of_the_constraint_vector(hand_r):
     np.testing.assert_array_equal(gj.min_clearance(c), v.min(axis=1))
 
 
+def _primitives(jaxpr) -> set:
+    """Names of every primitive in a jaxpr and in the jaxprs nested in its equations' parameters."""
+    names = set()
+    for eqn in jaxpr.eqns:
+        names.add(eqn.primitive.name)
+        for param in eqn.params.values():
+            for sub in param if isinstance(param, (list, tuple)) else (param,):
+                inner = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr holds its Jaxpr in .jaxpr
+                if hasattr(inner, "eqns"):
+                    names |= _primitives(inner)
+    return names
+
+
+def test_clearance_gradient_has_no_scatter_add(hand_r):
+    """No scatter-add in the clearances' gradient (the transpose of a gather): on a GPU XLA adds
+    a scatter's repeated indices with atomics, in no fixed order, and a sweep would not repeat
+    bit for bit."""
+    q, wrist = _postures(hand_r, np.random.default_rng(3), n=1)
+
+    def scalar(q_, w_):
+        return jnp.sum(gj.clearance_vector(gj.clearances(hand_r, _OBJECTS["cylinder"], q_, w_)))
+
+    names = _primitives(jax.make_jaxpr(jax.grad(scalar, argnums=(0, 1)))(q[0], wrist[0]).jaxpr)
+    assert "sqrt" in names and "scan" in names  # the walk reaches the distances and the bisection loop
+    assert "scatter-add" not in names and "gather" not in names, sorted(names)
+
+
 def test_input_validation(hand_r):
     obj = _OBJECTS["sphere"]
     q, wrist = np.asarray(hand_r.q_mid), np.zeros(6)
