@@ -2,7 +2,7 @@
 MuJoCo physics test, with and without the optimizer's non-penetration constraints.
 
     python -m benchmarks.contact_physics [--restarts 1024] [--objects cyl4,cyl6,sph4] [--no-physics]
-                                         [--modes penalty,no_penalty] [--chunk N] [--out PATH]
+                                         [--modes penalty,no_penalty] [--chunk N] [--lanes L] [--out PATH]
 
 For each object (⌀4 cm and ⌀6 cm cylinders, ⌀4 cm sphere; 4b joint-angle formulation, F alone,
 10 mm fingertip spheres) and mode ("penalty" = non-penetration constraints on, the default;
@@ -50,11 +50,14 @@ PUSH_WEIGHT = 1.0
 MODES = ("penalty", "no_penalty", "penalty_push")
 
 
-def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, physics_test: bool = True) -> dict:
+def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, physics_test: bool = True,
+            lanes: int = 0) -> dict:
     fname, obj, extra = OBJECTS[key]
     cfg = load_config(CONFIGS / fname)
     tables = {"sweep": {"restarts": restarts, "seed": seed}, "hand": {"fingertip_radius": 0.010},
               "problem": {"non_penetration": mode != "no_penalty"}}
+    if lanes:  # stream the chunk's starts through this many lanes ([solver] lanes)
+        tables["solver"] = {"lanes": lanes}
     if mode == "penalty_push":
         tables["objective"] = {"disturbance": PUSH_WEIGHT, "disturbance_accel": cfg.physics.force_accel}
     if obj:
@@ -82,7 +85,7 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, ph
     feas = cc["feasible_analytic"]
     mjx_ok = ~cc["collision"]
     row = {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
-           "restarts": restarts, "seed": seed,
+           "restarts": restarts, "seed": seed, "lanes": lanes or None,
            "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
            "sweep_s": t_sweep, "sweep_setup_s": res.timings["setup_s"], "sweep_compile_s": res.timings["compile_s"],
            "sweep_solve_s": res.timings["solve_s"],
@@ -124,6 +127,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--chunk", type=int, default=None)
     ap.add_argument("--no-physics", action="store_true", help="skip the physics test (sweep + MJX check only)")
+    ap.add_argument("--lanes", type=int, default=0,
+                    help="stream each chunk's starts through this many lanes ([solver] lanes; 0: one lane per start)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     bad = [m for m in args.modes.split(",") if m not in MODES] + [o for o in args.objects.split(",") if o not in OBJECTS]
@@ -133,7 +138,8 @@ def main(argv=None) -> int:
     rows, info = [], machine_info()
     for key in args.objects.split(","):
         for mode in args.modes.split(","):
-            row = run_one(key, mode, args.restarts, args.seed, args.chunk, physics_test=not args.no_physics)
+            row = run_one(key, mode, args.restarts, args.seed, args.chunk, physics_test=not args.no_physics,
+                          lanes=args.lanes)
             rows.append(row)
             print(json.dumps(row), flush=True)
             write_json_atomic(out, {"machine": info, "rows": rows})

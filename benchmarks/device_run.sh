@@ -42,6 +42,9 @@ case ",$STEPS," in *,rest,*)
 case ",$STEPS," in *,mjx,*)  # issue 6: feasible, MJX-checked grasps per second at batch >= 16384
   run 240 -m benchmarks.contact_physics --restarts 16384 --chunk 16384 --objects cyl4 --modes penalty --no-physics \
       --out "$OUT/contact_mjx_throughput_gpu.json" ;; esac
+case ",$STEPS," in *,mjxlanes,*)  # the same with 4 x 16384 starts streamed through 16384 lanes
+  run 330 -m benchmarks.contact_physics --restarts 65536 --chunk 65536 --lanes 16384 --objects cyl4 --modes penalty \
+      --no-physics --out "$OUT/contact_mjx_throughput_gpu_lanes.json" ;; esac
 case ",$STEPS," in *,push,*)  # issue 5: the sphere with the six pushes in the objective ([objective] disturbance)
   run 300 -m benchmarks.contact_physics --restarts 1024 --chunk 1024 --objects sph4 --modes penalty_push \
       --out "$OUT/contact_physics_gpu_push_1024.json" ;; esac

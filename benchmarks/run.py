@@ -285,7 +285,8 @@ def table_contact_physics(path: pathlib.Path, d: dict) -> list[str]:
             lines.append(f"| {name} | {r['mode']} | {r['restarts']} | skipped: {r['skipped']} |" + " |" * 9)
             continue
         fails = r.get("physics_failures_per_direction", {})
-        lines.append(f"| {name} | {r['mode']} | {r['restarts']} | {_n(r['analytically_feasible_fraction'], '{:.3f}')} "
+        restarts = f"{r['restarts']}" + (f" through {r['lanes']} lanes" if r.get("lanes") else "")
+        lines.append(f"| {name} | {r['mode']} | {restarts} | {_n(r['analytically_feasible_fraction'], '{:.3f}')} "
                      f"| {_n(r.get('mjx_pass_of_feasible'), '{:.3f}')} | {_n(r.get('physics_pass_of_feasible'), '{:.3f}')} "
                      f"| {_n(r.get('both_pass_of_feasible'), '{:.3f}')} | {_n(r.get('best_k_both_pass'), '{:.2f}')} "
                      f"| {_n(r.get('best_F_N'))} | {_n(r.get('best_F_N_both_pass'))} "
