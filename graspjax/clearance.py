@@ -684,7 +684,8 @@ def _self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Arra
         jnp.concatenate(second(P1) + [mount(M1)], 1),
     )
     n_pairs = 8 * nf * (nf - 1)  # 16 per finger pair
-    finger_finger = d_pairs[:n_pairs] - jnp.concatenate(first(radii[None]), 1)[0] - jnp.concatenate(second(radii[None]), 1)[0]
+    r_first, r_second = (jnp.concatenate(rows(radii[None]), 1)[0] for rows in (first, second))
+    finger_finger = d_pairs[:n_pairs] - r_first - r_second
     link_mount = d_pairs[n_pairs:].reshape(nf, nf, 3) - radii[:, None, MEDIAL:] - r_mount
     return finger_finger, link_mount
 
