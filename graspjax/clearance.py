@@ -424,10 +424,15 @@ def _box(R: jax.Array, p: jax.Array, half_extents: jax.Array) -> Box:
 
 
 def _box_edges(box: Box) -> tuple[jax.Array, jax.Array]:
-    """The 12 edges of a box in the world frame: start and end points, (3, 12) each."""
-    local = jnp.asarray(_BOX_SIGNS.T, box.half_extents.dtype) * box.half_extents[:, None]  # (3, 8)
-    corners = box.position[:, None] + _rotate(box.rotation, local)
-    return corners[:, _BOX_EDGES[:, 0]], corners[:, _BOX_EDGES[:, 1]]
+    """The 12 edges of a box in the world frame: start and end points, (3, 12) each.
+
+    Each end is placed from its own static corner signs (no gather of the 8 corners, whose
+    gradient would be a scatter-add: see ``_self_pairs``)."""
+    def place(corner_index):
+        local = jnp.asarray(_BOX_SIGNS[corner_index].T, box.half_extents.dtype) * box.half_extents[:, None]
+        return box.position[:, None] + _rotate(box.rotation, local)
+
+    return place(_BOX_EDGES[:, 0]), place(_BOX_EDGES[:, 1])
 
 
 def _box_args(T_world_box, half_extents) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -684,7 +689,8 @@ def _self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Arra
         jnp.concatenate(second(P1) + [mount(M1)], 1),
     )
     n_pairs = 8 * nf * (nf - 1)  # 16 per finger pair
-    r_first, r_second = (jnp.concatenate(rows(radii[None]), 1)[0] for rows in (first, second))
+    # (a one-finger hand has no pairs: an empty block keeps the concatenation defined)
+    r_first, r_second = (jnp.concatenate(rows(radii[None]) + [radii[None, :0, 0]], 1)[0] for rows in (first, second))
     finger_finger = d_pairs[:n_pairs] - r_first - r_second
     link_mount = d_pairs[n_pairs:].reshape(nf, nf, 3) - radii[:, None, MEDIAL:] - r_mount
     return finger_finger, link_mount

@@ -526,18 +526,42 @@ def _primitives(jaxpr) -> set:
     return names
 
 
-def test_clearance_gradient_has_no_scatter_add(hand_r):
+@pytest.mark.parametrize("kind", list(_OBJECTS))
+def test_clearance_gradient_has_no_scatter_add(hand_r, kind):
     """No scatter-add in the clearances' gradient (the transpose of a gather): on a GPU XLA adds
     a scatter's repeated indices with atomics, in no fixed order, and a sweep would not repeat
-    bit for bit."""
+    bit for bit. Tracing only, no compilation."""
     q, wrist = _postures(hand_r, np.random.default_rng(3), n=1)
 
     def scalar(q_, w_):
-        return jnp.sum(gj.clearance_vector(gj.clearances(hand_r, _OBJECTS["cylinder"], q_, w_)))
+        return jnp.sum(gj.clearance_vector(gj.clearances(hand_r, _OBJECTS[kind], q_, w_)))
 
     names = _primitives(jax.make_jaxpr(jax.grad(scalar, argnums=(0, 1)))(q[0], wrist[0]).jaxpr)
     assert "sqrt" in names and "scan" in names  # the walk reaches the distances and the bisection loop
     assert "scatter-add" not in names and "gather" not in names, sorted(names)
+
+
+@pytest.mark.parametrize("n_fingers", [1, 3])
+def test_pair_rows_follow_finger_pair_index_for_any_finger_count(n_fingers):
+    """``finger_finger`` of a hand with fewer fingers: row r is capsule k of finger i against
+    capsule l of finger j for (i, j, k, l) = finger_pair_index(nf)[r] (none for one finger)."""
+    from graspjax import hand_model as hm
+
+    nf = n_fingers
+    hand = hm.make_hand(T_wrist_base=hm.dlr_base_transforms()[:nf], dh_alpha=hm._DLR_DH_ALPHA, dh_a=hm._DLR_DH_A,
+                        dh_d=hm._DLR_DH_D, dh_theta=hm._DLR_DH_THETA, q_min=hm._DLR_Q_MIN, q_max=hm._DLR_Q_MAX,
+                        fingertip_radius=_FINGERTIP_RADIUS, finger_names=hm.FINGER_NAMES[:nf])
+    q, wrist = _postures(hand, np.random.default_rng(5), n=1)
+    c = clearances_jit(hand, _OBJECTS["sphere"], q[0], wrist[0])
+    idx = gc.finger_pair_index(nf)
+    assert c.finger_finger.shape == (len(idx),) == (16 * nf * (nf - 1) // 2,)
+    assert gj.clearance_vector(c).shape == (7 * nf + 1 + len(idx) + 3 * nf * nf,)  # 271 for five fingers
+    if nf > 1:
+        caps = capsules_jit(hand, q[0], wrist[0])
+        seg, rad = np.asarray(caps.segments), np.asarray(caps.radii)
+        i, j, k, m = idx.T
+        ref = seg_seg_jit(seg[i, k, 0], seg[i, k, 1], seg[j, m, 0], seg[j, m, 1]) - rad[i, k] - rad[j, m]
+        np.testing.assert_allclose(c.finger_finger, ref, atol=1e-15)
 
 
 def test_input_validation(hand_r):
