@@ -20,7 +20,6 @@ cache): library use writes nothing.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import importlib.util
 import json
@@ -43,15 +42,31 @@ def directory() -> pathlib.Path | None:
     return _directory
 
 
-@functools.lru_cache(maxsize=1)
-def source_digest() -> str:
-    """SHA-256 over graspjax's own source files (their paths and bytes)."""
+def _digest_sources() -> str:
     root = pathlib.Path(__file__).parent
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
-        h.update(str(p.relative_to(root)).encode())
-        h.update(p.read_bytes())
+        rel = p.relative_to(root)
+        # an editor's lock or backup file (".#kinematics.py", often a dangling link) is not source
+        if any(part.startswith(".") for part in rel.parts) or not p.is_file():
+            continue
+        try:
+            data = p.read_bytes()
+        except OSError:  # vanished or unreadable since the listing: not part of this build
+            continue
+        h.update(str(rel).encode())
+        h.update(data)
     return h.hexdigest()
+
+
+# at import, so that it describes the code this process runs even if the files change later
+_SOURCE_DIGEST = _digest_sources()
+
+
+def source_digest() -> str:
+    """SHA-256 over graspjax's own source files (their paths and bytes), taken when graspjax
+    was imported."""
+    return _SOURCE_DIGEST
 
 
 def _versions() -> dict:

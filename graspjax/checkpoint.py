@@ -4,10 +4,13 @@ Host-side only (NumPy, JSON), never traced. :func:`graspjax.sweep` with ``checkp
 writes every finished chunk of restarts to ``DIR/chunk_<k>.npz`` (atomically: write, fsync,
 rename) and then records it, with its SHA-256 and size, in ``DIR/manifest.json``, which also
 holds the sweep's *fingerprint*: the configuration, the number of restarts, the chunk size, the
-history switch, digests of the problem data and of all initial guesses, and the graspjax build
-that solved the chunks (:func:`build_id`: version and a digest of its source files, so that a
-checkpoint is never finished by a changed solver, which would mix two programs' results in one
-sweep; a move to another machine, backend or device count is allowed). A later call with
+history switch, digests of the problem data and of all initial guesses, and the build that
+solved the chunks (:func:`build_id`: graspjax's version and a digest of its source files, and
+the JAX and jaxlib versions, so that a checkpoint is never finished by changed programs, which
+would mix two programs' results in one sweep). A move to another machine or backend is allowed,
+and so is another device count, except that an SPMD sweep over several devices records that
+(its chunks differ from one device's). Only a resume on the same backend, versions and
+sharding ends with arrays bit-identical to an uninterrupted run. A later call with
 the same fingerprint loads the recorded chunks instead of recomputing them, so an interrupted
 sweep continues where it stopped and ends with bit-identical arrays (the starts depend only on
 the configuration, the number of restarts and the seed: they are drawn all at once, up front,
@@ -75,11 +78,16 @@ def array_digest(*arrays) -> str:
 
 
 def build_id() -> dict:
-    """The graspjax build: ``{"graspjax": version, "source_sha256": digest of its .py files}``."""
+    """The programs' build: ``{"graspjax": version, "source_sha256": digest of its .py files
+    (taken at import), "jax": version, "jaxlib": version}``."""
+    import jax
+    import jaxlib
+
     from graspjax import __version__
     from graspjax._trace_cache import source_digest
 
-    return {"graspjax": __version__, "source_sha256": source_digest()}
+    return {"graspjax": __version__, "source_sha256": source_digest(), "jax": jax.__version__,
+            "jaxlib": jaxlib.__version__}
 
 
 class ChunkStore:
@@ -136,9 +144,10 @@ class ChunkStore:
                 theirs = manifest["fingerprint"].get("build")
                 version = theirs.get("graspjax") if isinstance(theirs, dict) else None
                 raise CheckpointError(
-                    f"{self.manifest_path}: the checkpoint was written by another graspjax build (version "
-                    f"{version or 'unknown'}, other source files); finishing it with this one would mix two solvers' "
-                    f"results in one sweep: finish it with that build, or remove it and start again")
+                    f"{self.manifest_path}: the checkpoint was written by another build (graspjax "
+                    f"{version or 'unknown'}; its source files, JAX or jaxlib differ); finishing it with this one "
+                    f"would mix two programs' results in one sweep: finish it with that build, or remove it and "
+                    f"start again")
             raise CheckpointError(f"{self.manifest_path}: the checkpoint is of another sweep (differs in: "
                                   f"{', '.join(differ) or 'n_chunks'}); use another directory or remove it")
         out = {}

@@ -135,7 +135,7 @@ def test_interrupted_sweep_resumes_to_bit_identical_results(interrupted, referen
     manifest_path.write_text(json.dumps(m))
     assert cli.main(["sweep", "--resume", str(other)]) == 2
     msg = capsys.readouterr().err.strip().splitlines()[-1]
-    assert "another graspjax build" in msg and "manifest.json" in msg, msg
+    assert "another build" in msg and "manifest.json" in msg, msg
     assert not (other / "grasps.npz").exists()
 
     assert cli.main(["sweep", "--resume", str(out), "--no-plots"]) == 0
