@@ -31,7 +31,7 @@ import numpy as np  # noqa: E402
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
 from graspjax.outputs import write_json_atomic  # noqa: E402
 from graspjax import mjx_check, physics  # noqa: E402
-from graspjax.config import ConfigError, load_config  # noqa: E402
+from graspjax.config import MAX_RESTARTS, ConfigError, load_config  # noqa: E402
 from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep  # noqa: E402
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
@@ -85,7 +85,10 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, ph
     feas = cc["feasible_analytic"]
     mjx_ok = ~cc["collision"]
     row = {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
-           "restarts": restarts, "seed": seed, "lanes": lanes or None,
+           # the lanes actually streamed through: al_solve streams only when 0 < lanes < the chunk
+           # (sweep's default chunk: min(restarts, 256))
+           "restarts": restarts, "seed": seed,
+           "lanes": lanes if 0 < lanes < min(restarts, 256 if chunk is None else chunk) else None,
            "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
            "sweep_s": t_sweep, "sweep_setup_s": res.timings["setup_s"], "sweep_compile_s": res.timings["compile_s"],
            "sweep_solve_s": res.timings["solve_s"],
@@ -131,6 +134,8 @@ def main(argv=None) -> int:
                     help="stream each chunk's starts through this many lanes ([solver] lanes; 0: one lane per start)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
+    if not 0 <= args.lanes <= MAX_RESTARTS:  # here, not in run_one, whose ConfigError means "skip this object"
+        ap.error(f"--lanes must be between 0 and {MAX_RESTARTS:,}, got {args.lanes}")
     bad = [m for m in args.modes.split(",") if m not in MODES] + [o for o in args.objects.split(",") if o not in OBJECTS]
     if bad:
         ap.error(f"unknown mode or object {bad[0]!r}: modes {', '.join(MODES)}; objects {', '.join(OBJECTS)}")
