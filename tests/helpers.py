@@ -55,15 +55,17 @@ def clarabel_gfo(G, w, mu):
     return prob.status, prob.value, f.value
 
 
-def dot_precisions(jaxpr):
-    """The precision of every dot_general in a jaxpr, sub-jaxprs (loops, conds, custom rules) included."""
-    out = []
+def jaxpr_equations(jaxpr):
+    """Every equation of a jaxpr, sub-jaxprs (loops, conds, custom rules, nested jits) included."""
     for eqn in jaxpr.eqns:
-        if eqn.primitive.name == "dot_general":
-            out.append(eqn.params["precision"])
+        yield eqn
         for v in eqn.params.values():
             for sub in v if isinstance(v, (tuple, list)) else (v,):
-                inner = getattr(sub, "jaxpr", sub)
+                inner = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr holds its Jaxpr in .jaxpr
                 if hasattr(inner, "eqns"):
-                    out += dot_precisions(inner)
-    return out
+                    yield from jaxpr_equations(inner)
+
+
+def dot_precisions(jaxpr):
+    """The precision of every dot_general in a jaxpr, sub-jaxprs included."""
+    return [eqn.params["precision"] for eqn in jaxpr_equations(jaxpr) if eqn.primitive.name == "dot_general"]

@@ -30,7 +30,7 @@ import pytest
 import graspjax as gj
 from graspjax import clearance as gc
 from graspjax import mjcf
-from helpers import central_fd
+from helpers import central_fd, jaxpr_equations
 
 # Named tolerances [m].
 _MJ_TOL = 1e-8  # separated pairs vs mj_geomDistance (observed: <= 4e-11 for GJK, 1e-16 closed form)
@@ -513,19 +513,6 @@ def test_layout_of_the_constraint_vector(hand_r):
     np.testing.assert_array_equal(gj.min_clearance(c), v.min(axis=1))
 
 
-def _primitives(jaxpr) -> set:
-    """Names of every primitive in a jaxpr and in the jaxprs nested in its equations' parameters."""
-    names = set()
-    for eqn in jaxpr.eqns:
-        names.add(eqn.primitive.name)
-        for param in eqn.params.values():
-            for sub in param if isinstance(param, (list, tuple)) else (param,):
-                inner = getattr(sub, "jaxpr", sub)  # a ClosedJaxpr holds its Jaxpr in .jaxpr
-                if hasattr(inner, "eqns"):
-                    names |= _primitives(inner)
-    return names
-
-
 @pytest.mark.parametrize("kind", list(_OBJECTS))
 def test_clearance_gradient_has_no_scatter_add(hand_r, kind):
     """No scatter-add in the clearances' gradient (the transpose of a gather): on a GPU XLA adds
@@ -536,7 +523,8 @@ def test_clearance_gradient_has_no_scatter_add(hand_r, kind):
     def scalar(q_, w_):
         return jnp.sum(gj.clearance_vector(gj.clearances(hand_r, _OBJECTS[kind], q_, w_)))
 
-    names = _primitives(jax.make_jaxpr(jax.grad(scalar, argnums=(0, 1)))(q[0], wrist[0]).jaxpr)
+    jaxpr = jax.make_jaxpr(jax.grad(scalar, argnums=(0, 1)))(q[0], wrist[0]).jaxpr
+    names = {eqn.primitive.name for eqn in jaxpr_equations(jaxpr)}
     assert "sqrt" in names and "scan" in names  # the walk reaches the distances and the bisection loop
     assert "scatter-add" not in names and "gather" not in names, sorted(names)
 
