@@ -9,7 +9,7 @@
 #   f32lanes, mjx, table, baseline (run 2026-12-15 20:12 on one H100: baseline ran out of its then 120 s in 4b),
 #   mjx, f32lanes (run 2026-12-15 22:30 on one H100), batches4b (run 2026-12-15 22:57 on one H200),
 #   mjx, f32lanes4b (run 2026-12-17 08:51 on one H200; f32lanes4b again with stall_rtol 1e-7 for comparison),
-#   f32, lanes and synergy (not yet run); mjxlanes and tick (written 2026-12-17, no GPU came: not yet run)
+#   f32, lanes and synergy (not yet run); mjxlanes and tick (written 2026-12-17, no GPU came: not yet run), repro (written 2026-12-17)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -48,6 +48,8 @@ case ",$STEPS," in *,mjxlanes,*)  # the same with 4 x 16384 starts streamed thro
 case ",$STEPS," in *,tick,*)  # one solver tick's cost on 4b: thesis vs non-penetration, and the clearance parts
   run 200 -m benchmarks.solver_tick --batch 16384 --out "$OUT"
   run 200 -m benchmarks.solver_tick --batch 16384 --float32 --out "$OUT" ;; esac
+case ",$STEPS," in *,repro,*)  # run-to-run: the 4b non-penetration sweep, 4096 restarts, twice per XLA_FLAGS variant
+  run 380 -m benchmarks.reproducibility --restarts 4096 --deterministic-ops --out "$OUT" ;; esac
 case ",$STEPS," in *,push,*)  # issue 5: the sphere with the six pushes in the objective ([objective] disturbance)
   run 300 -m benchmarks.contact_physics --restarts 1024 --chunk 1024 --objects sph4 --modes penalty_push \
       --out "$OUT/contact_physics_gpu_push_1024.json" ;; esac

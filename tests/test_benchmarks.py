@@ -108,3 +108,29 @@ def test_scipy_baseline_one_restart():
     assert np.isfinite(r["time_per_restart_median_s"])
     again = sb.retime_scipy(sp, x0, "SLSQP", 100, 0.0, r)  # deterministic: the same iterates
     assert again["same_iterates"] and again["solve_s_total"] > 0
+
+
+def test_reproducibility_comparison_counts_bitwise_differences():
+    # synthetic runs (no solve): run 1 equals run 0; run 2 differs in one restart by one ulp and
+    # flips another restart's feasibility
+    from benchmarks.reproducibility import _compare
+
+    x = np.random.default_rng(0).normal(size=(4, 3))
+    feasible = np.array([True, True, False, True])
+    objective = np.array([1.2, 1.1, 9.0, 1.3])
+    run = dict(x=x, feasible=feasible, objective=objective, compile_s=1.0, solve_s=0.5)
+    x2 = x.copy()
+    x2[1, 2] = np.nextafter(x2[1, 2], np.inf)
+    changed = dict(run, x=x2, feasible=np.array([True, True, False, False]))
+    same = _compare([run, dict(run, x=x.copy())])
+    assert same["bit_identical"] and same["runs"][1]["restarts_differing_from_run0"] == 0
+    out = _compare([run, dict(run, x=x.copy()), changed])
+    assert not out["bit_identical"]
+    r = out["runs"][2]
+    assert r["restarts_differing_from_run0"] == 1 and r["feasibility_flips_from_run0"] == 1
+    assert 0 < r["max_abs_dx_from_run0"] < 1e-15
+    assert r["feasible"] == 2 and r["best_objective"] == 1.1
+    with pytest.raises(SystemExit):
+        from benchmarks.reproducibility import main
+
+        main(["--runs", "1"])
