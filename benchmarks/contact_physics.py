@@ -136,6 +136,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if not 0 <= args.lanes <= MAX_RESTARTS:  # here, not in run_one, whose ConfigError means "skip this object"
         ap.error(f"--lanes must be between 0 and {MAX_RESTARTS:,}, got {args.lanes}")
+    chunk = min(args.restarts, 256) if args.chunk is None else args.chunk  # sweep's default chunk
+    if args.lanes and args.lanes >= chunk:  # al_solve streams only when 0 < lanes < the chunk
+        ap.error(f"--lanes {args.lanes} streams nothing: it must be below the chunk ({chunk}; set --chunk)")
     bad = [m for m in args.modes.split(",") if m not in MODES] + [o for o in args.objects.split(",") if o not in OBJECTS]
     if bad:
         ap.error(f"unknown mode or object {bad[0]!r}: modes {', '.join(MODES)}; objects {', '.join(OBJECTS)}")
