@@ -8,7 +8,6 @@ compiles on the second core while the in-process reference run compiles on the f
 """
 import json
 import os
-import pathlib
 import shutil
 import signal
 import subprocess

@@ -11,8 +11,9 @@ from graspjax import _linalg
 from helpers import dot_precisions
 
 # the plain-JAX versions (used where several CPU devices run at once), checked directly
-L = type("Plain", (), {n: staticmethod(getattr(_linalg, f"plain_{n}"))
-                       for n in ("lu_factor", "lu_solve", "qr", "slogdet", "solve", "solve_triangular")})
+L = type("Plain", (), {n: staticmethod(jax.jit(getattr(_linalg, f"plain_{n}"), static_argnames=static))
+                       for n, static in (("lu_factor", ()), ("lu_solve", ("trans",)), ("qr", ()), ("slogdet", ()),
+                                         ("solve", ()), ("solve_triangular", ("lower",)))})
 
 jax.config.update("jax_enable_x64", True)
 RNG = np.random.default_rng(7)
