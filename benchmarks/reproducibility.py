@@ -95,7 +95,9 @@ def main(argv=None) -> int:
             for i in range(args.runs):
                 path = os.path.join(tmp, f"{name}_{i}.npz")
                 env = dict(os.environ, XLA_FLAGS=flags)
-                env.pop("GRASPJAX_CACHE_DIR", None)  # no compile cache: each run compiles (and autotunes) anew
+                # no persistent compile cache (sweep() itself turns none on): each run compiles
+                # and autotunes anew instead of loading run 0's executable
+                env.pop("JAX_COMPILATION_CACHE_DIR", None)
                 t0 = time.perf_counter()
                 cmd = [sys.executable, "-m", "benchmarks.reproducibility", "--child", path,
                        "--restarts", str(args.restarts), "--chunk", str(chunk), "--seed", str(args.seed)]
