@@ -85,10 +85,8 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, ph
     feas = cc["feasible_analytic"]
     mjx_ok = ~cc["collision"]
     row = {"object": key, "config": fname, "object_override": obj, "config_override": extra, "mode": mode,
-           # the lanes actually streamed through: al_solve streams only when 0 < lanes < the chunk
-           # (sweep's default chunk: min(restarts, 256))
-           "restarts": restarts, "seed": seed,
-           "lanes": lanes if 0 < lanes < min(restarts, 256 if chunk is None else chunk) else None,
+           # main() admits only lanes below the chunk, so lanes > 0 means the starts were streamed
+           "restarts": restarts, "seed": seed, "lanes": lanes or None,
            "analytically_feasible": int(feas.sum()), "analytically_feasible_fraction": float(feas.mean()),
            "sweep_s": t_sweep, "sweep_setup_s": res.timings["setup_s"], "sweep_compile_s": res.timings["compile_s"],
            "sweep_solve_s": res.timings["solve_s"],
