@@ -15,7 +15,7 @@ grasp plots) -> ``cli``.
 
 from graspjax import _xla_flags
 
-_xla_flags.avoid_lapack_deadlock()  # must run before JAX compiles anything; see the module
+_xla_flags.apply()  # must run before JAX compiles anything; see the module
 
 from graspjax import (  # noqa: E402
     augmented_lagrangian,

@@ -175,13 +175,17 @@ def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
 
 
 def test_surface_formulation_reaches_the_floor(surface_sweep):
-    """4a under the thesis' constraints (a reproduction): feasible restarts at or near 1.118 N."""
+    """4a under the thesis' constraints (a reproduction): every feasible restart passes the
+    independent checks and lies on or above the floor 1.118 N; the best one reaches it. (No upper
+    bound per restart: other local minima are valid grasps, and which restarts land in them
+    changes with the last bits of the arithmetic, e.g. one at 1.94 N with XLA's YNNPACK fusions off.)"""
     cfg, res = surface_sweep
     assert res.reproduction_only
     assert res.feasible.sum() >= 2
     for b in np.flatnonzero(res.feasible):
         F = independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
-        assert FLOOR - 1e-9 <= F <= 1.5
+        assert F >= FLOOR - 1e-9
+        assert F == pytest.approx(res.components[b, 0], rel=1e-6)  # the solver's F is the checked one
     assert np.min(res.components[res.feasible, 0]) <= FLOOR * 1.001
 
 

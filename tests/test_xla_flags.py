@@ -1,4 +1,5 @@
-"""Regression test for the jaxlib LAPACK deadlock that graspjax/_xla_flags.py works around."""
+"""Regression tests for the two jaxlib bugs graspjax/_xla_flags.py works around: the LAPACK deadlock
+and YNNPACK's wrong results for large vmapped batches (jax-ml/jax#39103)."""
 import os
 import subprocess
 import sys
@@ -44,9 +45,41 @@ def test_importing_after_backend_start_warns():
     assert out.returncode != 0 and "could not set" in out.stderr
 
 
-@pytest.mark.parametrize("user_flags", ["--xla_cpu_enable_concurrency_optimized_scheduler=true"])
-def test_a_user_choice_is_kept(user_flags):
+YNN_PROGRAM = textwrap.dedent(
+    """
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    import graspjax, jax.numpy as jnp
+
+    # jax-ml/jax#39103: a vmapped matrix-vector product followed by a reduction, on more than
+    # 16384 rows. With jaxlib 0.10.2's YNNPACK fusions the last row's value comes out wrong
+    # (267911424 instead of 268435456); exact in float64 without them.
+    i = jnp.arange(16385, dtype=jnp.float64)
+    x = jnp.stack((i, jnp.zeros_like(i), jnp.zeros_like(i)), axis=1)
+    f = jax.jit(jax.vmap(lambda row: jnp.sum((jnp.eye(3) @ row) ** 2)))
+    print(repr(float(f(x)[-1])))
+    """
+)
+
+
+def test_large_vmapped_batches_are_exact():
+    env = {**os.environ, "XLA_FLAGS": ""}  # graspjax itself must set the flag
+    out = subprocess.run([sys.executable, "-c", YNN_PROGRAM], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert float(out.stdout.strip()) == 16384.0**2
+
+
+@pytest.mark.parametrize(
+    "user_flags, kept, added",
+    [
+        ("--xla_cpu_enable_concurrency_optimized_scheduler=true", "scheduler=true", "ynn_fusion_type="),
+        ("--xla_cpu_experimental_ynn_fusion_type=-reduce", "ynn_fusion_type=-reduce", "scheduler=false"),
+    ],
+)
+def test_a_user_choice_is_kept(user_flags, kept, added):
     program = "import os, graspjax; print(os.environ['XLA_FLAGS'])"
     out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=120,
                          env={**os.environ, "XLA_FLAGS": user_flags})
-    assert out.stdout.strip() == user_flags
+    flags = out.stdout.split()
+    assert flags[0] == user_flags and len(flags) == 2, flags  # the user's flag untouched, the other one added
+    assert flags[0].endswith(kept) and flags[1].endswith(added), flags
