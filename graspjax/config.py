@@ -37,7 +37,9 @@ table                     keys
                           chunk's restarts stream through N lanes, a finished lane taking the
                           next restart at once), ``stall_window``, ``stall_rtol`` (an inner solve
                           stops once L fell by at most stall_rtol × max(1, |L|) over that many
-                          steps; window 0 turns the test off)
+                          steps; window 0 turns the test off), ``polish_steps`` (Gauss-Newton
+                          restoration steps onto the active constraints after the last outer
+                          iteration; 0: none, which also compiles faster)
 ``[contact_check]``       the MJX contact check (:mod:`graspjax.mjx_check`): ``enabled``,
                           ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
                           ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
@@ -140,6 +142,7 @@ class SolverConfig:
     lanes: int = 0
     stall_window: int = 25
     stall_rtol: float = 1e-7
+    polish_steps: int = 4
 
 
 @dataclasses.dataclass(frozen=True)
@@ -452,6 +455,8 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
         fail("solver.stall_window", "must be >= 0 (0: no stall test)")
     if not (math.isfinite(s.stall_rtol) and s.stall_rtol >= 0):
         fail("solver.stall_rtol", "must be a finite number >= 0")
+    if not 0 <= s.polish_steps <= 100:
+        fail("solver.polish_steps", "must be between 0 (no restoration steps) and 100")
     w = cfg.sweep
     if not 1 <= w.restarts <= MAX_RESTARTS:
         fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")

@@ -20,8 +20,10 @@ def same(a, b):
 
 def main():
     out = {"n_devices_seen": jax.device_count()}
-    # the default problem under the thesis' constraints (no clearance terms: a quick compile)
-    cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 12},
+    # the default problem under the thesis' constraints; no clearance terms and no restoration
+    # polish, for quicker compiles (the plain LU/QR of several CPU devices still run: the grasp
+    # matrix's pseudo-inverse and the metrics use them)
+    cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 12, "polish_steps": 0},
                                    problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
     kw = dict(restarts=5, seed=3, chunk=2, history=False)
     ref = gj.sweep(cfg, **kw)  # one device: 3 chunks, the last padded

@@ -32,6 +32,7 @@ fingertip_radius = 0.0
 [solver]
 outer_iterations = 2
 inner_iterations = 20
+polish_steps = 0  # a quicker compile: these tests are about files, stops and lanes
 [sweep]
 restarts = 8
 seed = 5

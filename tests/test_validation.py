@@ -61,6 +61,7 @@ BAD_CONFIGS = [
     ("[sweep]\nseed = 99999999999999999999999999999999\n[object]\nradius = 1" + "0" * 400 + "\n",
      "object.radius: too large"),
     ("[solver]\nouter_iterations = 1000\ninner_iterations = 10000\n", "solver.inner_iterations: outer_iterations ×"),
+    ("[solver]\npolish_steps = -1\n", "solver.polish_steps: must be between 0"),
     ("[problem]\nformulation = 'joint'\nlabel = 3\n", "problem.label: expected a string, got int"),
     ("[sweep]\ncolour = 'red'\n", "unknown key sweep.colour"),
 ]
