@@ -66,6 +66,45 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(pytest.mark.xdist_group(_SHARED_WORKER.get(name, name)))
 
 
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """On a failed test body, run it twice more and add the outcomes to the report (the test
+    still fails): once with the same compiled programs, once after ``jax.clear_caches()`` with
+    the persistent compilation cache off. A flake of the ellipsoid tests (a wrong value from one
+    jitted program, seen in about every second full run, never alone) is then told apart: a
+    one-off runtime fault (the first rerun passes), a bad executable (only the fresh compile
+    passes) or a deterministic failure (both fail). Function-scoped fixtures are reused, so a
+    test drawing from ``rng`` reruns on new draws. Only for bodies under 30 s;
+    GRASPJAX_TEST_RERUN_DIAGNOSIS=0 turns it off."""
+    outcome = yield
+    report = outcome.get_result()
+    if call.when != "call" or not report.failed or os.environ.get("GRASPJAX_TEST_RERUN_DIAGNOSIS", "1") == "0":
+        return
+    if call.duration > 30.0:  # a slow test would stretch a failing CI run by twice its time
+        return
+
+    def rerun():
+        try:
+            item.runtest()
+            return "passed"
+        except Exception as exc:  # noqa: BLE001 - any failure is an outcome
+            return f"failed ({type(exc).__name__})"
+
+    same = rerun()
+    cache_on = jax.config.jax_enable_compilation_cache
+    try:
+        jax.clear_caches()
+        jax.config.update("jax_enable_compilation_cache", False)
+        fresh = rerun()
+    finally:
+        jax.config.update("jax_enable_compilation_cache", cache_on)
+    verdict = ("a one-off runtime fault" if same == "passed" else
+               "a bad executable (in memory or from the persistent cache)" if fresh == "passed" else
+               "deterministic")
+    text = f"same programs: {same}; freshly compiled, no persistent cache: {fresh} -> {verdict}"
+    report.sections.append(("rerun diagnosis", text))
+
+
 def pytest_unconfigure(config):
     if os.environ.get("GRASPJAX_TEST_CACHE_OWNER") == str(os.getpid()):
         import shutil
