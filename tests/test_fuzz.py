@@ -12,7 +12,6 @@ import io
 import json
 import pathlib
 import signal
-import tomllib
 
 import numpy as np
 import pytest

@@ -8,13 +8,12 @@ import tomllib
 import jax
 import jax.numpy as jnp
 import numpy as np
-import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import graspjax as gj
 from graspjax.augmented_lagrangian import ALSettings, ALStatus, al_solve
-from graspjax.config import SweepConfig, config_from_dict, config_to_dict, config_to_toml, load_config
+from graspjax.config import config_from_dict, config_to_dict, config_to_toml, load_config
 
 HAND = gj.dlr_hit2(0.01)
 LO, HI = np.asarray(HAND.q_min), np.asarray(HAND.q_max)
