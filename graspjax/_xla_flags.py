@@ -20,8 +20,9 @@
    and grasp matrices of 16 392 random postures) every lane came out bit-identical whether it
    ran in a batch of 16 392 or of 2 048; with it they differed by up to 7e-15.
 
-Each flag is set through ``XLA_FLAGS`` unless the user has set it either way. The YNNPACK flag
-is only known to jaxlib >= 0.10 (older versions abort on unknown flags), so it is added there only.
+Each flag is set through ``XLA_FLAGS`` unless the user has set it either way. XLA aborts on
+flags it does not know, so the YNNPACK flag is added on jaxlib >= 0.10 only (the jaxlib 0.10.0
+and 0.10.2 libraries were checked to hold it).
 """
 
 from __future__ import annotations
