@@ -21,14 +21,19 @@
    ran in a batch of 16 392 or of 2 048; with it they differed by up to 7e-15.
 
 Each flag is set through ``XLA_FLAGS`` unless the user has set it either way. XLA aborts on
-flags it does not know, so the YNNPACK flag is added on jaxlib >= 0.10 only (the jaxlib 0.10.0
-and 0.10.2 libraries were checked to hold it).
+flags it does not know, so the YNNPACK flag is added only on jaxlib >= 0.10 whose shared
+libraries hold the flag's name (the jaxlib 0.10.0 and 0.10.2 libraries were checked to; a later
+jaxlib that dropped it gets no flag rather than an abort at start-up).
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.metadata
+import importlib.util
+import mmap
 import os
+import pathlib
 import warnings
 
 SCHEDULER_FLAG = "xla_cpu_enable_concurrency_optimized_scheduler"
@@ -47,10 +52,29 @@ def _jaxlib_at_least(major: int, minor: int) -> bool:
     return tuple(parts) >= (major, minor)
 
 
+@functools.lru_cache(maxsize=None)
+def _jaxlib_knows(flag: str) -> bool:
+    """Whether one of jaxlib's shared libraries holds the flag's name (read through mmap: about
+    20 ms for jaxlib 0.10.2, whose name sits 19 MB into libjax_common.so)."""
+    spec = importlib.util.find_spec("jaxlib")
+    if spec is None or spec.origin is None:  # pragma: no cover - jax without jaxlib
+        return False
+    needle = flag.encode()
+    libraries = sorted(pathlib.Path(spec.origin).parent.glob("*.so"), key=lambda p: p.name != "libjax_common.so")
+    for path in libraries:
+        try:
+            with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as data:
+                if data.find(needle) >= 0:
+                    return True
+        except (OSError, ValueError):  # unreadable or empty: look at the next one
+            continue
+    return False
+
+
 def wanted_flags() -> list[str]:
     """The ``--flag=value`` items graspjax adds to ``XLA_FLAGS`` on this jaxlib."""
     flags = [f"--{SCHEDULER_FLAG}=false"]
-    if _jaxlib_at_least(0, 10):
+    if _jaxlib_at_least(0, 10) and _jaxlib_knows(YNN_FLAG):
         flags.append(f"--{YNN_FLAG}=")
     return flags
 

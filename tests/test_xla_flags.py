@@ -83,3 +83,14 @@ def test_a_user_choice_is_kept(user_flags, kept, added):
     flags = out.stdout.split()
     assert flags[0] == user_flags and len(flags) == 2, flags  # the user's flag untouched, the other one added
     assert flags[0].endswith(kept) and flags[1].endswith(added), flags
+
+
+def test_flags_are_looked_up_in_jaxlib_before_they_are_added():
+    # XLA aborts on an unknown flag: graspjax adds the YNNPACK flag only if jaxlib's libraries hold
+    # its name. This jaxlib (0.10.x) knows both flags; a made-up name is not found.
+    from graspjax import _xla_flags
+
+    assert _xla_flags._jaxlib_knows(_xla_flags.SCHEDULER_FLAG)
+    assert _xla_flags._jaxlib_knows(_xla_flags.YNN_FLAG)
+    assert not _xla_flags._jaxlib_knows("xla_cpu_graspjax_no_such_flag")
+    assert f"--{_xla_flags.YNN_FLAG}=" in _xla_flags.wanted_flags()
