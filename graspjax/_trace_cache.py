@@ -14,6 +14,12 @@ program makes a new entry. A file that cannot be read or deserialized is traced 
 replaced; one that cannot be written leaves the run as it was. Files are written atomically
 (a temporary file, then a rename).
 
+The directory is bounded (:data:`MAX_BYTES`, or ``max_bytes`` of :func:`set_directory`): a read
+marks its entry as used (its modification time), and after a write the least recently used
+entries are removed until the rest fit, never the one just written. Each change of graspjax's
+source or of a version makes new entries, so an unbounded directory would only grow. A file
+removed by another process between its listing and its read is traced anew, like a damaged one.
+
 Off unless a directory is set (:func:`set_directory`; the CLI uses a subdirectory of its compile
 cache): library use writes nothing.
 """
@@ -26,16 +32,25 @@ import json
 import os
 import pathlib
 import tempfile
+import time
 
 import jax
 
+MAX_BYTES = 256 << 20  # the directory's default bound (the MJX check's entry takes about 0.2 MB)
+_STALE_TMP_S = 24 * 3600  # a temporary file this old is left over from a killed process
+
 _directory: pathlib.Path | None = None
+_max_bytes: int = MAX_BYTES
 
 
-def set_directory(path) -> None:
-    """Keep traced programs under ``path`` (created on first write); None turns it off."""
-    global _directory
+def set_directory(path, max_bytes: int | None = None) -> None:
+    """Keep traced programs under ``path`` (created on first write), at most ``max_bytes`` of them
+    (default :data:`MAX_BYTES`); None turns it off."""
+    global _directory, _max_bytes
+    if max_bytes is not None and (not isinstance(max_bytes, int) or isinstance(max_bytes, bool) or max_bytes < 0):
+        raise ValueError(f"max_bytes: expected an integer >= 0, got {max_bytes!r}")
     _directory = None if path is None else pathlib.Path(path)
+    _max_bytes = MAX_BYTES if max_bytes is None else max_bytes
 
 
 def directory() -> pathlib.Path | None:
@@ -107,9 +122,15 @@ def exported(name: str, fn, args, fields: dict, *, trace_context=None):
     path = _directory / key(name, fields, args)
     if path.is_file():
         try:
-            return jax.export.deserialize(bytearray(path.read_bytes()))
-        except Exception:  # a damaged or foreign file: trace anew and replace it
+            exp = jax.export.deserialize(bytearray(path.read_bytes()))
+        except Exception:  # a damaged, foreign or just removed file: trace anew and replace it
             pass
+        else:
+            try:
+                os.utime(path)  # recently used: the last to be evicted
+            except OSError:
+                pass
+            return exp
     specs = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), args)
     if trace_context is not None:
         with trace_context():
@@ -126,4 +147,49 @@ def exported(name: str, fn, args, fields: dict, *, trace_context=None):
     except OSError:  # not writable: this process still has its program
         if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
+    else:
+        prune(keep=path)
     return exp
+
+
+def prune(keep: pathlib.Path | None = None) -> list[pathlib.Path]:
+    """Remove the least recently used entries (oldest modification time first) until the
+    directory's entries take at most the bound, never ``keep``; also temporary files older than a
+    day. Returns the removed paths. Files that vanish or cannot be removed meanwhile are skipped."""
+    if _directory is None:
+        return []
+    removed, entries = [], []
+    now = time.time()
+    try:
+        listing = list(_directory.iterdir())
+    except OSError:
+        return []
+    for p in listing:
+        try:
+            st = p.stat()
+        except OSError:
+            continue
+        if p.name.startswith(".tmp-"):
+            if now - st.st_mtime > _STALE_TMP_S:
+                try:
+                    p.unlink()
+                    removed.append(p)
+                except OSError:
+                    pass
+        elif p.suffix == ".jaxexport":
+            entries.append((st.st_mtime, p.name, st.st_size, p))
+    total = sum(e[2] for e in entries)
+    for _, _, size, p in sorted(entries):
+        if total <= _max_bytes:
+            break
+        if keep is not None and p == keep:
+            continue
+        try:
+            p.unlink()
+            removed.append(p)
+        except FileNotFoundError:  # removed by another process meanwhile: gone either way
+            pass
+        except OSError:
+            continue
+        total -= size
+    return removed

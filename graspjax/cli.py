@@ -290,8 +290,9 @@ def enable_compile_cache() -> str | None:
     ``JAX_COMPILATION_CACHE_MAX_SIZE`` is set (-1: unbounded, unlocked) or
     ``jax_compilation_cache_max_size`` was set to a bound, nor for a directory this process cannot
     write (a lock and access times need writes) or without the filelock package. The MJX
-    contact check's traced program is kept too, in ``traces/`` (:mod:`graspjax._trace_cache`):
-    tracing MJX's collision code is most of the check's cost from the cache. A cache
+    contact check's traced program is kept too, in ``traces/`` (:mod:`graspjax._trace_cache`,
+    bounded to its ``MAX_BYTES``): tracing MJX's collision code is most of the check's cost from
+    the cache. A cache
     directory the user has configured for JAX
     (``JAX_COMPILATION_CACHE_DIR`` or ``jax_compilation_cache_dir``) is left as it is. A
     directory that cannot be created leaves the cache off (with a note on stderr): caching

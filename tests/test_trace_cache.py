@@ -65,3 +65,62 @@ def test_an_unwritable_directory_still_returns_the_program(tmp_path, monkeypatch
     args = _args()
     exp = _trace_cache.exported("f", _fn, args, {})
     np.testing.assert_array_equal(exp.call(*args)[0], _fn(*args)[0])
+
+
+def _entry_sizes(cache):
+    return {p.name: p.stat().st_size for p in cache.glob("*.jaxexport")}
+
+
+def test_the_directory_is_bounded_least_recently_used_first(tmp_path):
+    import os
+
+    cache = tmp_path / "traces"
+    saved = (_trace_cache._directory, _trace_cache._max_bytes)
+    try:
+        _trace_cache.set_directory(cache)
+        args = _args()
+        for a in (1, 2):  # two entries, A (a=1) then B (a=2), unbounded so far
+            _trace_cache.exported("f", _fn, args, {"a": a})
+        name_a, name_b = (_trace_cache.key("f", {"a": a}, args) for a in (1, 2))
+        sizes = _entry_sizes(cache)
+        assert set(sizes) == {name_a, name_b}
+        old = 1_000_000_000  # 2001: both entries long unused, B the older
+        os.utime(cache / name_a, (old + 10, old + 10))
+        os.utime(cache / name_b, (old, old))
+        # reading A marks it used; then room for two entries only: writing C evicts B, the least recently used
+        _trace_cache.set_directory(cache, max_bytes=sizes[name_a] + sizes[name_b] + 10)
+        _trace_cache.exported("f", _fn, args, {"a": 1})
+        assert (cache / name_a).stat().st_mtime > old + 10
+        _trace_cache.exported("f", _fn, args, {"a": 3})
+        name_c = _trace_cache.key("f", {"a": 3}, args)
+        assert set(_entry_sizes(cache)) == {name_a, name_c}
+        # a bound below one entry keeps only the entry just written
+        _trace_cache.set_directory(cache, max_bytes=0)
+        exp = _trace_cache.exported("f", _fn, args, {"a": 4})
+        assert set(_entry_sizes(cache)) == {_trace_cache.key("f", {"a": 4}, args)}
+        np.testing.assert_array_equal(exp.call(*args)[0], _fn(*args)[0])
+    finally:
+        _trace_cache._directory, _trace_cache._max_bytes = saved
+
+
+def test_prune_removes_stale_temporary_files_only(cache):
+    import os
+
+    cache.mkdir(parents=True)
+    stale, fresh = cache / ".tmp-stale.jaxexport", cache / ".tmp-fresh.jaxexport"
+    stale.write_bytes(b"x")
+    fresh.write_bytes(b"x")
+    os.utime(stale, (1_000_000_000, 1_000_000_000))
+    assert _trace_cache.prune() == [stale]
+    assert fresh.exists() and not stale.exists()
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, True, "1"])
+def test_set_directory_rejects_a_bad_bound(bad, tmp_path):
+    saved = (_trace_cache._directory, _trace_cache._max_bytes)
+    try:
+        with pytest.raises(ValueError, match="max_bytes"):
+            _trace_cache.set_directory(tmp_path, max_bytes=bad)
+        assert (_trace_cache._directory, _trace_cache._max_bytes) == saved
+    finally:
+        _trace_cache._directory, _trace_cache._max_bytes = saved
