@@ -182,7 +182,7 @@ def prune(keep: pathlib.Path | None = None) -> list[pathlib.Path]:
     for _, _, size, p in sorted(entries):
         if total <= _max_bytes:
             break
-        if keep is not None and p == keep:
+        if p == keep:
             continue
         try:
             p.unlink()

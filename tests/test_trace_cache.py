@@ -13,7 +13,9 @@ def _fn(xs, y):
 
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
+    # both module globals restored after the test, whatever set_directory did meanwhile
     monkeypatch.setattr(_trace_cache, "_directory", tmp_path / "traces")
+    monkeypatch.setattr(_trace_cache, "_max_bytes", _trace_cache.MAX_BYTES)
     return tmp_path / "traces"
 
 
@@ -71,36 +73,30 @@ def _entry_sizes(cache):
     return {p.name: p.stat().st_size for p in cache.glob("*.jaxexport")}
 
 
-def test_the_directory_is_bounded_least_recently_used_first(tmp_path):
+def test_the_directory_is_bounded_least_recently_used_first(cache):
     import os
 
-    cache = tmp_path / "traces"
-    saved = (_trace_cache._directory, _trace_cache._max_bytes)
-    try:
-        _trace_cache.set_directory(cache)
-        args = _args()
-        for a in (1, 2):  # two entries, A (a=1) then B (a=2), unbounded so far
-            _trace_cache.exported("f", _fn, args, {"a": a})
-        name_a, name_b = (_trace_cache.key("f", {"a": a}, args) for a in (1, 2))
-        sizes = _entry_sizes(cache)
-        assert set(sizes) == {name_a, name_b}
-        old = 1_000_000_000  # 2001: both entries long unused, B the older
-        os.utime(cache / name_a, (old + 10, old + 10))
-        os.utime(cache / name_b, (old, old))
-        # reading A marks it used; then room for two entries only: writing C evicts B, the least recently used
-        _trace_cache.set_directory(cache, max_bytes=sizes[name_a] + sizes[name_b] + 10)
-        _trace_cache.exported("f", _fn, args, {"a": 1})
-        assert (cache / name_a).stat().st_mtime > old + 10
-        _trace_cache.exported("f", _fn, args, {"a": 3})
-        name_c = _trace_cache.key("f", {"a": 3}, args)
-        assert set(_entry_sizes(cache)) == {name_a, name_c}
-        # a bound below one entry keeps only the entry just written
-        _trace_cache.set_directory(cache, max_bytes=0)
-        exp = _trace_cache.exported("f", _fn, args, {"a": 4})
-        assert set(_entry_sizes(cache)) == {_trace_cache.key("f", {"a": 4}, args)}
-        np.testing.assert_array_equal(exp.call(*args)[0], _fn(*args)[0])
-    finally:
-        _trace_cache._directory, _trace_cache._max_bytes = saved
+    args = _args()
+    for a in (1, 2):  # two entries, A (a=1) then B (a=2), unbounded so far
+        _trace_cache.exported("f", _fn, args, {"a": a})
+    name_a, name_b = (_trace_cache.key("f", {"a": a}, args) for a in (1, 2))
+    sizes = _entry_sizes(cache)
+    assert set(sizes) == {name_a, name_b}
+    old = 1_000_000_000  # 2001: both entries long unused, B the older
+    os.utime(cache / name_a, (old + 10, old + 10))
+    os.utime(cache / name_b, (old, old))
+    # reading A marks it used; then room for two entries only: writing C evicts B, the least recently used
+    _trace_cache.set_directory(cache, max_bytes=sizes[name_a] + sizes[name_b] + 10)
+    _trace_cache.exported("f", _fn, args, {"a": 1})
+    assert (cache / name_a).stat().st_mtime > old + 10
+    _trace_cache.exported("f", _fn, args, {"a": 3})
+    name_c = _trace_cache.key("f", {"a": 3}, args)
+    assert set(_entry_sizes(cache)) == {name_a, name_c}
+    # a bound below one entry keeps only the entry just written
+    _trace_cache.set_directory(cache, max_bytes=0)
+    exp = _trace_cache.exported("f", _fn, args, {"a": 4})
+    assert set(_entry_sizes(cache)) == {_trace_cache.key("f", {"a": 4}, args)}
+    np.testing.assert_array_equal(exp.call(*args)[0], _fn(*args)[0])
 
 
 def test_prune_removes_stale_temporary_files_only(cache):
@@ -116,11 +112,8 @@ def test_prune_removes_stale_temporary_files_only(cache):
 
 
 @pytest.mark.parametrize("bad", [-1, 1.5, True, "1"])
-def test_set_directory_rejects_a_bad_bound(bad, tmp_path):
+def test_set_directory_rejects_a_bad_bound(bad, cache):
     saved = (_trace_cache._directory, _trace_cache._max_bytes)
-    try:
-        with pytest.raises(ValueError, match="max_bytes"):
-            _trace_cache.set_directory(tmp_path, max_bytes=bad)
-        assert (_trace_cache._directory, _trace_cache._max_bytes) == saved
-    finally:
-        _trace_cache._directory, _trace_cache._max_bytes = saved
+    with pytest.raises(ValueError, match="max_bytes"):
+        _trace_cache.set_directory(cache / "other", max_bytes=bad)
+    assert (_trace_cache._directory, _trace_cache._max_bytes) == saved
