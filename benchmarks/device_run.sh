@@ -9,7 +9,8 @@
 #   f32lanes, mjx, table, baseline (run 2026-12-15 20:12 on one H100: baseline ran out of its then 120 s in 4b),
 #   mjx, f32lanes (run 2026-12-15 22:30 on one H100), batches4b (run 2026-12-15 22:57 on one H200),
 #   mjx, f32lanes4b (run 2026-12-17 08:51 on one H200; f32lanes4b again with stall_rtol 1e-7 for comparison),
-#   f32, lanes and synergy (not yet run); mjxlanes and tick (written 2026-12-17, no GPU came: not yet run), repro (written 2026-12-17)
+#   f32, lanes and synergy (not yet run); mjxlanes and tick (written 2026-12-17, no GPU came: not yet run), repro (written 2026-12-17),
+#   baseline40 and flags (written 2026-12-18)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -81,6 +82,12 @@ case ",$STEPS," in *,f32lanes4b,*)  # the 4b half of f32lanes, on its own
   run 300 -m benchmarks.scipy_baseline --problems 4b --batches 16384 --float32 --float32-batches 16384 --stream 4 \
       --scipy-restarts 10 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
       --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes_4b.json" ;; esac
+case ",$STEPS," in *,baseline40,*)  # f32lanes with 40 SLSQP restarts (as the CPU baseline since 2026-12-17)
+  run 480 -m benchmarks.scipy_baseline --problems 4a,4b --batches 16384 --float32 --float32-batches 16384 --stream 4 \
+      --scipy-restarts 40 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
+      --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes_40.json" ;; esac
+case ",$STEPS," in *,flags,*)  # which XLA_FLAGS graspjax sets on this jax (is the CPU YNNPACK flag found?)
+  python3 -c "import graspjax, os; print('XLA_FLAGS after import:', os.environ.get('XLA_FLAGS'))" 2>&1 | tail -3 ;; esac
 case ",$STEPS," in *,synergy,*)  # ch. 5 and the synergistic ch. 6 hand with the current posture set
   run 300 -m benchmarks.grasp_sweep --restarts 1024 --chunk 1024 --experiments 5,6s --modes thesis,physical \
       --bilevel-restarts 0 --out "$OUT/grasp_sweep_gpu_synergy.json" ;; esac
