@@ -32,7 +32,8 @@ table                     keys
 ``[constraints]``         ``finger_gap`` [m] (the thesis' finger succession: neighbouring contacts
                           at least this far apart, in the order index-middle-ring-pinky along the
                           hand's spread axis)
-``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty``,
+``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty`` (the
+                          initial AL penalty ρ₀, or "auto": :func:`initial_penalty`),
                           ``growth``, ``lanes`` (0: one solver lane per restart of a chunk; N: the
                           chunk's restarts stream through N lanes, a finished lane taking the
                           next restart at once), ``stall_window``, ``stall_rtol`` (an inner solve
@@ -63,7 +64,8 @@ import pathlib
 import tomllib
 from typing import Any
 
-__all__ = ["ConfigError", "SweepConfig", "ContactCheckConfig", "PhysicsConfig", "load_config", "config_from_dict", "config_to_dict", "FORMULATIONS"]
+__all__ = ["ConfigError", "SweepConfig", "ContactCheckConfig", "PhysicsConfig", "load_config", "config_from_dict", "config_to_dict",
+           "initial_penalty", "FORMULATIONS"]
 
 FORMULATIONS = ("surface", "joint", "synergy", "bilevel")
 OBJECT_TYPES = ("cylinder", "sphere", "box", "ellipsoid")
@@ -137,7 +139,7 @@ class SolverConfig:
     outer_iterations: int = 4
     inner_iterations: int = 300
     tol: float = 1e-7
-    penalty: float = 10.0
+    penalty: float | str = "auto"
     growth: float = 10.0
     lanes: int = 0
     stall_window: int = 25
@@ -343,6 +345,12 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:
 
 
 def _convert(table: str, key: str, value, default, where: str):
+    if (table, key) == ("solver", "penalty"):  # "auto" or a number
+        if value == "auto":
+            return value
+        if isinstance(value, str):
+            raise ConfigError(f'{where}: expected "auto" or a number, got the string {value!r}')
+        return _number(value, where)
     shape = _LIST_SHAPES.get((table, key))
     if shape is not None:
         if not isinstance(value, (list, tuple)):
@@ -446,9 +454,10 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
     if s.outer_iterations * s.inner_iterations > MAX_ITERATION_BOUND:
         fail("solver.inner_iterations", f"outer_iterations × inner_iterations must be <= {MAX_ITERATION_BOUND:,} "
              "(int32 iteration counters; the history keeps that many values per restart)")
-    if s.tol <= 0 or s.penalty <= 0 or s.growth <= 1:
-        fail("solver.tol" if s.tol <= 0 else "solver.penalty" if s.penalty <= 0 else "solver.growth",
-             "tol and penalty must be > 0, growth > 1")
+    if s.penalty != "auto" and s.penalty <= 0:
+        fail("solver.penalty", 'must be "auto" or a number > 0')
+    if s.tol <= 0 or s.growth <= 1:
+        fail("solver.tol" if s.tol <= 0 else "solver.growth", "tol must be > 0, growth > 1")
     if not 0 <= s.lanes <= MAX_RESTARTS:
         fail("solver.lanes", f"must be between 0 (one lane per restart) and {MAX_RESTARTS:,}")
     if s.stall_window < 0:  # a window longer than an inner solve never closes: no test, as with 0
@@ -474,6 +483,38 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
         cfg.physics.validate(f"{source}: physics")
     except ConfigError as exc:
         raise ConfigError(str(exc)) from None
+
+
+# The initial penalties that [solver] penalty = "auto" picks (initial_penalty says why)
+AUTO_PENALTY = 3.0
+AUTO_PENALTY_HARD = 10.0
+
+
+def initial_penalty(cfg: "SweepConfig") -> float:
+    """The initial augmented-Lagrangian penalty ρ₀ of a sweep (``[solver] penalty``).
+
+    A number is used as it is. ``"auto"`` (the default) picks ρ₀ by problem class, from A/B runs on
+    the same random starts (2-core AMD EPYC, float64; not a thesis setting, the thesis used fmincon):
+
+    - **3** for the surface (4a), joint (4b) and bilevel formulations without pushes, ch. 6's task
+      objective included. 4a under the thesis' constraints, 1024 restarts: 21 % fewer L-BFGS steps, 980 against
+      966 feasible, 62.6 against 51.2 feasible grasps/s; 4b: 14 % fewer steps, 80.3 against 69.5/s.
+      With non-penetration, 128 restarts: 4a 48 against 39 feasible, 4b ⌀6 cm 78 against 73, ch. 6 task
+      89 against 61, the default sweep (256 restarts) 172 against 143. The ⌀4 cm sphere 89 against 87,
+      the default box 81 against 77, the default ellipsoid 87 against 88, with equal best F; the
+      bilevel ⌀4 cm cylinder 43 against 43 (median F 1.134 against 1.155 N) in 5 % fewer steps.
+    - **10** with pushes in the objective (``[objective] disturbance`` > 0): the epigraph rows of the
+      pushes did not reach the worst push's optimum with 3 (a feasible lane's t ended 1.1 % above it),
+      and the ⌀4 cm sphere with pushes found 23 feasible grasps against 42 with 10.
+    - **10** for the synergy formulation (ch. 5, ch. 6 with synergies: 36 against 35 and 17 against 22
+      feasible with 3, no gain).
+    """
+    p = cfg.solver.penalty
+    if p != "auto":
+        return float(p)
+    if cfg.objective.disturbance > 0 or cfg.problem.formulation == "synergy":
+        return AUTO_PENALTY_HARD
+    return AUTO_PENALTY
 
 
 def config_from_dict(user: dict, source: str = "config") -> SweepConfig:

@@ -57,7 +57,7 @@ import numpy as np
 
 from graspjax import _linalg
 from graspjax.augmented_lagrangian import ALResult, ALSettings, ALStatus, al_solve
-from graspjax.config import SweepConfig
+from graspjax.config import SweepConfig, initial_penalty
 from graspjax.contacts import contact_frames, grasp_matrix, hand_object_jacobian
 from graspjax.force_optimization import solve_gfo
 from graspjax.hand_model import HandModel, dlr_hit2
@@ -696,7 +696,7 @@ def _coords_batched(obj, tips):
 def settings_from_config(cfg: SweepConfig, history: bool = True) -> ALSettings:
     s = cfg.solver
     return ALSettings(outer_iterations=s.outer_iterations, inner_iterations=s.inner_iterations, tol=s.tol,
-                      penalty=s.penalty, growth=s.growth, history=history, lanes=s.lanes,
+                      penalty=initial_penalty(cfg), growth=s.growth, history=history, lanes=s.lanes,
                       stall_window=s.stall_window, stall_rtol=s.stall_rtol, polish_steps=s.polish_steps)
 
 

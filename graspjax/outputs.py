@@ -631,7 +631,7 @@ def environment_info() -> dict:
 def sweep_summary(result) -> dict:
     """The JSON summary of a :class:`graspjax.SweepResult` (config, versions, timings, best grasp)."""
     from graspjax.augmented_lagrangian import ALStatus
-    from graspjax.config import config_to_dict
+    from graspjax.config import config_to_dict, initial_penalty
     from graspjax.grasp_optimization import COMPONENTS
 
     cfg = result.config
@@ -657,6 +657,7 @@ def sweep_summary(result) -> dict:
                        "inner_median": float(np.median(result.inner_iterations)),
                        "inner_max": int(np.max(result.inner_iterations)),
                        "inner_bound": cfg.solver.outer_iterations * cfg.solver.inner_iterations},
+        "initial_penalty": initial_penalty(cfg),  # what [solver] penalty (default "auto") resolved to
         "objective": {"best": float(obj_feas.min()) if obj_feas.size else None,
                       "median_feasible": float(np.median(obj_feas)) if obj_feas.size else None},
         "F": {"best": float(np.min(result.components[feas, 0])) if feas.any() else None,

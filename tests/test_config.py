@@ -22,6 +22,25 @@ def test_default_file_is_the_builtin_default():
     assert load_config(CONFIGS / "default.toml") == SweepConfig() == load_config(None)
 
 
+def test_auto_penalty_by_problem_class():
+    """[solver] penalty = "auto" (the default): 3 for 4a, 4b and bilevel without pushes, 10 with pushes
+    or synergies; a number is used as it is and reaches the solver's settings."""
+    from graspjax.config import initial_penalty
+    from graspjax.grasp_optimization import settings_from_config
+
+    assert SweepConfig().solver.penalty == "auto"
+    assert initial_penalty(SweepConfig()) == 3.0
+    for name in ("ch4a_surface_cylinder_4cm", "ch4b_joint_cylinder_6cm", "ch6_task_cylinder_4cm", "bilevel_cylinder_4cm"):
+        assert initial_penalty(load_config(CONFIGS / f"{name}.toml")) == 3.0, name
+    for name in ("sphere_4cm_push", "ch5_synergy_cylinder_6cm", "ch6_task_synergy_cylinder_4cm"):
+        assert initial_penalty(load_config(CONFIGS / f"{name}.toml")) == 10.0, name
+    assert initial_penalty(SweepConfig().replace(objective={"disturbance": 0.5})) == 10.0
+    cfg = SweepConfig().replace(solver={"penalty": 7})
+    assert cfg.solver.penalty == 7.0 and initial_penalty(cfg) == 7.0
+    assert settings_from_config(cfg).penalty == 7.0
+    assert settings_from_config(SweepConfig()).penalty == 3.0
+
+
 def test_round_trip():
     cfg = load_config(CONFIGS / "ch6_task_cylinder_4cm.toml")
     assert config_from_dict(config_to_dict(cfg)) == cfg
@@ -51,6 +70,9 @@ def test_round_trip():
         ("[problem]\nclearance = 'mjx'\nnon_penetration = false\n[hand]\nfingertip_radius = 0.0\n",
          r"bad\.toml: problem\.clearance: 'mjx' is a non-penetration model"),
         ("[solver]\nlanes = -4\n", r"bad\.toml: solver\.lanes: must be between 0"),
+        ("[solver]\npenalty = 'fast'\n", r"bad\.toml: solver\.penalty: expected \"auto\" or a number, got the string 'fast'"),
+        ("[solver]\npenalty = 0.0\n", r"bad\.toml: solver\.penalty: must be \"auto\" or a number > 0"),
+        ("[solver]\npenalty = true\n", r"bad\.toml: solver\.penalty: expected a number, got bool"),
         ("[solver]\nstall_window = -1\n", r"bad\.toml: solver\.stall_window: must be >= 0"),
         ("[solver]\nstall_rtol = -1e-7\n", r"bad\.toml: solver\.stall_rtol: must be a finite number >= 0"),
         ("[objective]\ndisturbance = -1.0\n", r"bad\.toml: objective\.disturbance: weights must be >= 0"),

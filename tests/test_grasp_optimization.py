@@ -259,8 +259,9 @@ def test_push_objective_is_the_worst_push_gfo():
     """
     cfg = _small("ch4b_joint_cylinder_4cm.toml", **THESIS, objective={"disturbance": 1.0},
                  sweep={"restarts": 4, "seed": 1},
-                 # penalty 10, not the 4b config's 3: with 3 a feasible lane's t ended 1.1 % above the worst optimum
-                 solver={"outer_iterations": 8, "inner_iterations": 300, "penalty": 10.0})
+                 solver={"outer_iterations": 8, "inner_iterations": 300})
+    # "auto" picks 10 with pushes (with 3 a feasible lane's t ended 1.1 % above the worst optimum)
+    assert graspjax.config.initial_penalty(cfg) == 10.0
     res = sweep(cfg, history=False)
     assert res.feasible.sum() >= 2
     obj = build_problem(cfg).obj

@@ -158,7 +158,7 @@ TABLE_VALUES = {
     "contact": {"mu": st.floats(0.01, 5.0), "gravity": st.lists(st.floats(-20.0, 20.0), min_size=3, max_size=3)},
     "constraints": {"finger_gap": st.floats(0.0, 0.05)},
     "solver": {"outer_iterations": st.integers(1, 50), "inner_iterations": st.integers(1, 1000),
-               "tol": st.floats(1e-14, 1e-2), "penalty": st.floats(1e-3, 1e4), "growth": st.floats(1.01, 100.0),
+               "tol": st.floats(1e-14, 1e-2), "penalty": st.one_of(st.just("auto"), st.floats(1e-3, 1e4)), "growth": st.floats(1.01, 100.0),
                "polish_steps": st.integers(0, 100)},
     "sweep": {"restarts": st.integers(1, 100000), "seed": st.integers(0, 2**63), "tilt": st.floats(0.0, 1.0)},
 }
