@@ -12,7 +12,7 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
     L(x; λ, ν, ρ) = z + Σ λ_k h_k + ½ Σ ρ_k h_k² + Σ (max(0, ν_j + ρ_j g_j)² - ν_j²) / (2 ρ_j)
 
 by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and
-Armijo backtracking) in the variables u = x / scale, until ∇L is small or L stalls (per step, or
+an Armijo line search that backtracks by safeguarded quadratic interpolation) in the variables u = x / scale, until ∇L is small or L stalls (per step, or
 over a window of steps), then updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the
 penalty of every constraint whose violation did not shrink by ``reduction`` by ``growth``.
 Finite box bounds become inequality rows of the same Lagrangian.
@@ -71,7 +71,8 @@ class ALSettings(NamedTuple):
       outer_iterations: multiplier/penalty updates (static).
       inner_iterations: L-BFGS steps per outer iteration (static).
       memory: L-BFGS memory (static).
-      linesearch_steps: backtracking steps per L-BFGS step (static); each trial is one tick.
+      linesearch_steps: backtracking steps per L-BFGS step (static); each trial is one tick, the
+        last one taken whatever its decrease (unless it is not finite).
       tol: constraint tolerance on max(|h|, g⁺, bound violation) in the problem's units.
       gtol: inner stopping test on the ∞-norm of ∇_u L.
       ftol: inner stopping test on the relative decrease of L over one step.
@@ -252,7 +253,7 @@ class _Lane(NamedTuple):
     init: jax.Array
     lbfgs: _LBFGSState
     d: jax.Array  # the search direction from u
-    lr: jax.Array  # the step length of the next trial (a search starts at min(1.5 x the last accepted, 1))
+    lr: jax.Array  # the step length of the next trial (a search starts at min(3 x the last accepted, 1))
     trial: jax.Array  # trials rejected in this line search
     L: jax.Array
     L_window: jax.Array  # L at the last window boundary of this inner solve (+inf before the first)
@@ -322,15 +323,22 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
 
     value_and_grad = jax.value_and_grad(lagrangian, has_aux=True)
     # the search direction: L-BFGS (_lbfgs_direction), capped at max_step (2-norm in u), a trust
-    # region on every step; the step length: the Armijo backtracking of
-    # optax.scale_by_backtracking_linesearch (same rule and constants: trials from
-    # min(1.5 lr_prev, 1), halved up to linesearch_steps times, the last one taken whatever its
-    # decrease unless it is not finite). One trial per tick, each evaluating L and ∇L, so the
+    # region on every step; the step length: Armijo's sufficient decrease (slope_rtol 1e-4), the
+    # first trial at min(3 lr_prev, 1), a rejected trial lr followed by the minimizer of the
+    # quadratic through L(0), L'(0) and L(lr), kept within [0.1, 0.5] lr (Nocedal & Wright
+    # §3.5), up to linesearch_steps times, the last trial taken whatever its decrease unless it is
+    # not finite. optax.scale_by_backtracking_linesearch's rule (from min(1.5 lr_prev, 1), halving)
+    # cost more ticks for fewer feasible grasps (2-core AMD EPYC, float64, same starts; ticks and
+    # feasible restarts, the rule before -> this one): 4a thesis' constraints, 256 starts 132 713 ->
+    # 113 094 ticks, 246 -> 252 feasible; 4b 160 880 -> 144 865, 251 -> 254; with non-penetration,
+    # 128 starts, 4a 149 022 -> 151 937 ticks, 46 -> 55 feasible; 4b 171 770 -> 166 439, 77 -> 85.
+    # Interpolation alone took 4a to 119 687 ticks, a first trial at min(3 lr_prev, 1) alone to
+    # 127 508. One trial per tick, each evaluating L and ∇L, so the
     # accepted trial's gradient is the next step's and a lane that backtracks costs ticks of its
     # own: under vmap a line search in a while_loop ran every lane for as many trials as the
     # lane that needed most (on 4a, B = 16, a tick cost 70 µs per lane against 41 µs with a single
     # trial).
-    slope_rtol, decrease_factor, increase_factor = 1e-4, 0.5, 1.5
+    slope_rtol, increase_factor = 1e-4, 3.0
 
     def start(x0) -> _Lane:
         u0 = (x0 / scale).astype(dtype)
@@ -388,7 +396,14 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         err = jnp.maximum(jnp.where(jnp.isnan(err), jnp.inf, err), 0.0)
         last = s.trial >= settings.linesearch_steps
         accept = (err <= 0.0) | last
-        backtrack = s._replace(lr=decrease_factor * s.lr, trial=s.trial + 1)
+        # the next trial: the quadratic's minimizer, -L'(0) lr² / (2 (L(lr) - L(0) - L'(0) lr)),
+        # within [0.1, 0.5] lr (halving where the quadratic has no minimum or L(lr) is not finite)
+        slope = jnp.sum(s.d * s.g)
+        curv = L_p - s.L - s.lr * slope
+        ok = (curv > 0.0) & jnp.isfinite(curv)
+        lr_q = -slope * s.lr * s.lr / (2.0 * jnp.where(ok, curv, 1.0))
+        lr_next = jnp.clip(jnp.where(ok & jnp.isfinite(lr_q), lr_q, 0.5 * s.lr), 0.1 * s.lr, 0.5 * s.lr)
+        backtrack = s._replace(lr=lr_next, trial=s.trial + 1)
         # an accepted trial is a step, unless it or every trial was non-finite: the lane is then
         # frozen at u (status NAN)
         finite = ~(last & jnp.isinf(err)) & jnp.isfinite(L_p) & jnp.all(jnp.isfinite(g_p)) & jnp.all(jnp.isfinite(p))
