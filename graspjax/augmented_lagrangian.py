@@ -12,8 +12,8 @@ multipliers and penalties (Nocedal & Wright, *Numerical Optimization*, §17.4; B
     L(x; λ, ν, ρ) = z + Σ λ_k h_k + ½ Σ ρ_k h_k² + Σ (max(0, ν_j + ρ_j g_j)² - ν_j²) / (2 ρ_j)
 
 by L-BFGS (the two-loop recursion of optax's ``scale_by_lbfgs``, unrolled, with a step cap, and
-an Armijo line search that backtracks by safeguarded quadratic interpolation) in the variables u = x / scale, until ∇L is small or L stalls (per step, or
-over a window of steps), then updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the
+an Armijo line search that backtracks by safeguarded quadratic interpolation) in the variables
+u = x / scale, until ∇L is small or L stalls (per step, or over a window of steps), then updates λ ← λ + ρ h, ν ← max(0, ν + ρ g) and multiplies the
 penalty of every constraint whose violation did not shrink by ``reduction`` by ``growth``.
 Finite box bounds become inequality rows of the same Lagrangian.
 
@@ -333,9 +333,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
     # 113 094 ticks, 246 -> 252 feasible; 4b 160 880 -> 144 865, 251 -> 254; with non-penetration,
     # 128 starts, 4a 149 022 -> 151 937 ticks, 46 -> 55 feasible; 4b 171 770 -> 166 439, 77 -> 85.
     # Interpolation alone took 4a to 119 687 ticks, a first trial at min(3 lr_prev, 1) alone to
-    # 127 508. One trial per tick, each evaluating L and ∇L, so the
-    # accepted trial's gradient is the next step's and a lane that backtracks costs ticks of its
-    # own: under vmap a line search in a while_loop ran every lane for as many trials as the
+    # 127 508. One trial per tick, each evaluating L and ∇L, so the accepted trial's gradient is
+    # the next step's and a lane that backtracks costs ticks of its own: under vmap a line search in a while_loop ran every lane for as many trials as the
     # lane that needed most (on 4a, B = 16, a tick cost 70 µs per lane against 41 µs with a single
     # trial).
     slope_rtol, increase_factor = 1e-4, 3.0

@@ -496,18 +496,19 @@ def initial_penalty(cfg: "SweepConfig") -> float:
     A number is used as it is. ``"auto"`` (the default) picks ρ₀ by problem class, from A/B runs on
     the same random starts (2-core AMD EPYC, float64; not a thesis setting, the thesis used fmincon):
 
-    - **3** for the surface (4a), joint (4b) and bilevel formulations without pushes, ch. 6's task
-      objective included. 4a under the thesis' constraints, 1024 restarts: 21 % fewer L-BFGS steps, 980 against
-      966 feasible, 62.6 against 51.2 feasible grasps/s; 4b: 14 % fewer steps, 80.3 against 69.5/s.
-      With non-penetration, 128 restarts: 4a 48 against 39 feasible, 4b ⌀6 cm 78 against 73, ch. 6 task
-      89 against 61, the default sweep (256 restarts) 172 against 143. The ⌀4 cm sphere 89 against 87,
-      the default box 81 against 77, the default ellipsoid 87 against 88, with equal best F; the
-      bilevel ⌀4 cm cylinder 43 against 43 (median F 1.134 against 1.155 N) in 5 % fewer steps.
-    - **10** with pushes in the objective (``[objective] disturbance`` > 0): the epigraph rows of the
-      pushes did not reach the worst push's optimum with 3 (a feasible lane's t ended 1.1 % above it),
-      and the ⌀4 cm sphere with pushes found 23 feasible grasps against 42 with 10.
-    - **10** for the synergy formulation (ch. 5, ch. 6 with synergies: 36 against 35 and 17 against 22
-      feasible with 3, no gain).
+    - **3** for the surface (4a), joint (4b) and bilevel formulations without pushes, ch. 6's
+      task objective included. 4a under the thesis' constraints, 1024 restarts: 21 % fewer L-BFGS
+      steps, 980 against 966 feasible, 62.6 against 51.2 feasible grasps/s; 4b: 14 % fewer steps,
+      80.3 against 69.5/s. With non-penetration, 128 restarts: 4a 48 against 39 feasible, 4b ⌀6 cm
+      78 against 73, ch. 6 task 89 against 61, the default sweep (256 restarts) 172 against 143,
+      the ⌀4 cm sphere 89 against 87, the default box 81 against 77, the default ellipsoid 87
+      against 88, with equal best F; the bilevel ⌀4 cm cylinder 43 against 43 (median F 1.134
+      against 1.155 N) in 5 % fewer steps. (Measured with the halving line search before f7719ac.)
+    - **10** with pushes in the objective (``[objective] disturbance`` > 0): the epigraph rows of
+      the pushes did not reach the worst push's optimum with 3 (a feasible lane's t ended 1.1 %
+      above it), and the ⌀4 cm sphere with pushes found 23 feasible grasps against 42 with 10.
+    - **10** for the synergy formulation (ch. 5, ch. 6 with synergies: 36 against 35 and 17
+      against 22 feasible with 3, no gain).
     """
     p = cfg.solver.penalty
     if p != "auto":
