@@ -68,12 +68,14 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
-    """On a failed test body, run it twice more and add the outcomes to the report (the test
-    still fails): once with the same compiled programs, once after ``jax.clear_caches()`` with
-    the persistent compilation cache off. A flake of the ellipsoid tests (a wrong value from one
-    jitted program, seen in about every second full run, never alone) is then told apart: a
-    one-off runtime fault (the first rerun passes), a bad executable (only the fresh compile
-    passes) or a deterministic failure (both fail). Function-scoped fixtures are reused, so a
+    """On a failed test body, run it three times more and add the outcomes to the report (the
+    test still fails): once with the same compiled programs, once after ``jax.clear_caches()``
+    with the persistent compilation cache on (what the shared cache holds is reloaded, a miss
+    recompiles), once after another ``jax.clear_caches()`` with that cache off. A flake of the
+    ellipsoid tests (a wrong value from one jitted program, seen in about one full run in five,
+    never alone) is then told apart: a one-off runtime fault (the first rerun passes), a bad
+    executable in memory (the reload passes), a bad entry of the shared cache (only the fresh
+    compile passes) or a deterministic failure (all fail). Function-scoped fixtures are reused, so a
     test drawing from ``rng`` reruns on new draws. Only for bodies under 30 s;
     GRASPJAX_TEST_RERUN_DIAGNOSIS=0 turns it off."""
     outcome = yield
@@ -92,6 +94,8 @@ def pytest_runtest_makereport(item, call):
 
     same = rerun()
     cache_on = jax.config.jax_enable_compilation_cache
+    jax.clear_caches()
+    reloaded = rerun() if cache_on and jax.config.jax_compilation_cache_dir else "not run (no persistent cache)"
     try:
         jax.clear_caches()
         jax.config.update("jax_enable_compilation_cache", False)
@@ -99,9 +103,12 @@ def pytest_runtest_makereport(item, call):
     finally:
         jax.config.update("jax_enable_compilation_cache", cache_on)
     verdict = ("a one-off runtime fault" if same == "passed" else
+               "a bad executable in memory" if reloaded == "passed" and fresh == "passed" else
+               "a bad entry of the persistent cache" if fresh == "passed" and reloaded.startswith("failed") else
                "a bad executable (in memory or from the persistent cache)" if fresh == "passed" else
                "deterministic")
-    text = f"same programs: {same}; freshly compiled, no persistent cache: {fresh} -> {verdict}"
+    text = (f"same programs: {same}; reloaded (persistent cache on, a miss recompiles): {reloaded}; "
+            f"freshly compiled, no persistent cache: {fresh} -> {verdict}")
     report.sections.append(("rerun diagnosis", text))
 
 
