@@ -391,13 +391,13 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
                            converged=small_grad,
                            bad=~jnp.isfinite(L_p) | ~jnp.all(jnp.isfinite(g_p)), init=jnp.zeros((), bool))
         # a trial: Armijo's sufficient decrease, or the last trial
-        err = L_p - s.L - s.lr * slope_rtol * jnp.sum(s.d * s.g)  # elementwise: no reduced-precision dot on GPUs
+        slope = jnp.sum(s.d * s.g)  # L'(0) along d; elementwise: no reduced-precision dot on GPUs
+        err = L_p - s.L - s.lr * slope_rtol * slope
         err = jnp.maximum(jnp.where(jnp.isnan(err), jnp.inf, err), 0.0)
         last = s.trial >= settings.linesearch_steps
         accept = (err <= 0.0) | last
         # the next trial: the quadratic's minimizer, -L'(0) lr² / (2 (L(lr) - L(0) - L'(0) lr)),
         # within [0.1, 0.5] lr (halving where the quadratic has no minimum or L(lr) is not finite)
-        slope = jnp.sum(s.d * s.g)
         curv = L_p - s.L - s.lr * slope
         ok = (curv > 0.0) & jnp.isfinite(curv)
         lr_q = -slope * s.lr * s.lr / (2.0 * jnp.where(ok, curv, 1.0))

@@ -258,8 +258,7 @@ def test_push_objective_is_the_worst_push_gfo():
     feasibility, which the independent check confirms, not for status "converged".
     """
     cfg = _small("ch4b_joint_cylinder_4cm.toml", **THESIS, objective={"disturbance": 1.0},
-                 sweep={"restarts": 4, "seed": 1},
-                 solver={"outer_iterations": 8, "inner_iterations": 300})
+                 sweep={"restarts": 4, "seed": 1}, solver={"outer_iterations": 8, "inner_iterations": 300})
     # "auto" picks 10 with pushes (with 3 a feasible lane's t ended 1.1 % above the worst optimum)
     assert graspjax.config.initial_penalty(cfg) == 10.0
     res = sweep(cfg, history=False)
