@@ -24,10 +24,19 @@ by up to 2x within minutes, and a baseline timed only in a slow spell would flat
 Peak memory: device ``memory_stats()`` where the backend has them (GPU), else the
 process' peak RSS (monotone over the run: read it as "up to this row").
 
+Cores. Issue 6 compares graspjax on the whole machine with SLSQP on one CPU core. The SciPy
+baselines therefore run in a child process confined to one core from its start
+(:func:`scipy_section_one_core`; ``--scipy-cores all`` runs them in this process instead): on
+the 2-core machine, unconfined, XLA spread each of their small jitted evaluations over both
+cores and SLSQP took ~1.8x longer than on one core of its own. On a CPU host graspjax runs on
+``--cpu-devices`` CPU devices (default: one per core; the sweep's ``--devices N``), each with
+its share of the lanes: one CPU device kept ~1.2 of the 2 cores busy.
+
     python -m benchmarks.scipy_baseline                               # 4a, 4b, thesis constraints
     python -m benchmarks.scipy_baseline --batches 1,16,256,4096,65536 --float32   # on a GPU
     python -m benchmarks.scipy_baseline --problems 4b --scipy-restarts 4 --batches 1,16 --quick
     python -m benchmarks.scipy_baseline --mode physical               # with non-penetration
+    python -m benchmarks.scipy_baseline --cpu-devices 1 --scipy-cores all   # as measured before 2026-12-18
 
 Writes ``benchmarks/results/scipy_baseline_<backend>_<mode>.json`` and a PNG of feasible grasps
 per second against batch size beside it.
@@ -35,7 +44,9 @@ per second against batch size beside it.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
+import os
 import pathlib
 import resource
 import statistics
@@ -84,6 +95,23 @@ def problem_config(name: str, mode: str):
     elif mode != "physical":
         raise ValueError(f"mode: expected 'thesis' or 'physical', got {mode!r}")
     return cfg
+
+
+def set_cpu_devices(n: int | None) -> int:
+    """Ask for ``n`` CPU devices (default: one per core this process may use) before JAX starts
+    its backends; returns the count JAX will see on a CPU-only host. One CPU device runs a batch on
+    XLA's thread pool, which leaves a 2-core machine's second core mostly idle for the lane
+    programs here (4a, 16 lanes: 1.2 cores busy, and as fast on one core); D devices run D
+    batches at once, one thread each. An accelerator host ignores it (graspjax runs on the GPU)."""
+    if n is None:
+        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if n < 1:
+        raise ValueError(f"cpu_devices: must be >= 1, got {n}")
+    try:
+        jax.config.update("jax_num_cpu_devices", int(n))
+    except RuntimeError:  # the backends have started (a caller in this process used JAX already)
+        pass
+    return len(jax.devices("cpu"))
 
 
 def _cpu():
@@ -403,6 +431,105 @@ def baseline_feasible_per_s(s: dict) -> float:
     return max(s["feasible_per_s"], again["feasible_per_s"]) if again else s["feasible_per_s"]
 
 
+def scipy_section(spec: dict, x0: np.ndarray, log=None, retime_of: dict | None = None) -> dict:
+    """Every SciPy variant of ``spec["methods"]`` from the rows of x0 (problem ``spec["problem"]``
+    in ``spec["mode"]``), in this process: the GFO λ start, each method's restarts and their
+    checks. With ``retime_of`` (a first run's ``"scipy"`` dict), time each method again on the same
+    starts instead (the same iterates: checked) and return, per method, what
+    :func:`retime_scipy` returns."""
+    log = log or (lambda msg: None)
+    name = spec["problem"]
+    cfg = problem_config(name, spec["mode"]).replace(sweep={"seed": spec["seed"]})
+    prob64 = build_problem(cfg, dtype=jnp.float64)
+    checker = make_checker(prob64)
+    out = {"scipy": {}, "process": process_info(), "gfo_lambda_start_solved": 0}
+    todo = []
+    for label in [m for m in spec["methods"].split(",") if m]:
+        method, start = METHODS[label]
+        n = spec["trust_constr_restarts"] if method == "trust-constr" else spec["scipy_restarts"]
+        if n > 0 and (retime_of is None or label in retime_of):
+            todo.append((label, method, start, n))
+    if not todo:
+        return out
+    if retime_of is None:
+        log(f"[{name}] λ start from the GFO ...")
+    x0_gfo, solved, gfo_s = gfo_lambda_start(prob64, x0)
+    out["gfo_lambda_start_solved"] = int(solved.sum())
+    sps = {}
+    for label, method, start, n in todo:
+        if method not in sps:
+            t0 = time.perf_counter()
+            sps[method] = sp = ScipyProblem(prob64, hessians=(method == "trust-constr"))
+            sp.compile_s = sp.compile(x0_gfo[0] / sp.scale) + (time.perf_counter() - t0)
+        sp = sps[method]
+        out.update(m_eq=sp.m_eq, m_in=sp.m_in)
+        starts = x0_gfo[:n] if start == "gfo" else x0[:n]
+        gfo_per_start = gfo_s if start == "gfo" else 0.0
+        if retime_of is not None:
+            out["scipy"][label] = retime_scipy(sp, starts, method, spec["maxiter"], gfo_per_start, retime_of[label])
+            continue
+        log(f"[{name}] {label}: compiled in {sp.compile_s:.1f} s; {n} restarts ...")
+        r = scipy_method(sp, starts, method, spec["maxiter"], checker, sp.compile_s, gfo_per_start)
+        r["lambda_start"] = "GFO optimum at the initial contacts" if start == "gfo" else "0 (graspjax's start)"
+        r["variant"] = label
+        out["scipy"][label] = r
+        log(f"[{name}] {label}: feasible {r['feasible']}/{r['restarts']}, best F {r['best_F_N']}, "
+            f"{r['time_per_restart_median_s']:.2f} s/restart (median), {r['feasible_per_s']:.3g} feasible/s")
+    return out
+
+
+def process_info() -> dict:
+    """The cores this process may run on and the threads it has (for the baseline's record)."""
+    info = {"pid": os.getpid()}
+    if hasattr(os, "sched_getaffinity"):
+        info["cores"] = sorted(os.sched_getaffinity(0))
+    try:
+        info["threads"] = len(os.listdir("/proc/self/task"))
+    except OSError:
+        pass
+    return info
+
+
+def scipy_section_one_core(spec: dict, x0: np.ndarray, log=None, retime_of: dict | None = None) -> dict:
+    """:func:`scipy_section` in a child process confined to one core from its start (issue 6: SLSQP
+    on one CPU core), with the CPU backend only. Pinning the threads of a running process instead
+    made SLSQP 10-15x slower (XLA's pool, sized for every core, then fights over one), and letting
+    it run unpinned on the 2-core machine ~1.8x slower than on one core of its own (4b, 10
+    restarts: 0.57-0.85 s against 0.32 s): XLA spreads each small evaluation over both cores. The
+    child reads its starts and writes its result through a temporary directory; its log lines
+    pass through."""
+    import json
+    import subprocess
+    import tempfile
+
+    if not hasattr(os, "sched_setaffinity"):  # no affinity control: this process, as it is
+        return scipy_section(spec, x0, log=log, retime_of=retime_of)
+    core = min(os.sched_getaffinity(0))
+    with tempfile.TemporaryDirectory(prefix="graspjax_scipy_") as tmp:
+        d = pathlib.Path(tmp)
+        np.save(d / "x0.npy", x0)
+        (d / "spec.json").write_text(json.dumps({"spec": spec, "retime_of": retime_of}))
+        env = dict(os.environ, JAX_PLATFORMS="cpu")
+        root = str(pathlib.Path(__file__).resolve().parents[1])
+        env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        # the child confines itself to the core before it imports anything (as `taskset -c core`
+        # would), so XLA sizes its thread pool for one core
+        boot = (f"import os, runpy, sys; os.sched_setaffinity(0, {{{core}}}); "
+                "sys.argv[1:1] = ['--scipy-worker']; runpy.run_module('benchmarks.scipy_baseline', run_name='__main__')")
+        subprocess.run([sys.executable, "-c", boot, str(d)], env=env, check=True)
+        return json.loads((d / "result.json").read_text())
+
+
+def _scipy_worker(directory: str) -> None:
+    import json
+
+    d = pathlib.Path(directory)
+    job = json.loads((d / "spec.json").read_text())
+    out = scipy_section(job["spec"], np.load(d / "x0.npy"), retime_of=job["retime_of"],
+                        log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    write_json_atomic(d / "result.json", out)
+
+
 # --- graspjax --------------------------------------------------------------------------------------
 
 
@@ -433,6 +560,8 @@ def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: in
         else:
             out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream)
     row = _graspjax_row(prob64, *out)
+    D = len(jax.devices())
+    row["devices"] = D if D > 1 and batch % D == 0 and not (batch == 1 and sequential > 1) else 1
     if batch == 1 and sequential > 1:
         row["sequential_starts"] = sequential
     if stream > 1:
@@ -456,7 +585,11 @@ def _run_graspjax_sequential(prob, cfg, x0_all, n, dtype):
 
 def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream=0):
     settings = settings_from_config(cfg, history=False)
-    xs = jnp.asarray(x0_all[:batch * max(stream, 1)], dtype)
+    xs = np.asarray(x0_all[:batch * max(stream, 1)], dtype)
+    devices = jax.devices()
+    if len(devices) > 1 and batch % len(devices) == 0:  # a share of the lanes and starts per device
+        return _run_graspjax_devices(prob, settings, xs, batch, dtype, repeats, min_time, stream, devices)
+    xs = jnp.asarray(xs)
     if stream > 1:
         settings = settings._replace(lanes=batch)
     t0 = time.perf_counter()
@@ -471,6 +604,35 @@ def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream=0):
         if len(samples) >= repeats or time.perf_counter() - t_start + samples[-1] > min_time:
             break
     return jax.device_get(out), batch, dtype, settings, compile_s, samples
+
+
+def _run_graspjax_devices(prob, settings, xs, batch, dtype, repeats, min_time, stream, devices):
+    """The same on D devices (``--cpu-devices``: D CPU devices, one thread each): device d runs
+    rows [d N/D, (d+1) N/D) of the starts with batch/D lanes, through the sweep's own
+    :class:`graspjax.sharding.StepRunner` ("replicas": the one-device program on every device), so
+    every start gets the arithmetic of a one-device run with batch/D lanes."""
+    from graspjax.grasp_optimization import _compiled_program, _solve_packed, _split_settings
+    from graspjax.sharding import StepRunner
+
+    D = len(devices)
+    if stream > 1:
+        settings = settings._replace(lanes=batch // D)
+    static, numbers = _split_settings(settings, xs.dtype)
+    runner = StepRunner(functools.partial(_solve_packed, settings=static),
+                        lambda p, x: _compiled_program(p, static, x), devices)
+    t0 = time.perf_counter()
+    runner.compile((prob, numbers), jnp.asarray(xs[: xs.shape[0] // D]))
+    compile_s = time.perf_counter() - t0
+    samples, outs = [], None
+    t_start = time.perf_counter()
+    while True:
+        t0 = time.perf_counter()
+        outs = runner(xs)  # host arrays: every device has finished
+        samples.append(time.perf_counter() - t0)
+        if len(samples) >= repeats or time.perf_counter() - t_start + samples[-1] > min_time:
+            break
+    out = jax.tree.map(lambda *a: np.concatenate(a), *outs)
+    return out, batch, dtype, settings, compile_s, samples
 
 
 def _graspjax_row(prob64, out, batch, dtype, settings, compile_s, samples) -> dict:
@@ -606,10 +768,22 @@ def main(argv=None) -> dict:
     ap.add_argument("--stream", type=int, default=0,
                     help="also run every batch size B >= 2 as B lanes streaming STREAM x B starts ([solver] lanes)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--scipy-cores", default="one", choices=("one", "all"),
+                    help="one (default): the SciPy baselines run in a child process confined to one core; "
+                         "all: in this process, on every core")
+    ap.add_argument("--scipy-worker", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--cpu-devices", type=int, default=None,
+                    help="on a CPU host, graspjax runs on this many CPU devices at once (jax_num_cpu_devices; "
+                         "default: one per core, so both of a 2-core machine's cores work), each with batch/N "
+                         "lanes; 1 = one device (XLA's threads)")
     ap.add_argument("--quick", action="store_true", help="label the run as a quick check (stored as *_quick.json)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/scipy_baseline_<backend>_<mode>.json)")
     ap.add_argument("--no-plot", action="store_true")
     args = ap.parse_args(argv)
+    if args.scipy_worker:
+        _scipy_worker(args.scipy_worker)
+        return {}
+    set_cpu_devices(args.cpu_devices)
 
     batches = [int(b) for b in args.batches.split(",") if b]
     if args.max_batch:
@@ -623,6 +797,7 @@ def main(argv=None) -> dict:
     suffix = "_quick" if args.quick else ""
     out = pathlib.Path(args.out) if args.out else RESULTS / f"scipy_baseline_{backend}_{args.mode}{suffix}.json"
     payload = {"benchmark": "scipy_baseline", "mode": args.mode, "machine": machine_info(), "device": device_info(),
+               "graspjax_devices": [str(d) for d in jax.devices()], "scipy_cores": args.scipy_cores,
                "args": vars(args), "floor_N": FLOOR, "problems": {}}
 
     def log(msg):
@@ -632,40 +807,22 @@ def main(argv=None) -> dict:
         cfg = problem_config(name, args.mode).replace(sweep={"seed": args.seed})
         prob64 = build_problem(cfg, dtype=jnp.float64)
         x0_all, _, _ = initial_guesses(prob64, cfg, n_all, args.seed)
-        checker = make_checker(prob64)
         entry = {"config": PROBLEMS[name], "formulation": cfg.problem.formulation,
                  "non_penetration": cfg.problem.non_penetration, "n_x": int(x0_all.shape[1]),
                  "starts": "initial_guesses(prob, cfg, %d, seed=%d); SciPy: the first rows" % (n_all, args.seed),
                  "scipy": {}, "graspjax": []}
-        # SciPy, one restart at a time, CPU, float64
+        # SciPy, one restart at a time, CPU, float64, on one core
         n_sp = max(args.scipy_restarts, args.trust_constr_restarts)
-        retime = {}  # label: what it takes to time that baseline again after graspjax
+        spec = {"problem": name, "mode": args.mode, "seed": args.seed, "methods": args.methods,
+                "scipy_restarts": args.scipy_restarts, "trust_constr_restarts": args.trust_constr_restarts,
+                "maxiter": args.maxiter}
+        run_section = scipy_section if args.scipy_cores == "all" else scipy_section_one_core
         if n_sp > 0:
-            log(f"[{name}] λ start from the GFO ...")
-            x0_gfo, solved, gfo_s = gfo_lambda_start(prob64, x0_all[:n_sp])
-            entry["gfo_lambda_start_solved"] = int(solved.sum())
-            sps = {}
-            for label in [m for m in args.methods.split(",") if m]:
-                method, start = METHODS[label]
-                n = args.trust_constr_restarts if method == "trust-constr" else args.scipy_restarts
-                if n <= 0:
-                    continue
-                if method not in sps:
-                    t0 = time.perf_counter()
-                    sps[method] = sp = ScipyProblem(prob64, hessians=(method == "trust-constr"))
-                    compile_s = sp.compile(x0_gfo[0] / sp.scale) + (time.perf_counter() - t0)
-                    sp.compile_s = compile_s
-                sp = sps[method]
-                entry.update(m_eq=sp.m_eq, m_in=sp.m_in)
-                log(f"[{name}] {label}: compiled in {sp.compile_s:.1f} s; {n} restarts ...")
-                starts = x0_gfo[:n] if start == "gfo" else x0_all[:n]
-                r = scipy_method(sp, starts, method, args.maxiter, checker, sp.compile_s, gfo_s if start == "gfo" else 0.0)
-                r["lambda_start"] = "GFO optimum at the initial contacts" if start == "gfo" else "0 (graspjax's start)"
-                r["variant"] = label
-                entry["scipy"][label] = r
-                retime[label] = (sp, starts, method, gfo_s if start == "gfo" else 0.0)
-                log(f"[{name}] {label}: feasible {r['feasible']}/{r['restarts']}, best F {r['best_F_N']}, "
-                    f"{r['time_per_restart_median_s']:.2f} s/restart (median), {r['feasible_per_s']:.3g} feasible/s")
+            sec = run_section(spec, x0_all[:n_sp], log=log)
+            entry["gfo_lambda_start_solved"] = sec["gfo_lambda_start_solved"]
+            entry.update(m_eq=sec["m_eq"], m_in=sec["m_in"])
+            entry["scipy"] = sec["scipy"]
+            entry["scipy_process"] = sec["process"]
         # graspjax, all lanes at once
         runs = [(dtype, b, k) for dtype, bs in ((jnp.float64, batches), (jnp.float32, b32)) for b in bs
                 for k in ((0, args.stream) if args.stream > 1 and b >= 2 else (0,))]
@@ -684,10 +841,11 @@ def main(argv=None) -> dict:
         # the baselines once more, after graspjax: this machine's speed drifts by up to 2x within
         # minutes, so each baseline is timed on both sides of graspjax's runs and the ratios use
         # the faster of the two timings
-        for label, (sp, starts, method, gfo_per_start) in retime.items():
-            entry["scipy"][label]["retimed_after_graspjax"] = retime_scipy(sp, starts, method, args.maxiter, gfo_per_start,
-                                                                         entry["scipy"][label])
-            log(f"[{name}] {label} again: {entry['scipy'][label]['retimed_after_graspjax']['feasible_per_s']:.3g} feasible/s")
+        if n_sp > 0:
+            again = run_section(spec, x0_all[:n_sp], log=log, retime_of=entry["scipy"])
+            for label, r in again["scipy"].items():
+                entry["scipy"][label]["retimed_after_graspjax"] = r
+                log(f"[{name}] {label} again: {r['feasible_per_s']:.3g} feasible/s")
         if args.objects:
             radii = [float(r) for r in args.objects.split(",") if r]
             log(f"[{name}] graspjax, one batch over cylinders of radii {radii} ...")

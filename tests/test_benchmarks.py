@@ -76,6 +76,19 @@ def test_ratios_use_the_faster_baseline_timing():
     assert [out[f"graspjax_float64/{k}"]["ratio"] for k in "abc"] == [10.0, 10.0, 20.0]
 
 
+@pytest.mark.skipif(not hasattr(os, "sched_getaffinity"), reason="needs Linux's sched_getaffinity")
+def test_scipy_baseline_child_runs_on_one_core():
+    """Issue 6's "SLSQP on one CPU core": the SciPy section's child process may use one core only
+    (the lowest of this process'), from its start; with no method to run it returns at once."""
+    from benchmarks import scipy_baseline as sb
+
+    spec = {"problem": "4b", "mode": "thesis", "seed": 0, "methods": "", "scipy_restarts": 1,
+            "trust_constr_restarts": 0, "maxiter": 1}
+    out = sb.scipy_section_one_core(spec, np.zeros((1, 36)))
+    assert out["process"]["cores"] == [min(os.sched_getaffinity(0))]
+    assert out["process"]["pid"] != os.getpid() and out["scipy"] == {}
+
+
 @pytest.mark.skipif(not os.environ.get("GRASPJAX_BENCH_TESTS"),
                     reason="~22 s on the 2-core CPU (JAX compile of the Jacobian and the checks), over CI's "
                            "budget for this file; set GRASPJAX_BENCH_TESTS=1 to run it")
