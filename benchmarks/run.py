@@ -195,8 +195,10 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
               "| compile [s] | median iterations | feasible grasps / s |",
               "|---|---|---|---|---|---|---|---|---|---|"]
     for name, p in d["problems"].items():
+        cores = p.get("scipy_process", {}).get("cores")
+        where = f", on core {cores[0]} alone" if cores and len(cores) == 1 else ""
         for meth, s in p.get("scipy", {}).items():
-            lines.append(f"| {name} | SciPy {meth} (λ start: {s.get('lambda_start', 'GFO')}), one at a time "
+            lines.append(f"| {name} | SciPy {meth} (λ start: {s.get('lambda_start', 'GFO')}), one at a time{where} "
                          f"| {s['restarts']} | {_n(s['feasible_fraction'], '{:.2f}')} | {_n(s['best_F_N'])} "
                          f"| {_n(s['median_F_N'])} | {_n(s['time_per_restart_median_s'], '{:.3g}')} "
                          f"| {_n(s['compile_s'], '{:.1f}')} | {_n(s['median_nit'], '{:.0f}')} "
@@ -206,6 +208,8 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
         for r in p.get("graspjax", []):
             how = (f"batch 1, {r['restarts']} starts one after another" if r["batch"] == 1 and r["restarts"] > 1
                    else f"streamed through {r['lanes']} lanes" if r.get("lanes") else "batched")
+            if r.get("devices", 1) > 1:
+                how += f", on {r['devices']} devices ({r['batch'] // r['devices']} lanes each)"
             lines.append(f"| {name} | graspjax {r['dtype']}, {how} | {r['restarts']} ({r['batch']}) "
                          f"| {_n(r['feasible_fraction'], '{:.2f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N'])} "
                          f"| {_n(r['solve_s'] / r['restarts'], '{:.3g}')} (all {_n(r['solve_s'], '{:.3g}')}) "
