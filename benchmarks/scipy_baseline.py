@@ -560,8 +560,7 @@ def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: in
         else:
             out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream)
     row = _graspjax_row(prob64, *out)
-    D = len(jax.devices())
-    row["devices"] = D if D > 1 and batch % D == 0 and not (batch == 1 and sequential > 1) else 1
+    row["devices"] = 1 if batch == 1 and sequential > 1 else len(_devices_for(batch))
     if batch == 1 and sequential > 1:
         row["sequential_starts"] = sequential
     if stream > 1:
@@ -586,8 +585,8 @@ def _run_graspjax_sequential(prob, cfg, x0_all, n, dtype):
 def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream=0):
     settings = settings_from_config(cfg, history=False)
     xs = np.asarray(x0_all[:batch * max(stream, 1)], dtype)
-    devices = jax.devices()
-    if len(devices) > 1 and batch % len(devices) == 0:  # a share of the lanes and starts per device
+    devices = _devices_for(batch)
+    if len(devices) > 1:
         return _run_graspjax_devices(prob, settings, xs, batch, dtype, repeats, min_time, stream, devices)
     xs = jnp.asarray(xs)
     if stream > 1:
@@ -604,6 +603,13 @@ def _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream=0):
         if len(samples) >= repeats or time.perf_counter() - t_start + samples[-1] > min_time:
             break
     return jax.device_get(out), batch, dtype, settings, compile_s, samples
+
+
+def _devices_for(batch: int) -> list:
+    """The devices a graspjax row runs on: every device of the default backend where they can
+    share the batch's lanes evenly, else the first one."""
+    devices = jax.devices()
+    return devices if len(devices) > 1 and batch % len(devices) == 0 else devices[:1]
 
 
 def _run_graspjax_devices(prob, settings, xs, batch, dtype, repeats, min_time, stream, devices):
