@@ -102,7 +102,11 @@ def set_cpu_devices(n: int | None) -> int:
     its backends; returns the count JAX will see on a CPU-only host. One CPU device runs a batch on
     XLA's thread pool, which leaves a 2-core machine's second core mostly idle for the lane
     programs here (4a, 16 lanes: 1.2 cores busy, and as fast on one core); D devices run D
-    batches at once, one thread each. An accelerator host ignores it (graspjax runs on the GPU)."""
+    batches at once, one thread each. An accelerator host ignores it (graspjax runs on the GPU).
+    As in ``graspjax sweep --devices``, a device count the user set in ``XLA_FLAGS``
+    (``--xla_force_host_platform_device_count``) stands unless ``n`` is given."""
+    if n is None and "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+        return len(jax.devices("cpu"))
     if n is None:
         n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if n < 1:
