@@ -77,6 +77,7 @@ from graspjax.grasp_optimization import (  # noqa: E402
     variable_bounds_and_scale,
 )
 from graspjax.outputs import write_json_atomic  # noqa: E402
+from graspjax.sharding import request_cpu_devices  # noqa: E402
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 PROBLEMS = {"4a": "ch4a_surface_cylinder_4cm.toml", "4b": "ch4b_joint_cylinder_4cm.toml"}
@@ -103,18 +104,12 @@ def set_cpu_devices(n: int | None) -> int:
     XLA's thread pool, which leaves a 2-core machine's second core mostly idle for the lane
     programs here (4a, 16 lanes: 1.2 cores busy, and as fast on one core); D devices run D
     batches at once, one thread each. An accelerator host ignores it (graspjax runs on the GPU).
-    As in ``graspjax sweep --devices``, a device count the user set in ``XLA_FLAGS``
-    (``--xla_force_host_platform_device_count``) stands unless ``n`` is given."""
-    if n is None and "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
-        return len(jax.devices("cpu"))
-    if n is None:
-        n = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if n < 1:
+    As in ``graspjax sweep --devices`` (the same :func:`graspjax.sharding.request_cpu_devices`), a
+    device count the user set in ``XLA_FLAGS`` (``--xla_force_host_platform_device_count``) stands
+    unless ``n`` is given."""
+    if n is not None and n < 1:
         raise ValueError(f"cpu_devices: must be >= 1, got {n}")
-    try:
-        jax.config.update("jax_num_cpu_devices", int(n))
-    except RuntimeError:  # the backends have started (a caller in this process used JAX already)
-        pass
+    request_cpu_devices("all" if n is None else n, override_xla_flags=n is not None)
     return len(jax.devices("cpu"))
 
 

@@ -586,10 +586,6 @@ def _resume_settings(args):
 
 def _setup_devices(args) -> None:
     """--distributed and --devices, before JAX starts its backends."""
-    import os
-
-    import jax
-
     if args.devices is not None and args.devices != "all":
         try:
             n = int(args.devices)
@@ -601,11 +597,12 @@ def _setup_devices(args) -> None:
         from graspjax.sharding import initialize_distributed
 
         initialize_distributed()
-    if args.devices is not None and "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-        # a CPU has one JAX device unless told otherwise: make one per requested device (per core
-        # for "all"); only the CPU backend reads this, GPUs are unaffected
-        want = (os.cpu_count() or 1) if args.devices == "all" else int(args.devices)
-        jax.config.update("jax_num_cpu_devices", max(want, 1))
+    if args.devices is not None:
+        # a CPU has one JAX device unless told otherwise: one per requested device (per usable
+        # core for "all"); GPUs are unaffected, a device count set in XLA_FLAGS stands
+        from graspjax.sharding import request_cpu_devices
+
+        request_cpu_devices(args.devices)
 
 
 def _cmd_sweep(args) -> int:

@@ -34,6 +34,44 @@ AXIS = "restarts"
 MODES = ("replicas", "spmd")
 
 
+def usable_cores() -> int:
+    """The CPU cores this process may run on (its affinity mask, as ``taskset`` sets it; else
+    ``os.cpu_count()``)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(len(os.sched_getaffinity(0)), 1)
+    return os.cpu_count() or 1
+
+
+def request_cpu_devices(count, *, override_xla_flags: bool = False) -> None:
+    """Ask for ``count`` CPU devices (``"all"``: one per usable core) before JAX starts its
+    backends (it starts none itself). A CPU host has one JAX device unless
+    told otherwise, and one device runs a batch on XLA's thread pool; D devices run D chunks at
+    once (``graspjax sweep --devices``, the baseline's ``--cpu-devices``). Only the CPU backend
+    reads this: an accelerator host's devices are unaffected.
+
+    A device count the user set in ``XLA_FLAGS`` (``--xla_force_host_platform_device_count``)
+    stands unless ``override_xla_flags`` (``jax_num_cpu_devices`` would silently win over it).
+    Once the backends have started (JAX was used already in this process) the count can no
+    longer change and stays as it is."""
+    if count == "all":
+        n = usable_cores()
+    else:
+        try:
+            if isinstance(count, (bool, np.bool_)) or not isinstance(count, (int, np.integer, str)):
+                raise ValueError
+            n = int(count)
+        except ValueError:
+            raise ValueError(f"devices: expected 'all' or a positive integer, got {count!r}") from None
+        if n < 1:
+            raise ValueError(f"devices: must be >= 1, got {count!r}")
+    flag_set = "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+    if override_xla_flags or not flag_set:
+        try:
+            jax.config.update("jax_num_cpu_devices", n)
+        except RuntimeError:  # the backends have started
+            pass
+
+
 def resolve_devices(devices) -> list:
     """The devices of a sweep: None -> the first default device; "all" -> every device of the
     default backend (all hosts); an int N -> the first N; or a sequence of :class:`jax.Device`."""

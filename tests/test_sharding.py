@@ -67,6 +67,33 @@ def test_resolve_devices_forms():
         gj.resolve_devices([jax.devices()[0]] * 2)
 
 
+@pytest.mark.parametrize("bad", [0, -1, "x", True, None, 2.5])
+def test_bad_cpu_device_counts_rejected(bad):
+    with pytest.raises(ValueError, match="devices"):
+        gj.sharding.request_cpu_devices(bad)
+
+
+def test_request_cpu_devices_respects_a_count_set_in_xla_flags():
+    """The count is fixed when JAX starts, so each case is a fresh process: "all" is one device
+    per usable core; a count in XLA_FLAGS stands against a request, unless overridden."""
+    code = ("import sys, jax; from graspjax.sharding import request_cpu_devices, usable_cores; "
+            "n, over = sys.argv[1], sys.argv[2] == '1'; "
+            "request_cpu_devices(n if n == 'all' else int(n), override_xla_flags=over); "
+            "print(len(jax.devices('cpu')), usable_cores())")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    seen = {}
+    for flags, n, over in (("", "all", "0"), ("--xla_force_host_platform_device_count=3", "1", "0"),
+                           ("--xla_force_host_platform_device_count=3", "2", "1")):
+        proc = subprocess.run([sys.executable, "-c", code, n, over], env={**env, "XLA_FLAGS": flags, "JAX_PLATFORMS": "cpu"},
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        seen[(flags != "", n)] = tuple(int(v) for v in proc.stdout.split())
+    devices, cores = seen[(False, "all")]
+    assert devices == cores == len(os.sched_getaffinity(0))
+    assert seen[(True, "1")][0] == 3  # the user's XLA_FLAGS count stands
+    assert seen[(True, "2")][0] == 2  # unless overridden (the baseline's --cpu-devices N)
+
+
 def test_sweep_rejects_bad_sharding_before_work():
     with pytest.raises(ValueError, match="sharding"):
         gj.sweep(restarts=1, sharding="mpi")
