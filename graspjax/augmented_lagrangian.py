@@ -101,6 +101,15 @@ class ALSettings(NamedTuple):
         A positive count streams the starts through that many lanes (static): a lane that
         finishes takes the next start at once, so the batch's cost follows the mean work per
         start rather than the largest. Same result per start either way.
+      handoff_violation: the outer loop also ends once an inner solve has converged with the
+        violation at or below this (0, the default: only at ``tol``); the polish then takes the
+        point the rest of the way, and the status says whether it reached ``tol``. Where the
+        multiplier updates close the last orders of magnitude slowly and the polish closes them
+        in a step or two, this saves the last outer iterations: on the thesis' 4b problem
+        (256 starts, float64) 1e-3 took 17.6 % fewer ticks for 251 instead of 254 feasible grasps.
+        Whether the polish can close the gap depends on the constraints: with the six pushes'
+        epigraph rows in the problem it left 5 of 8 restarts infeasible at 1e-3 (3 without).
+        Needs ``polish_steps`` > 0.
     """
 
     outer_iterations: int = 12
@@ -121,6 +130,7 @@ class ALSettings(NamedTuple):
     lanes: int = 0
     stall_window: int = 25
     stall_rtol: float = 1e-7
+    handoff_violation: float = 0.0
 
 
 class ALHistory(NamedTuple):
@@ -368,7 +378,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         rho_e = jnp.where(grow_e, jnp.minimum(s.rho_e * settings.growth, settings.max_penalty), s.rho_e)
         rho_i = jnp.where(grow_i, jnp.minimum(s.rho_i * settings.growth, settings.max_penalty), s.rho_i)
         step = jnp.max(jnp.abs(s.u - s.u_start))
-        done = (viol <= tol) & (s.converged | (step <= 1e3 * finfo.eps * (1.0 + jnp.max(jnp.abs(s.u)))))
+        done_tol = tol if settings.polish_steps == 0 else jnp.maximum(tol, settings.handoff_violation)
+        done = (viol <= done_tol) & (s.converged | (step <= 1e3 * finfo.eps * (1.0 + jnp.max(jnp.abs(s.u)))))
         s = s._replace(lam=lam, nu=nu, rho_e=rho_e, rho_i=rho_i, viol_e=viol_e, viol_i=viol_i, k=s.k + 1,
                        inner_total=s.inner_total + s.i, u_start=s.u, done=done, stationary=s.converged)
         return s._replace(init=~finished(s))
@@ -583,6 +594,13 @@ def al_solve(fun: Callable, x0, data=None, *, lower=None, upper=None, scale=None
         v = getattr(settings, name)
         if not isinstance(v, int) or isinstance(v, bool) or v < minimum:
             raise ValueError(f"settings.{name}: expected an integer >= {minimum}, got {v!r}")
+    hv = settings.handoff_violation
+    if isinstance(hv, (int, float)) and not isinstance(hv, bool):  # a traced number is the caller's to check
+        if not (math.isfinite(hv) and hv >= 0):
+            raise ValueError(f"settings.handoff_violation: expected a finite number >= 0, got {hv!r}")
+        if hv > 0 and settings.polish_steps == 0:
+            raise ValueError("settings.handoff_violation: needs polish_steps > 0 (the polish takes a handed-off "
+                             "point to tol)")
     n_starts = math.prod(batch)
     if batch and 0 < settings.lanes < n_starts:
         flat = lambda a: a.reshape((n_starts,) + a.shape[len(batch):])  # noqa: E731

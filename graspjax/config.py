@@ -40,7 +40,9 @@ table                     keys
                           stops once L fell by at most stall_rtol × max(1, |L|) over that many
                           steps; window 0 turns the test off), ``polish_steps`` (Gauss-Newton
                           restoration steps onto the active constraints after the last outer
-                          iteration; 0: none, which also compiles faster)
+                          iteration; 0: none, which also compiles faster), ``handoff_violation``
+                          (the outer loop also ends once an inner solve converged with the
+                          violation at most this, and the polish finishes; 0: only at tol)
 ``[contact_check]``       the MJX contact check (:mod:`graspjax.mjx_check`): ``enabled``,
                           ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
                           ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
@@ -145,6 +147,7 @@ class SolverConfig:
     stall_window: int = 25
     stall_rtol: float = 1e-7
     polish_steps: int = 4
+    handoff_violation: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -466,6 +469,10 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
         fail("solver.stall_rtol", "must be a finite number >= 0")
     if not 0 <= s.polish_steps <= 100:
         fail("solver.polish_steps", "must be between 0 (no restoration steps) and 100")
+    if not (math.isfinite(s.handoff_violation) and 0 <= s.handoff_violation <= 1.0):
+        fail("solver.handoff_violation", "must be a number between 0 (off) and 1")
+    if s.handoff_violation > 0 and s.polish_steps == 0:
+        fail("solver.handoff_violation", "needs polish_steps > 0 (the polish takes a handed-off grasp to tol)")
     w = cfg.sweep
     if not 1 <= w.restarts <= MAX_RESTARTS:
         fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")

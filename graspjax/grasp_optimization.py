@@ -697,7 +697,8 @@ def settings_from_config(cfg: SweepConfig, history: bool = True) -> ALSettings:
     s = cfg.solver
     return ALSettings(outer_iterations=s.outer_iterations, inner_iterations=s.inner_iterations, tol=s.tol,
                       penalty=initial_penalty(cfg), growth=s.growth, history=history, lanes=s.lanes,
-                      stall_window=s.stall_window, stall_rtol=s.stall_rtol, polish_steps=s.polish_steps)
+                      stall_window=s.stall_window, stall_rtol=s.stall_rtol, polish_steps=s.polish_steps,
+                      handoff_violation=s.handoff_violation)
 
 
 def solve_grasps(prob: GraspProblem, x0, settings: ALSettings = ALSettings()) -> tuple[ALResult, GraspEvaluation]:
@@ -840,7 +841,7 @@ _COMPILED: dict = {}
 # in them (say, configs with another stall_rtol) run one compilation. Counts and switches fix
 # shapes and loops and stay in the cache key.
 _TRACED_SETTINGS = ("tol", "gtol", "ftol", "penalty", "growth", "reduction", "max_penalty", "max_step",
-                    "active_tol", "stall_rtol")
+                    "active_tol", "stall_rtol", "handoff_violation")
 
 
 def _split_settings(settings: ALSettings, dtype) -> tuple[ALSettings, dict]:

@@ -291,3 +291,36 @@ def test_float32_start_with_float64_outputs_of_fun():
     assert res.x.dtype == jnp.float32 and res.objective.dtype == jnp.float32
     assert np.all(np.asarray(res.status) == ALStatus.CONVERGED)
     np.testing.assert_allclose(np.asarray(res.x), 1.0, atol=1e-5)
+
+
+def test_handoff_ends_the_outer_loop_early_and_the_polish_finishes(batch):
+    """handoff_violation: an outer loop that would go on past a converged inner solve with the
+    violation at most that value stops there instead, and the polish takes the point to tol. The
+    run up to the stop is the run without it, step for step; the objective is SLSQP's optimum to
+    within the cost of stopping early."""
+    x0, d, ref = batch
+    settings = SETTINGS._replace(handoff_violation=1e-3)
+    res = jax.jit(lambda x, dd: al_solve(_rosenbrock, x, dd, lower=jnp.asarray(LOWER), settings=settings))(
+        jnp.asarray(x0), jnp.asarray(d))
+    outer, outer_ref = np.asarray(res.outer_iterations), np.asarray(ref.outer_iterations)
+    assert np.all(outer <= outer_ref) and np.any(outer < outer_ref)
+    assert np.all(np.asarray(res.status) == ALStatus.CONVERGED)
+    assert np.all(np.asarray(res.violation) <= settings.tol)
+    for i in range(len(d)):
+        n = int(res.inner_iterations[i])
+        assert n <= int(ref.inner_iterations[i])
+        np.testing.assert_array_equal(np.asarray(res.history.objective[i, :n]), np.asarray(ref.history.objective[i, :n]))
+        # feasible, so no lower than SLSQP's optimum; stopped short of the multipliers' convergence,
+        # so above it by O(handoff) (here up to 4e-6, with z between 0.09 and 72)
+        z_ref = float(_rosenbrock(jnp.asarray(_slsqp(d[i], [0.5, 0.5])), d[i])[0])
+        assert z_ref - 1e-12 <= float(res.objective[i]) <= z_ref + 1e-5
+    for bad in (-1e-3, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="handoff_violation"):
+            al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(handoff_violation=bad))
+    with pytest.raises(ValueError, match="handoff_violation.*polish_steps"):
+        al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(handoff_violation=1e-3, polish_steps=0))
+    from graspjax import SweepConfig
+    from graspjax.grasp_optimization import settings_from_config
+
+    assert settings_from_config(SweepConfig().replace(solver={"handoff_violation": 1e-4})).handoff_violation == 1e-4
+    assert ALSettings().handoff_violation == SweepConfig().solver.handoff_violation == 0.0

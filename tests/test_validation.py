@@ -62,6 +62,7 @@ BAD_CONFIGS = [
      "object.radius: too large"),
     ("[solver]\nouter_iterations = 1000\ninner_iterations = 10000\n", "solver.inner_iterations: outer_iterations ×"),
     ("[solver]\npolish_steps = -1\n", "solver.polish_steps: must be between 0"),
+    ("[solver]\nhandoff_violation = 1e-3\npolish_steps = 0\n", "solver.handoff_violation: needs polish_steps > 0"),
     ("[problem]\nformulation = 'joint'\nlabel = 3\n", "problem.label: expected a string, got int"),
     ("[sweep]\ncolour = 'red'\n", "unknown key sweep.colour"),
 ]
