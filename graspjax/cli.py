@@ -585,24 +585,21 @@ def _resume_settings(args):
 
 
 def _setup_devices(args) -> None:
-    """--distributed and --devices, before JAX starts its backends."""
-    if args.devices is not None and args.devices != "all":
+    """--devices and --distributed, before JAX starts its backends."""
+    if args.devices is not None:
+        # a CPU has one JAX device unless told otherwise: one per requested device (per usable
+        # core for "all"); GPUs are unaffected, a device count set in XLA_FLAGS stands. The
+        # helper validates the count too, before anything starts
+        from graspjax.sharding import request_cpu_devices
+
         try:
-            n = int(args.devices)
-        except ValueError:
-            raise UsageError(f"--devices: expected 'all' or a positive integer, got {args.devices!r}") from None
-        if n < 1:
-            raise UsageError(f"--devices must be >= 1, got {n}")
+            request_cpu_devices(args.devices)
+        except ValueError as e:
+            raise UsageError(f"--{e}") from None
     if args.distributed:
         from graspjax.sharding import initialize_distributed
 
         initialize_distributed()
-    if args.devices is not None:
-        # a CPU has one JAX device unless told otherwise: one per requested device (per usable
-        # core for "all"); GPUs are unaffected, a device count set in XLA_FLAGS stands
-        from graspjax.sharding import request_cpu_devices
-
-        request_cpu_devices(args.devices)
 
 
 def _cmd_sweep(args) -> int:
