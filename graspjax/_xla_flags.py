@@ -26,16 +26,17 @@
    signed-distance gradients of an ellipsoid's points all came out as the gradient at its centre
    (an exact column of its rotation, identical to 16 digits across different tests), and a box's
    likewise; a recompile of the same program was right. Looping the clearance and kinematics
-   test files two at a time failed 6 runs of 19 with XLA:CPU's fusion emitters and 0 of 16
-   without them (2026-12-18). Without
-   them XLA:CPU emits fusions through its older loop emitter: compiles are shorter and the
-   solver's programs ran about 1.25x faster here, rounding a little differently.
+   test files two at a time failed 6 runs of 19 with XLA:CPU's fusion emitters (2026-12-18)
+   and 1 of 32 without them (0 of 16 that day, 1 of 16 on 2026-12-19, the same wrong gradient):
+   the flag makes the fault rarer, it does not remove it. Without
+   them XLA:CPU emits fusions through its older loop emitter: compiles took about half as long
+   here and a solver tick about as long, rounding a little differently.
 
 Each flag is set through ``XLA_FLAGS`` unless the user has set it either way. XLA aborts on
 flags it does not know, so the YNNPACK and fusion-emitter flags are added only where jaxlib's
 shared libraries hold the flag's name (the YNNPACK flag also only on jaxlib >= 0.10; the jaxlib
-0.10.0 and 0.10.2 libraries were checked to hold both; a later jaxlib that dropped one gets no
-flag rather than an abort at start-up).
+0.10.0 and 0.10.2 libraries were checked to hold the YNNPACK flag, 0.10.2's the fusion-emitter
+flag; a later jaxlib that dropped one gets no flag rather than an abort at start-up).
 """
 
 from __future__ import annotations

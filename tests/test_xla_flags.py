@@ -1,7 +1,7 @@
 """Regression tests for the jaxlib bugs graspjax/_xla_flags.py works around: the LAPACK deadlock,
 YNNPACK's wrong results for large vmapped batches (jax-ml/jax#39103), and the flag that turns off
 XLA:CPU's fusion emitters (whose fault under CPU contention has no test here: it needs a second
-busy process and fails about one run in three, see the module)."""
+busy process and was rare even with the emitters on, see the module)."""
 import os
 import subprocess
 import sys
