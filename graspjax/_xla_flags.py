@@ -1,4 +1,4 @@
-"""XLA:CPU flags graspjax sets before JAX compiles anything, to work around three jaxlib bugs.
+"""XLA:CPU flags graspjax sets before JAX compiles anything, to work around two jaxlib bugs.
 
 1. **LAPACK deadlock** (``--xla_cpu_enable_concurrency_optimized_scheduler=false``). Seen here
    (jax/jaxlib 0.10.2, 2-core machine): a jitted grasp evaluation that holds a determinant and a
@@ -20,23 +20,10 @@
    and grasp matrices of 16 392 random postures) every lane came out bit-identical whether it
    ran in a batch of 16 392 or of 2 048; with it they differed by up to 7e-15.
 
-3. **Wrong programs under CPU contention** (``--xla_cpu_use_fusion_emitters=false``). Seen here
-   (jaxlib 0.10.2, 2 cores) when one process compiled while another kept the other core busy
-   compiling: now and then a freshly compiled program computed as if on other inputs -- the
-   signed-distance gradients of an ellipsoid's points all came out as the gradient at its centre
-   (an exact column of its rotation, identical to 16 digits across different tests), and a box's
-   likewise; a recompile of the same program was right. Looping the clearance and kinematics
-   test files two at a time failed 6 runs of 19 with XLA:CPU's fusion emitters (2026-12-18)
-   and 1 of 32 without them (0 of 16 that day, 1 of 16 on 2026-12-19, the same wrong gradient):
-   the flag makes the fault rarer, it does not remove it. Without
-   them XLA:CPU emits fusions through its older loop emitter: compiles took about half as long
-   here and a solver tick about as long, rounding a little differently.
-
 Each flag is set through ``XLA_FLAGS`` unless the user has set it either way. XLA aborts on
-flags it does not know, so the YNNPACK and fusion-emitter flags are added only where jaxlib's
-shared libraries hold the flag's name (the YNNPACK flag also only on jaxlib >= 0.10; the jaxlib
-0.10.0 and 0.10.2 libraries were checked to hold the YNNPACK flag, 0.10.2's the fusion-emitter
-flag; a later jaxlib that dropped one gets no flag rather than an abort at start-up).
+flags it does not know, so the YNNPACK flag is added only on jaxlib >= 0.10 whose shared
+libraries hold the flag's name (the jaxlib 0.10.0 and 0.10.2 libraries were checked to; a later
+jaxlib that dropped it gets no flag rather than an abort at start-up).
 """
 
 from __future__ import annotations
@@ -51,7 +38,6 @@ import warnings
 
 SCHEDULER_FLAG = "xla_cpu_enable_concurrency_optimized_scheduler"
 YNN_FLAG = "xla_cpu_experimental_ynn_fusion_type"
-FUSION_EMITTERS_FLAG = "xla_cpu_use_fusion_emitters"
 
 
 def _jaxlib_at_least(major: int, minor: int) -> bool:
@@ -90,8 +76,6 @@ def wanted_flags() -> list[str]:
     flags = [f"--{SCHEDULER_FLAG}=false"]
     if _jaxlib_at_least(0, 10) and _jaxlib_knows(YNN_FLAG):
         flags.append(f"--{YNN_FLAG}=")
-    if _jaxlib_knows(FUSION_EMITTERS_FLAG):
-        flags.append(f"--{FUSION_EMITTERS_FLAG}=false")
     return flags
 
 
@@ -107,10 +91,8 @@ def apply() -> None:
         warnings.warn(
             "graspjax was imported after JAX initialized its backends, so it could not set "
             f"XLA_FLAGS={' '.join(missing)}: jitted CPU code with several linear-algebra calls may "
-            "hang (jaxlib LAPACK deadlock), batches of more than 16384 lanes may compute wrong "
-            "results (jaxlib YNNPACK fusion), and programs compiled on a busy CPU may now and then "
-            "compute wrong results (XLA:CPU fusion emitters). Import graspjax first or set the "
-            "flags yourself.",
+            "hang (jaxlib LAPACK deadlock), and batches of more than 16384 lanes may compute wrong "
+            "results (jaxlib YNNPACK fusion). Import graspjax first or set the flags yourself.",
             stacklevel=3,
         )
         return

@@ -1,7 +1,5 @@
-"""Regression tests for the jaxlib bugs graspjax/_xla_flags.py works around: the LAPACK deadlock,
-YNNPACK's wrong results for large vmapped batches (jax-ml/jax#39103), and the flag that turns off
-XLA:CPU's fusion emitters (whose fault under CPU contention has no test here: it needs a second
-busy process and was rare even with the emitters on, see the module)."""
+"""Regression tests for the two jaxlib bugs graspjax/_xla_flags.py works around: the LAPACK deadlock
+and YNNPACK's wrong results for large vmapped batches (jax-ml/jax#39103)."""
 import os
 import subprocess
 import sys
@@ -74,11 +72,8 @@ def test_large_vmapped_batches_are_exact():
 @pytest.mark.parametrize(
     "user_flags, kept, added",
     [
-        ("--xla_cpu_enable_concurrency_optimized_scheduler=true", "scheduler=true",
-         ("ynn_fusion_type=", "fusion_emitters=false")),
-        ("--xla_cpu_experimental_ynn_fusion_type=-reduce", "ynn_fusion_type=-reduce",
-         ("scheduler=false", "fusion_emitters=false")),
-        ("--xla_cpu_use_fusion_emitters=true", "fusion_emitters=true", ("scheduler=false", "ynn_fusion_type=")),
+        ("--xla_cpu_enable_concurrency_optimized_scheduler=true", "scheduler=true", "ynn_fusion_type="),
+        ("--xla_cpu_experimental_ynn_fusion_type=-reduce", "ynn_fusion_type=-reduce", "scheduler=false"),
     ],
 )
 def test_a_user_choice_is_kept(user_flags, kept, added):
@@ -86,9 +81,8 @@ def test_a_user_choice_is_kept(user_flags, kept, added):
     out = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=120,
                          env={**os.environ, "XLA_FLAGS": user_flags})
     flags = out.stdout.split()
-    assert flags[0] == user_flags and len(flags) == 3, flags  # the user's flag untouched, the others added
-    assert flags[0].endswith(kept), flags
-    assert all(flag.endswith(end) for flag, end in zip(flags[1:], added)), flags
+    assert flags[0] == user_flags and len(flags) == 2, flags  # the user's flag untouched, the other one added
+    assert flags[0].endswith(kept) and flags[1].endswith(added), flags
 
 
 def test_flags_are_looked_up_in_jaxlib_before_they_are_added():
@@ -98,7 +92,5 @@ def test_flags_are_looked_up_in_jaxlib_before_they_are_added():
 
     assert _xla_flags._jaxlib_knows(_xla_flags.SCHEDULER_FLAG)
     assert _xla_flags._jaxlib_knows(_xla_flags.YNN_FLAG)
-    assert _xla_flags._jaxlib_knows(_xla_flags.FUSION_EMITTERS_FLAG)
     assert not _xla_flags._jaxlib_knows("xla_cpu_graspjax_no_such_flag")
     assert f"--{_xla_flags.YNN_FLAG}=" in _xla_flags.wanted_flags()
-    assert f"--{_xla_flags.FUSION_EMITTERS_FLAG}=false" in _xla_flags.wanted_flags()
