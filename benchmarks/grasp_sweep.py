@@ -4,18 +4,24 @@ thesis' single-level λ formulation.
 
     python -m benchmarks.grasp_sweep [--restarts 1024] [--experiments 4a,4b,4b6,5,6,6s]
                                      [--modes thesis,physical] [--bilevel-restarts 64] [--chunk N]
+                                     [--physics-best 10] [--cpu-devices N]
 
 "thesis" = the thesis' constraints only (point fingertips, links may pass through the object:
 a reproduction, SPEC §5); "physical" = the configs as shipped (10 mm fingertip spheres, every
-link, the palm and the other fingers clear). Prints a table and writes
-benchmarks/results/grasp_sweep_<backend>.json with the machine and versions. Speed figures are
-medians of one run per row (compile time separate); compare rows of the same run only.
+link, the palm and the other fingers clear). Each row's best ``--physics-best`` feasible grasps
+(by objective) also go through the physics validation (:func:`graspjax.physics.validate_grasps`:
+C MuJoCo, the squeeze and the six pushes), in both modes: in thesis mode that measures how many
+of the reproduction's grasps would hold with real links (where links pass through the object,
+few do). Prints a table and writes benchmarks/results/grasp_sweep_<backend>.json with the
+machine and versions. Speed figures are medians of one run per row (compile time separate);
+compare rows of the same run only.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import pathlib
+import time
 
 import jax
 
@@ -25,7 +31,9 @@ import numpy as np  # noqa: E402
 
 import graspjax  # noqa: E402
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
+from graspjax import physics  # noqa: E402
 from graspjax.config import load_config  # noqa: E402
+from graspjax.grasp_optimization import build_problem  # noqa: E402
 from graspjax.outputs import write_json_atomic  # noqa: E402
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
@@ -40,8 +48,24 @@ EXPERIMENTS = {
 FLOOR = 2.0 / (0.8 * np.sqrt(5.0))
 
 
-def run_one(cfg, chunk):
-    res = graspjax.sweep(cfg, history=False, chunk=chunk)
+def physics_of_best(cfg, res, k: int) -> dict:
+    """The physics validation of the ``k`` best feasible grasps of a sweep (by objective)."""
+    idx = np.flatnonzero(res.feasible)
+    if k <= 0 or idx.size == 0:
+        return {"physics_best_k": 0}
+    top = idx[np.argsort(res.objective[idx], kind="stable")[:k]]
+    prob = build_problem(cfg)
+    t0 = time.perf_counter()
+    rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[top], res.wrist[top], cfg.physics)
+    t = time.perf_counter() - t0
+    return {"physics_best_k": int(top.size), "physics_pass_best_k": float(rep.success.mean()),
+            "physics_best_pass_F_N": (float(res.components[top[rep.success], 0].min()) if rep.success.any() else None),
+            "physics_max_initial_penetration_m": float(np.max(rep.initial_penetration)),
+            "physics_s": t, "physics_grasps_per_s": top.size / t}
+
+
+def run_one(cfg, chunk, physics_best: int = 0, devices=None):
+    res = graspjax.sweep(cfg, history=False, chunk=chunk, devices=devices)
     feas = res.feasible
     F = res.components[:, 0]
     row = {
@@ -61,7 +85,13 @@ def run_one(cfg, chunk):
     }
     if cfg.object.type == "cylinder" and abs(cfg.object.radius - 0.02) < 1e-12:
         row["fraction_at_floor_0.1pct"] = float(np.mean(feas & (F <= FLOOR * 1.001)))
+    row.update(physics_of_best(cfg, res, physics_best))
     return row
+
+
+def _physics_cell(r: dict) -> str:
+    k = r.get("physics_best_k")
+    return f"{round(r['physics_pass_best_k'] * k)}/{k}" if k else "-"
 
 
 def main(argv=None) -> int:
@@ -72,8 +102,23 @@ def main(argv=None) -> int:
     ap.add_argument("--bilevel-restarts", type=int, default=64, help="0 to skip the bilevel comparison")
     ap.add_argument("--chunk", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--physics-best", type=int, default=10,
+                    help="physics-validate each row's best N feasible grasps (0: none)")
+    ap.add_argument("--cpu-devices", default=None, metavar="all|N",
+                    help="on a CPU, spread each sweep's chunks over N CPU devices (graspjax sweep --devices)")
     ap.add_argument("--out", default=None, help="JSON path (default benchmarks/results/grasp_sweep_<backend>.json)")
     args = ap.parse_args(argv)
+    if args.physics_best < 0:
+        ap.error("--physics-best must be >= 0")
+    devices = None
+    if args.cpu_devices is not None:
+        from graspjax.sharding import request_cpu_devices
+
+        try:
+            request_cpu_devices(args.cpu_devices)
+        except ValueError as exc:
+            ap.error(f"--cpu-devices: {exc}")
+        devices = "all"
     rows = []
     out = pathlib.Path(args.out) if args.out else RESULTS / f"grasp_sweep_{jax.default_backend()}.json"
     info = machine_info()
@@ -90,7 +135,8 @@ def main(argv=None) -> int:
         fname, thesis_figure = EXPERIMENTS[key]
         for mode in args.modes.split(","):
             cfg = mode_cfg(load_config(CONFIGS / fname), mode).replace(sweep={"restarts": args.restarts, "seed": args.seed})
-            row = {"experiment": key, "config": fname, "mode": mode, "thesis_figure": thesis_figure, **run_one(cfg, args.chunk)}
+            row = {"experiment": key, "config": fname, "mode": mode, "thesis_figure": thesis_figure,
+                   **run_one(cfg, args.chunk, args.physics_best, devices)}
             rows.append(row)
             print(json.dumps(row), flush=True)
             save()
@@ -99,17 +145,19 @@ def main(argv=None) -> int:
             for fname in ("ch4a_surface_cylinder_4cm.toml", "bilevel_cylinder_4cm.toml"):
                 cfg = mode_cfg(load_config(CONFIGS / fname), mode).replace(
                     sweep={"restarts": args.bilevel_restarts, "seed": args.seed + 1})
-                row = {"experiment": "bilevel-vs-single", "config": fname, "mode": mode, **run_one(cfg, args.chunk)}
+                row = {"experiment": "bilevel-vs-single", "config": fname, "mode": mode,
+                       **run_one(cfg, args.chunk, args.physics_best, devices)}
                 rows.append(row)
                 print(json.dumps(row), flush=True)
                 save()
     print(f"\n{'exp':5s} {'mode':9s} {'N':>5s} {'feasible':>8s} {'best F':>8s} {'median F':>8s} {'at floor':>8s} "
-          f"{'med it':>6s} {'compile':>7s} {'solve':>7s}")
+          f"{'med it':>6s} {'compile':>7s} {'solve':>7s} {'physics':>9s}")
     for r in rows:
         fl = r.get("fraction_at_floor_0.1pct")
         print(f"{r['experiment'][:5]:5s} {r['mode']:9s} {r['restarts']:5d} {r['feasible_fraction']:8.3f} "
               f"{(r['best_F_N'] or float('nan')):8.4f} {(r['median_F_N_feasible'] or float('nan')):8.4f} "
               f"{'' if fl is None else f'{fl:.3f}':>8s} {r['median_iterations']:6.0f} {r['compile_s']:7.1f} {r['solve_s']:7.1f}"
+              f" {_physics_cell(r):>9s}"
               + ("  " + r["config"] if r["experiment"] == "bilevel-vs-single" else ""))
     print(f"wrote {out}")
     return 0
