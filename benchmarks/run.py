@@ -190,12 +190,21 @@ def _batch(ratio: dict) -> str:
     return str(ratio["batch"])
 
 
+def _program_memory(r: dict) -> str:
+    """A graspjax row's compiled program (XLA's memory_analysis, per device): peak, or arguments +
+    outputs + temporaries; – for runs that predate the figure."""
+    if r.get("program_peak_mib") is not None:
+        return _n(r["program_peak_mib"], "{:.3g}")
+    parts = [r.get(k) for k in ("program_argument_mib", "program_output_mib", "program_temp_mib")]
+    return _n(sum(parts), "{:.3g}") if all(v is not None for v in parts) else "–"
+
+
 def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: graspjax vs SciPy, {d['mode']} constraints", "",
              f"Machine: {_machine_line(d['machine'], d.get('device'))}." + (f" {d['note']}" if d.get("note") else ""), ""]
     lines += ["| problem | solver | restarts (batch) | feasible | best F [N] | median F [N] | time / restart [s] "
-              "| compile [s] | median iterations | feasible grasps / s |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "| compile [s] | median iterations | feasible grasps / s | program memory [MiB] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, p in d["problems"].items():
         cores = p.get("scipy_process", {}).get("cores")
         where = f", on core {cores[0]} alone" if cores and len(cores) == 1 else ""
@@ -206,7 +215,7 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {_n(s['compile_s'], '{:.1f}')} | {_n(s['median_nit'], '{:.0f}')} "
                          f"| {_n(s['feasible_per_s'], '{:.3g}')}"
                          + (f" ({s['retimed_after_graspjax']['feasible_per_s']:.3g} timed again after graspjax)"
-                            if s.get("retimed_after_graspjax") else "") + " |")
+                            if s.get("retimed_after_graspjax") else "") + " | – |")
         for r in p.get("graspjax", []):
             how = (f"batch 1, {r['restarts']} starts one after another" if r["batch"] == 1 and r["restarts"] > 1
                    else f"streamed through {r['lanes']} lanes" if r.get("lanes") else "batched")
@@ -216,7 +225,7 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {_n(r['feasible_fraction'], '{:.2f}')} | {_n(r['best_F_N'])} | {_n(r['median_F_N'])} "
                          f"| {_n(r['solve_s'] / r['restarts'], '{:.3g}')} (all {_n(r['solve_s'], '{:.3g}')}) "
                          f"| {_n(r['compile_s'], '{:.1f}')} | {_n(r['median_iterations'], '{:.0f}')} "
-                         f"| {_n(r['feasible_per_s'], '{:.3g}')} |")
+                         f"| {_n(r['feasible_per_s'], '{:.3g}')} | {_program_memory(r)} |")
         mo = p.get("multi_object")
         if mo:
             per = "; ".join(f"r = {r} m: {o['feasible']}/{o['restarts']} feasible, best F {_n(o['best_F_N'])}"
@@ -225,7 +234,7 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
                          f"| {mo['batch']} ({mo['batch']}) | {_n(sum(o['feasible'] for o in mo['per_object']) / mo['batch'], '{:.2f}')} "
                          f"| – | – | {_n(mo['solve_s'] / mo['batch'], '{:.3g}')} (all {_n(mo['solve_s'], '{:.3g}')}) "
                          f"| {_n(mo['compile_s'], '{:.1f}')} | {_n(mo['median_iterations'], '{:.0f}')} "
-                         f"| {_n(mo['feasible_per_s'], '{:.3g}')} |")
+                         f"| {_n(mo['feasible_per_s'], '{:.3g}')} | – |")
     ratios = [(name, k, v) for name, p in d["problems"].items() for k, v in p.get("ratios", {}).items()]
     if ratios:
         lines += ["", "| problem | ratio of feasible grasps / s | value | graspjax batch |", "|---|---|---|---|"]

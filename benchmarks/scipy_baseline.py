@@ -21,8 +21,11 @@ separately; feasible grasps/s of graspjax over those of SLSQP in the same run is
 ratio. The baselines are timed twice, before and after graspjax's runs (same starts, the same
 iterates: checked), and the ratios use the faster of the two timings: this machine's speed drifts
 by up to 2x within minutes, and a baseline timed only in a slow spell would flatter graspjax.
-Peak memory: device ``memory_stats()`` where the backend has them (GPU), else the
-process' peak RSS (monotone over the run: read it as "up to this row").
+Memory: per graspjax row, XLA's own account of the row's compiled program
+(``Compiled.memory_analysis()``: arguments, outputs, temporaries and their peak, per device; on
+several devices each runs its share with the same program); beside it the device's
+``memory_stats()`` peak where the backend has them (GPU) and the process' peak RSS (both
+monotone over the run: read them as "up to this row").
 
 Cores. Issue 6 compares graspjax on the whole machine with SLSQP on one CPU core. The SciPy
 baselines therefore run in a child process confined to one core from its start
@@ -115,6 +118,27 @@ def set_cpu_devices(n: int | None) -> int:
 
 def _cpu():
     return jax.devices("cpu")[0]
+
+
+def program_memory(prob, settings, x_like) -> dict:
+    """XLA's memory account of the compiled solve + check program for starts shaped like
+    ``x_like`` (the cached program of the row just run: no compilation), in MiB."""
+    from graspjax.grasp_optimization import _compiled_program, _split_settings
+
+    static, numbers = _split_settings(settings, x_like.dtype)
+    try:
+        m = _compiled_program((prob, numbers), static, x_like).memory_analysis()
+    except Exception:  # noqa: BLE001 -- a backend without the analysis
+        m = None
+    if m is None:
+        return {}
+    mib = 2.0 ** -20
+    out = {"program_argument_mib": m.argument_size_in_bytes * mib, "program_output_mib": m.output_size_in_bytes * mib,
+           "program_temp_mib": m.temp_size_in_bytes * mib}
+    peak = getattr(m, "peak_memory_in_bytes", None)
+    if peak:
+        out["program_peak_mib"] = peak * mib
+    return out
 
 
 def peak_memory() -> dict:
@@ -556,9 +580,12 @@ def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: in
         prob = prob64 if jnp.dtype(dtype) == jnp.float64 else build_problem(cfg, dtype=dtype)
         if batch == 1 and sequential > 1:
             out = _run_graspjax_sequential(prob, cfg, x0_all, sequential, dtype)
+            rows_per_program = 1
         else:
             out = _run_graspjax(prob, cfg, x0_all, batch, dtype, repeats, min_time, stream)
-    row = _graspjax_row(prob64, *out)
+            rows_per_program = batch * max(stream, 1) // len(_devices_for(batch))
+        memory = program_memory(prob, out[3], jnp.asarray(np.asarray(x0_all[:rows_per_program]), dtype))
+    row = {**_graspjax_row(prob64, *out), **memory}
     row["devices"] = 1 if batch == 1 and sequential > 1 else len(_devices_for(batch))
     if batch == 1 and sequential > 1:
         row["sequential_starts"] = sequential
