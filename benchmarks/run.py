@@ -191,10 +191,9 @@ def _batch(ratio: dict) -> str:
 
 
 def _program_memory(r: dict) -> str:
-    """A graspjax row's compiled program (XLA's memory_analysis, per device): peak, or arguments +
-    outputs + temporaries; – for runs that predate the figure."""
-    if r.get("program_peak_mib") is not None:
-        return _n(r["program_peak_mib"], "{:.3g}")
+    """A graspjax row's compiled program (XLA's memory_analysis, per device): arguments + outputs +
+    temporaries (XLA:CPU's own "peak" came out below its temporaries: not shown); – for runs that
+    predate the figure."""
     parts = [r.get(k) for k in ("program_argument_mib", "program_output_mib", "program_temp_mib")]
     return _n(sum(parts), "{:.3g}") if all(v is not None for v in parts) else "–"
 

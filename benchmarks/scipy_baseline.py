@@ -136,7 +136,7 @@ def program_memory(prob, settings, x_like) -> dict:
     out = {"program_argument_mib": m.argument_size_in_bytes * mib, "program_output_mib": m.output_size_in_bytes * mib,
            "program_temp_mib": m.temp_size_in_bytes * mib}
     peak = getattr(m, "peak_memory_in_bytes", None)
-    if peak:
+    if peak:  # XLA's own figure, kept as reported (on XLA:CPU it came out below the temporaries)
         out["program_peak_mib"] = peak * mib
     return out
 
