@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 
 import graspjax  # noqa: E402
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
+from benchmarks.run import physics_held  # noqa: E402
 from graspjax import physics  # noqa: E402
 from graspjax.config import load_config  # noqa: E402
 from graspjax.grasp_optimization import build_problem  # noqa: E402
@@ -87,11 +88,6 @@ def run_one(cfg, chunk, physics_best: int = 0, devices=None):
         row["fraction_at_floor_0.1pct"] = float(np.mean(feas & (F <= FLOOR * 1.001)))
     row.update(physics_of_best(cfg, res, physics_best))
     return row
-
-
-def _physics_cell(r: dict) -> str:
-    k = r.get("physics_best_k")
-    return f"{round(r['physics_pass_best_k'] * k)}/{k}" if k else "-"
 
 
 def main(argv=None) -> int:
@@ -157,7 +153,7 @@ def main(argv=None) -> int:
         print(f"{r['experiment'][:5]:5s} {r['mode']:9s} {r['restarts']:5d} {r['feasible_fraction']:8.3f} "
               f"{(r['best_F_N'] or float('nan')):8.4f} {(r['median_F_N_feasible'] or float('nan')):8.4f} "
               f"{'' if fl is None else f'{fl:.3f}':>8s} {r['median_iterations']:6.0f} {r['compile_s']:7.1f} {r['solve_s']:7.1f}"
-              f" {_physics_cell(r):>9s}"
+              f" {physics_held(r):>9s}"
               + ("  " + r["config"] if r["experiment"] == "bilevel-vs-single" else ""))
     print(f"wrote {out}")
     return 0

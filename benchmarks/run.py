@@ -241,6 +241,12 @@ def table_scipy_baseline(path: pathlib.Path, d: dict) -> list[str]:
     return lines + [""]
 
 
+def physics_held(r: dict) -> str:
+    """A reproduction row's physics result, "held/k" of its k best grasps; – where none was tested."""
+    k = r.get("physics_best_k")
+    return f"{round(r['physics_pass_best_k'] * k)}/{k}" if k else "–"
+
+
 def table_grasp_sweep(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: the reproduction table (graspjax sweep)", "",
              f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
@@ -253,8 +259,7 @@ def table_grasp_sweep(path: pathlib.Path, d: dict) -> list[str]:
              "| compile [s] | solve [s] | restarts / s | physics: best k held | best F held [N] | physics grasps / s |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in d["rows"]:
-        k = r.get("physics_best_k")
-        held = f"{round(r['physics_pass_best_k'] * k)}/{k}" if k else "–"
+        held = physics_held(r)
         lines.append(f"| {r['experiment']} ({r['config']}) | {r['mode']} | {r.get('thesis_figure', '')} | {r['restarts']} "
                      f"| {_n(r['feasible_fraction'], '{:.3f}')} | {_n(r.get('fraction_at_floor_0.1pct'), '{:.3f}')} "
                      f"| {_n(r['best_F_N'])} | {_n(r['median_F_N_feasible'])} "
