@@ -12,7 +12,7 @@
 #   mjx, f32lanes (run 2026-12-15 22:30 on one H100), batches4b (run 2026-12-15 22:57 on one H200),
 #   mjx, f32lanes4b (run 2026-12-17 08:51 on one H200; f32lanes4b again with stall_rtol 1e-7 for comparison),
 #   f32, lanes and synergy (not yet run); mjxlanes and tick (written 2026-12-17, no GPU came: not yet run), repro (written 2026-12-17),
-#   baseline40, baseline40a and flags (written 2026-12-18)
+#   baseline40, baseline40a and flags (written 2026-12-18), baseline40b (written 2026-12-21)
 set -u
 OUT=${1:?usage: device_run.sh OUTDIR [STEPS]}
 STEPS=${2:-table,contact,baseline}
@@ -92,6 +92,10 @@ case ",$STEPS," in *,baseline40a,*)  # the 4a half of baseline40, for a lease wi
   run 330 -m benchmarks.scipy_baseline --problems 4a --batches 16384 --float32 --float32-batches 16384 --stream 4 \
       --scipy-restarts 40 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
       --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes_40_4a.json" ;; esac
+case ",$STEPS," in *,baseline40b,*)  # the 4b half of baseline40
+  run 300 -m benchmarks.scipy_baseline --problems 4b --batches 16384 --float32 --float32-batches 16384 --stream 4 \
+      --scipy-restarts 40 --trust-constr-restarts 0 --repeats 1 --min-time 0 --no-plot \
+      --out "$OUT/scipy_baseline_gpu_thesis_f32_lanes_40_4b.json" ;; esac
 case ",$STEPS," in *,flags,*)  # which XLA_FLAGS graspjax sets on this jax (is the CPU YNNPACK flag found?)
   python3 -c "import graspjax, os; print('XLA_FLAGS after import:', os.environ.get('XLA_FLAGS'))" 2>&1 | tail -3 ;; esac
 case ",$STEPS," in *,synergy,*)  # ch. 5 and the synergistic ch. 6 hand with the current posture set
