@@ -4,7 +4,7 @@
 # (not in git; `pip download --no-deps -d .whl mujoco==3.17.0 mujoco-mjx==3.17.0 trimesh optax chex
 # toolz clarabel absl-py etils glfw pyopengl` for the machine's Python). Each step has its own time
 # limit and writes its JSON as it goes, so a step that runs out still leaves its finished rows.
-# The copy of the tree on the GPU machine has no .git: pass the commit for the JSONs' machine
+# The copy of the tree on the GPU machine has no .git or the session's first one: pass the commit for the JSONs' machine
 # block as GRASPJAX_COMMIT=<git rev-parse --short=12 HEAD, run here> bash benchmarks/device_run.sh ...
 #   bash benchmarks/device_run.sh OUTDIR [STEPS]   STEPS: comma list of
 #   table,sharded,contact,baseline,rest (run 2026-12-15 on one H100), mjx,push,pushcyl,bilevel,big4a,big4b (run 2026-12-15, session 6),
