@@ -377,19 +377,23 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
             v = p.get("ratios", {})
             for k, r in v.items():
                 if k.endswith(("/SLSQP", "/SLSQP-lambda0")):
+                    s = p.get("scipy", {}).get(k.split("/")[1], {})
+                    sample = f"{s['feasible']}/{s['restarts']}" if "feasible" in s and "restarts" in s else ""
                     headline.append(f"| {f.name} | {d['machine'].get('date', '')[:16]} | {d['device']['device_kind']} "
                                     f"| {name} | {k} | {_x(r['ratio'])} "
                                     f"| {_batch(r)} | {_n(r['graspjax_feasible_per_s'], '{:.3g}')} "
-                                    f"| {_n(r['baseline_feasible_per_s'], '{:.3g}')} |")
+                                    f"| {_n(r['baseline_feasible_per_s'], '{:.3g}')} | {sample} |")
     if headline:
         lines += ["## Headline: feasible grasps per second, graspjax (batched) / SciPy SLSQP (one restart at a time)",
                   "", "Issue 6's goal: ≥ 100× on the 2-core CPU, ≥ 10 000× on one GPU (SLSQP on one CPU core). The best "
                   "batch per dtype is shown, among rows over at least as many restarts as SLSQP's (runs with fewer than 10 "
                   "SLSQP restarts are left out). SLSQP starts λ at the GFO optimum of the initial contacts (the issue's baseline); "
                   "SLSQP-lambda0 from graspjax's own start, λ = 0, which is the faster baseline on 4b. float32 rows at 0x "
-                  "on the H200 predate the full-precision fix (TF32).",
+                  "on the H200 predate the full-precision fix (TF32). SLSQP feasible/restarts is the sample its rate rests on: a "
+                  "ratio over a few feasible SLSQP restarts is uncertain by a factor of about two.",
                   "", "| run | date (UTC) | device | problem | ratio | value | graspjax batch | graspjax feasible/s "
-                  "| SLSQP feasible/s |", "|---|---|---|---|---|---|---|---|---|", *headline, ""]
+                  "| SLSQP feasible/s | SLSQP feasible/restarts |", "|---|---|---|---|---|---|---|---|---|---|", *headline,
+                  ""]
     if (results / "throughput_vs_batch.png").exists() or sb:
         lines += ["![feasible grasps per second vs batch size](throughput_vs_batch.png)", ""]
     lines += ["## Runs", ""]
