@@ -221,9 +221,12 @@ def test_results_table_shows_physics_and_leaves_superseded_runs_out_of_the_headl
            "physics_grasps_per_s": 3.0}
     (tmp_path / "grasp_sweep_cpu_x.json").write_text(json.dumps({"machine": machine, "rows": [row]}))
 
+    slsqp = {"restarts": 40, "feasible": 9, "feasible_fraction": 0.225, "best_F_N": 1.12, "median_F_N": 1.13,
+             "time_per_restart_median_s": 0.1, "compile_s": 1.0, "median_nit": 50, "feasible_per_s": 1.0}
+
     def baseline(ratio):
         return {"mode": "thesis", "machine": machine, "device": {"device_kind": "cpu"}, "args": {"scipy_restarts": 40},
-                "problems": {"4b": {"scipy": {}, "graspjax": [], "ratios": {"graspjax_float64/SLSQP": {
+                "problems": {"4b": {"scipy": {"SLSQP": slsqp}, "graspjax": [], "ratios": {"graspjax_float64/SLSQP": {
                     "ratio": ratio, "batch": 16, "graspjax_feasible_per_s": 10.0, "baseline_feasible_per_s": 1.0}}}}}
 
     (tmp_path / "scipy_baseline_cpu_now.json").write_text(json.dumps(baseline(7.5)))
@@ -231,6 +234,7 @@ def test_results_table_shows_physics_and_leaves_superseded_runs_out_of_the_headl
     text = write_table(tmp_path).read_text()
     headline, runs = text.split("## Runs")
     assert "7.5x" in headline and "3.25x" not in headline  # superseded: in the Runs section only
+    assert "| 1 | 9/40 |" in headline  # SLSQP's feasible/s and the sample it rests on
     assert "scipy_baseline_cpu_now_before_2026-12-01_old.json" in runs and "3.25x" in runs
     assert "| 3/4 | 1.25 | 3 |" in runs  # best k held, best F held, physics grasps / s
     assert "graspjax 0123456789ab" in runs
