@@ -198,7 +198,7 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
       q: (B, 15) grasp joint angles [rad]; wrist: (B, 6) wrist poses (x, y, z, α, β, γ).
       params: :class:`PhysicsParams`.
     Returns:
-      :class:`PhysicsReport`.
+      :class:`PhysicsReport`; with B = 0 grasps, one of empty arrays (nothing is simulated).
     Raises:
       ValueError naming the argument for wrong shapes or NaN/inf.
     """
@@ -220,8 +220,13 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
             raise ValueError(f"{name}: contains NaN or inf")
     t0 = time.perf_counter()
     n = q.shape[0]
-    model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp))
     threads = params.threads or os.cpu_count() or 1
+    if n == 0:  # e.g. res.q[res.feasible] of a sweep with none feasible: mujoco.rollout segfaults on 0 rollouts
+        empty = np.zeros((0,))
+        return PhysicsReport(np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6), bool), np.zeros((0,), bool), empty,
+                             empty, empty.copy(), {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0,
+                                                   "threads": threads})
+    model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     data = datas[0]
     body = model.body("object").id

@@ -60,3 +60,14 @@ def test_bad_input_raises(grasp):
         physics.validate_grasps(hand, obj, o["mass"], q[None], np.zeros((1, 5)))
     with pytest.raises(ValueError, match="mass"):
         physics.validate_grasps(hand, obj, 0.0, q, wrist)
+
+
+def test_no_grasps_gives_an_empty_report(grasp):
+    """Zero grasps (a sweep's feasible set can be empty) return an empty report: mujoco.rollout
+    itself segfaults on zero rollouts, which took the whole process down before."""
+    hand, o, q, wrist = grasp
+    rep = physics.validate_grasps(hand, gj.cylinder(o["radius"], o["height"]), o["mass"], np.zeros((0, 15)),
+                                  np.zeros((0, 6)))
+    assert rep.displacement.shape == (0, 6) and rep.direction_ok.shape == (0, 6) and rep.success.shape == (0,)
+    summary = physics.physics_summary(rep, physics.PhysicsParams())
+    assert summary["grasps"] == 0 and summary["success_rate"] is None
