@@ -337,6 +337,24 @@ def table_contact_physics(path: pathlib.Path, d: dict) -> list[str]:
     return lines + [""]
 
 
+def table_objects_scaling(path: pathlib.Path, d: dict) -> list[str]:
+    lines = [f"### {path.name}: one batch of {d['args']['batch']} lanes over several objects", "",
+             f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
+             "float64, thesis constraints. *shared problem*: the ordinary sweep path, one object for all lanes; "
+             "*one problem per lane*: each lane carries its own cylinder (the same program for every count). "
+             "Solve: median of the timed runs.", "",
+             "| problem | objects | path | solve [s] | median (max) iterations | feasible grasps / s | per object: "
+             "feasible, best F [N] |", "|---|---|---|---|---|---|---|"]
+    for name, p in d["problems"].items():
+        for r in p["rows"]:
+            per = "; ".join(f"r = {rad * 100:.3g} cm: {o['feasible']}/{o['restarts']}, {_n(o['best_F_N'])}"
+                            for rad, o in zip(r["radii_m"], r["per_object"]))
+            lines.append(f"| {name} | {r['objects']} | {r['path']} | {_n(r['solve_s'], '{:.3g}')} "
+                         f"| {_n(r['median_iterations'], '{:.0f}')} ({_n(r.get('max_iterations'), '{:.0f}')}) "
+                         f"| {_n(r['feasible_per_s'], '{:.3g}')} | {per} |")
+    return lines + [""]
+
+
 def table_sharded_sweep(path: pathlib.Path, d: dict) -> list[str]:
     lines = [f"### {path.name}: graspjax sweep over a device mesh (issue 8)", "",
              f"Machine: {_machine_line(d['machine'])}." + (f" {d['note']}" if d.get("note") else ""), "",
@@ -409,6 +427,8 @@ def write_table(results: pathlib.Path = RESULTS) -> pathlib.Path:
             lines += table_kinematics(f, d)
         elif f.name.startswith("sharded_sweep"):
             lines += table_sharded_sweep(f, d)
+        elif f.name.startswith("objects_scaling"):
+            lines += table_objects_scaling(f, d)
         elif f.name.startswith("sgi_ch7"):
             lines += table_sgi(f, d)
         elif f.name.startswith(("contact_physics", "contact_mjx")):

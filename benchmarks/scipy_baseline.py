@@ -689,23 +689,18 @@ def _graspjax_row(prob64, out, batch, dtype, settings, compile_s, samples) -> di
             **peak_memory(), "_F": F, "_feasible": feasible}
 
 
-def run_multi_object(cfg, radii: list[float], batch: int, seed: int) -> dict:
-    """One graspjax batch of ``batch`` lanes spread over cylinders of several radii (float64).
+def multi_object_program(cfg):
+    """The jitted solve-and-check of a mixed-object batch (float64), for one problem structure.
 
     ``sweep``/``solve_grasps`` share one GraspProblem across the lanes; the solver underneath,
-    ``al_solve(..., batched_data=True)``, takes one problem per lane, so the problems are stacked
-    here (the same structure: only the radius differs) and each lane checked against its own.
+    ``al_solve(..., batched_data=True)``, takes one problem per lane (:func:`multi_object_inputs`
+    stacks them: the same structure, only the radius differs) and each lane is checked against its
+    own. The program's shapes depend on the batch alone, not on how many objects share it.
     """
     from graspjax.augmented_lagrangian import al_solve
     from graspjax.grasp_optimization import _al_fun
 
-    per = batch // len(radii)
-    cfgs = [cfg.replace(object={"radius": float(r)}) for r in radii]
-    probs = [build_problem(c, dtype=jnp.float64) for c in cfgs]
-    x0 = np.concatenate([initial_guesses(p, c, per, seed)[0] for p, c in zip(probs, cfgs)])
-    stacked = jax.tree.map(lambda *leaves: jnp.concatenate([jnp.broadcast_to(a, (per,) + a.shape) for a in leaves]),
-                           *probs)
-    lower, upper, scale = variable_bounds_and_scale(probs[0])
+    lower, upper, scale = variable_bounds_and_scale(build_problem(cfg, dtype=jnp.float64))  # radius-independent
     settings = settings_from_config(cfg, history=False)
 
     def run(prob, x0):
@@ -715,19 +710,43 @@ def run_multi_object(cfg, radii: list[float], batch: int, seed: int) -> dict:
             prob, ev.q, ev.wrist, ev.R_world_contact, ev.f)
         return res.status, res.inner_iterations, ev.components[:, 0], chk
 
-    xs = jnp.asarray(x0)
-    t0 = time.perf_counter()
-    compiled = jax.jit(run).lower(stacked, xs).compile()
-    compile_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    status, it, F, chk = (np.asarray(a) for a in jax.block_until_ready(compiled(stacked, xs)))
-    solve_s = time.perf_counter() - t0
+    return jax.jit(run)
+
+
+def multi_object_inputs(cfg, radii: list[float], batch: int, seed: int):
+    """(stacked problems, starts, lanes per object): ``batch // len(radii)`` lanes per cylinder,
+    each with the sweep's own random starts for its radius."""
+    per = batch // len(radii)
+    cfgs = [cfg.replace(object={"radius": float(r)}) for r in radii]
+    probs = [build_problem(c, dtype=jnp.float64) for c in cfgs]
+    x0 = np.concatenate([initial_guesses(p, c, per, seed)[0] for p, c in zip(probs, cfgs)])
+    stacked = jax.tree.map(lambda *leaves: jnp.concatenate([jnp.broadcast_to(a, (per,) + a.shape) for a in leaves]),
+                           *probs)
+    return stacked, jnp.asarray(x0), per
+
+
+def multi_object_row(radii: list[float], per: int, outputs, samples: list[float]) -> dict:
+    """The JSON row of a mixed-object batch from its program's outputs and timed solves."""
+    status, it, F, chk = (np.asarray(a) for a in outputs)
+    solve_s = statistics.median(samples)
     feasible = chk & ALStatus.feasible(status)
     return {"radii_m": [float(r) for r in radii], "batch": per * len(radii), "restarts_per_object": per,
-            "compile_s": compile_s, "solve_s": solve_s, "feasible_per_s": float(feasible.sum()) / solve_s,
-            "median_iterations": float(np.median(it)),
+            "solve_s": solve_s, "solve_samples_s": list(samples),
+            "feasible_per_s": float(feasible.sum()) / solve_s, "median_iterations": float(np.median(it)),
+            "max_iterations": float(np.max(it)),  # the batch runs until its slowest lane stops
             "per_object": [summarize(feasible[k * per:(k + 1) * per], F[k * per:(k + 1) * per])
                            for k in range(len(radii))], **peak_memory()}
+
+
+def run_multi_object(cfg, radii: list[float], batch: int, seed: int) -> dict:
+    """One graspjax batch of ``batch`` lanes spread over cylinders of several radii (float64)."""
+    stacked, xs, per = multi_object_inputs(cfg, radii, batch, seed)
+    t0 = time.perf_counter()
+    compiled = multi_object_program(cfg).lower(stacked, xs).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = jax.block_until_ready(compiled(stacked, xs))
+    return {**multi_object_row(radii, per, out, [time.perf_counter() - t0]), "compile_s": compile_s}
 
 
 # --- plot ------------------------------------------------------------------------------------------

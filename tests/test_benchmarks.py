@@ -231,8 +231,14 @@ def test_results_table_shows_physics_and_leaves_superseded_runs_out_of_the_headl
 
     (tmp_path / "scipy_baseline_cpu_now.json").write_text(json.dumps(baseline(7.5)))
     (tmp_path / "scipy_baseline_cpu_now_before_2026-12-01_old.json").write_text(json.dumps(baseline(3.25)))
+    per = {"feasible": 3, "restarts": 4, "best_F_N": 1.118}
+    (tmp_path / "objects_scaling_cpu_8.json").write_text(json.dumps({
+        "machine": machine, "args": {"batch": 8}, "problems": {"4b": {"rows": [
+            {"objects": 2, "path": "one problem per lane", "radii_m": [0.02, 0.035], "solve_s": 0.5,
+             "median_iterations": 300, "max_iterations": 480, "feasible_per_s": 12.0, "per_object": [per, per]}]}}}))
     text = write_table(tmp_path).read_text()
     headline, runs = text.split("## Runs")
+    assert "| 4b | 2 | one problem per lane | 0.5 | 300 (480) | 12 | r = 2 cm: 3/4, 1.118; r = 3.5 cm: 3/4, 1.118 |" in runs
     assert "7.5x" in headline and "3.25x" not in headline  # superseded: in the Runs section only
     assert "| 1 | 9/40 |" in headline  # SLSQP's feasible/s and the sample it rests on
     assert "scipy_baseline_cpu_now_before_2026-12-01_old.json" in runs and "3.25x" in runs
