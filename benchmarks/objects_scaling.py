@@ -5,11 +5,11 @@ different radii (``--counts``; radii evenly from 2 cm to 3.5 cm), under the thes
 (4a, 4b: the same problems as :mod:`benchmarks.scipy_baseline`). Each lane carries its own
 problem (``al_solve(..., batched_data=True)``), so the program is the same for every count:
 it is compiled once, and what changes is only which radius each lane holds. The timed runs go
-round-robin over the rows (``--repeats`` rounds). Per count: median solve time, feasible grasps per second, median iterations, and per
-object its feasible fraction and best F. A batch runs until its slowest lane stops, so the
-largest iteration count (``max_iterations``) sets its time. For reference the first row per problem is the
-ordinary one-object sweep path (one problem shared by all lanes, ``batched_data=False``), as
-``scipy_baseline`` times it.
+round-robin over the rows (``--repeats`` rounds). Per count: median solve time, feasible grasps
+per second, median iterations, and per object its feasible fraction and best F. A batch runs
+until its slowest lane stops, so the largest iteration count (``max_iterations``) sets its
+time. For reference the first row per problem is the ordinary one-object sweep path (one
+problem shared by all lanes, ``batched_data=False``), as ``scipy_baseline`` times it.
 
 Writes ``benchmarks/results/objects_scaling_<backend>_<batch>.json`` and a PNG beside it.
 
