@@ -222,10 +222,10 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     n = q.shape[0]
     threads = params.threads or os.cpu_count() or 1
     if n == 0:  # e.g. res.q[res.feasible] of a sweep with none feasible: mujoco.rollout segfaults on 0 rollouts
-        empty = np.zeros((0,))
-        return PhysicsReport(np.zeros((0, 6)), np.zeros((0, 6)), np.zeros((0, 6), bool), np.zeros((0,), bool), empty,
-                             empty, empty.copy(), {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0,
-                                                   "threads": threads})
+        per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
+        return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
+                             per_grasp.copy(), per_grasp.copy(),
+                             {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "threads": threads})
     model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     data = datas[0]
