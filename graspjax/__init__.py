@@ -1,93 +1,129 @@
 """graspjax: JAX-differentiable grasp synthesis for multi-fingered hands (DLR/HIT II).
 
-Data flow, one module per stage: ``hand_model`` (parameters, host-side validation) ->
-``kinematics`` (FK, IK, hand Jacobian) -> ``objects`` (analytic surfaces) -> ``clearance``
-(non-penetration distances of links, palm and object) -> ``contacts`` (contact frames, grasp
-matrix, hand-object Jacobian) -> ``metrics`` (F, M, Q, α, β, C, ε) ->
-``force_optimization`` (exact-cone GFO, implicit derivatives) and ``synergies`` (ch. 5 force
-model) -> ``augmented_lagrangian``
-(the batched solver) -> ``grasp_optimization`` (ch. 4-6 formulations, ``sweep``; ``config``
-validates its TOML files) -> ``grasp_improvement`` (ch. 7 sensitivities, SGI) -> ``mjcf`` (the
-MuJoCo model of the hand, grasp scenes) -> checks: ``mjx_check`` (batched MJX contact check) and
-``physics`` (C MuJoCo six-push validation) -> ``outputs`` (atomic result files, convergence and 3D
-grasp plots) -> ``cli``.
+The subpackages follow the pipeline (``docs/architecture.md``):
+
+=============== ======================================================== =================
+stage           modules                                                  thesis
+=============== ======================================================== =================
+model           ``model.hand``, ``model.kinematics``, ``model.objects``,  ch. 2, 3, 5
+                ``model.synergies``
+grasp           ``grasp.contacts``, ``grasp.metrics``,                   ch. 2, 3
+                ``grasp.clearance``, ``grasp.forces`` (the GFO layer)
+solvers         ``solvers.augmented_lagrangian``, ``solvers.socp``,
+                ``solvers.linalg``
+optimize        ``optimize.problem``, ``.formulations``, ``.starts``,    ch. 4-7
+                ``.checks``, ``.solve``, ``.sweep``, ``.sharding``,
+                ``.improvement``
+verify          ``verify.mjcf``, ``verify.mjx_check``,
+                ``verify.contact_check``, ``verify.physics``
+io              ``io.files`` (leaf), ``io.config``, ``io.checkpoint``,
+                ``io.results``, ``io.plots``, ``io.trace_cache``
+cli             ``cli.app`` and one module per group of commands
+=============== ======================================================== =================
+
+``__all__`` below lists the names a user needs; everything else is reachable through its module.
 """
 
 from graspjax import _xla_flags
 
 _xla_flags.apply()  # must run before JAX compiles anything; see the module
 
-from graspjax import (  # noqa: E402
-    augmented_lagrangian,
-    checkpoint,
-    clearance,
-    cli,
-    config,
-    contacts,
-    force_optimization,
-    grasp_improvement,
-    grasp_optimization,
-    hand_model,
-    sharding,
-    kinematics,
-    metrics,
-    mjcf,
-    mjx_check,
-    objects,
-    outputs,
-    physics,
-    synergies,
+from graspjax._version import __version__  # noqa: E402
+from graspjax.grasp.clearance import Clearances, clearances  # noqa: E402
+from graspjax.grasp.contacts import contact_frames, grasp_matrix, hand_object_jacobian  # noqa: E402
+from graspjax.grasp.forces import GFOResult, GFOStatus, solve_gfo  # noqa: E402
+from graspjax.grasp.metrics import (  # noqa: E402
+    ferrari_canny_epsilon,
+    force_norm,
+    is_force_closure,
+    manipulability,
+    task_compatibility,
 )
-from graspjax.clearance import *  # noqa: F403, E402
-from graspjax.contacts import *  # noqa: F403, E402
-from graspjax.augmented_lagrangian import ALResult, ALSettings, ALStatus, al_solve  # noqa: E402
-from graspjax.checkpoint import CheckpointError, StopOnSignals  # noqa: E402
-from graspjax.config import ConfigError, SweepConfig, config_from_dict, config_to_toml, load_config  # noqa: E402
-from graspjax.force_optimization import GFOResult, GFOStatus, solve_gfo  # noqa: E402
-from graspjax.grasp_optimization import (  # noqa: E402
-    GraspChecks,
-    GraspProblem,
-    SweepResult,
-    build_problem,
-    check_grasps,
-    evaluate_grasp,
-    initial_guesses,
-    solve_grasps,
-    sweep,
-    apply_contact_check,
+from graspjax.io.checkpoint import StopOnSignals  # noqa: E402
+from graspjax.io.config import (  # noqa: E402
+    ConfigError,
+    SweepConfig,
+    config_from_dict,
+    config_to_toml,
+    load_config,
 )
-from graspjax.grasp_improvement import (  # noqa: E402
-    GraspState,
-    SensitivityStatus,
-    Sensitivities,
-    SGIResult,
-    grasp_state,
-    improve,
-    kkt_sensitivities,
-    sgi_objective,
-)
-from graspjax.hand_model import FINGER_NAMES, HandModel, dlr_hit2, finger_reach, largest_span, make_hand, validate_transform
-from graspjax.kinematics import (
-    CONTACT_MODELS,
+from graspjax.io.files import CheckpointError  # noqa: E402
+from graspjax.io.results import load_sweep_outputs, write_sweep_outputs  # noqa: E402
+from graspjax.model.hand import FINGER_NAMES, HandModel, dlr_hit2, make_hand  # noqa: E402
+from graspjax.model.kinematics import (  # noqa: E402
     IKSolution,
-    dh_transform,
-    expand_coupling,
-    finger_inverse_kinematics,
-    fingertip_frames,
     fingertip_positions,
     hand_jacobian,
     inverse_kinematics,
-    link_frames,
     rotation_xyz_fixed,
-    wrist_transform,
 )
-from graspjax.metrics import *  # noqa: F403
-from graspjax.mjcf import hand_mjcf, scene_mjcf, write_hand_mjcf, write_scene_mjcf
-from graspjax.outputs import load_sweep_outputs, write_sweep_outputs  # noqa: E402
-from graspjax.mjx_check import ContactReport, ContactStatus, HandMJX, check_contacts, make_hand_mjx  # noqa: E402
-from graspjax.physics import PhysicsReport, validate_grasps  # noqa: E402
-from graspjax.objects import *  # noqa: F403
-from graspjax.synergies import *  # noqa: F403
-from graspjax.sharding import initialize_distributed, resolve_devices  # noqa: E402
+from graspjax.model.objects import (  # noqa: E402
+    Box,
+    Cylinder,
+    Ellipsoid,
+    Sphere,
+    box,
+    cylinder,
+    ellipsoid,
+    signed_distance,
+    sphere,
+    surface_frame,
+    weight_wrench,
+)
+from graspjax.model.synergies import load_synergies  # noqa: E402
+from graspjax.optimize.checks import GraspChecks, check_grasps  # noqa: E402
+from graspjax.optimize.formulations import evaluate_grasp  # noqa: E402
+from graspjax.optimize.improvement import (  # noqa: E402
+    Sensitivities,
+    SGIResult,
+    improve,
+    kkt_sensitivities,
+)
+from graspjax.optimize.problem import GraspEvaluation, GraspProblem, build_problem  # noqa: E402
+from graspjax.optimize.sharding import initialize_distributed, resolve_devices  # noqa: E402
+from graspjax.optimize.solve import compiled_solver, solve_grasps  # noqa: E402
+from graspjax.optimize.starts import initial_guesses  # noqa: E402
+from graspjax.optimize.sweep import SweepResult, sweep  # noqa: E402
+from graspjax.solvers.augmented_lagrangian import (  # noqa: E402
+    ALResult,
+    ALSettings,
+    ALStatus,
+    al_solve,
+)
+from graspjax.status import Status  # noqa: E402
+from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
+from graspjax.verify.mjcf import scene_mjcf, write_hand_mjcf, write_scene_mjcf  # noqa: E402
+from graspjax.verify.mjx_check import (  # noqa: E402
+    ContactReport,
+    ContactStatus,
+    HandMJX,
+    check_contacts,
+    make_hand_mjx,
+)
+from graspjax.verify.physics import PhysicsReport, validate_grasps  # noqa: E402
 
-__version__ = "0.1.0"
+__all__ = [
+    # model
+    "HandModel", "dlr_hit2", "make_hand", "FINGER_NAMES",
+    "fingertip_positions", "hand_jacobian", "inverse_kinematics", "IKSolution", "rotation_xyz_fixed",
+    "Cylinder", "Sphere", "Box", "Ellipsoid", "cylinder", "sphere", "box", "ellipsoid",
+    "signed_distance", "surface_frame", "weight_wrench", "load_synergies",
+    # grasp geometry, metrics, forces
+    "contact_frames", "grasp_matrix", "hand_object_jacobian",
+    "force_norm", "manipulability", "task_compatibility", "ferrari_canny_epsilon", "is_force_closure",
+    "clearances", "Clearances", "solve_gfo", "GFOResult", "GFOStatus",
+    # solvers
+    "al_solve", "ALSettings", "ALResult", "ALStatus", "Status",
+    # whole-grasp optimization
+    "SweepConfig", "load_config", "config_from_dict", "config_to_toml", "ConfigError",
+    "GraspProblem", "GraspEvaluation", "GraspChecks", "SweepResult", "build_problem", "evaluate_grasp",
+    "initial_guesses", "solve_grasps", "compiled_solver", "check_grasps", "sweep",
+    "improve", "SGIResult", "kkt_sensitivities", "Sensitivities",
+    "resolve_devices", "initialize_distributed",
+    # verification
+    "apply_contact_check", "check_contacts", "make_hand_mjx", "HandMJX", "ContactReport", "ContactStatus",
+    "validate_grasps", "PhysicsReport", "scene_mjcf", "write_hand_mjcf", "write_scene_mjcf",
+    # results
+    "write_sweep_outputs", "load_sweep_outputs", "StopOnSignals", "CheckpointError",
+    "__version__",
+]

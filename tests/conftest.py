@@ -6,7 +6,7 @@ jax.config.update("jax_numpy_rank_promotion", "raise")
 
 import os  # noqa: E402
 
-# The command line's persistent compilation cache (graspjax.cli.enable_compile_cache) stays off
+# The command line's persistent compilation cache (graspjax.cli.compile_cache.enable_compile_cache) stays off
 # in tests, so that no test writes into the user's ~/.cache or reads a stale entry from it;
 # tests/test_cli.py turns it on in a temporary directory to test it.
 os.environ.setdefault("GRASPJAX_COMPILE_CACHE", "off")

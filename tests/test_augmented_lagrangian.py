@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from graspjax.augmented_lagrangian import ALSettings, ALStatus, al_solve
+from graspjax.solvers.augmented_lagrangian import ALSettings, ALStatus, al_solve
 
 SETTINGS = ALSettings(outer_iterations=10, inner_iterations=80, history=True)
 
@@ -159,7 +159,7 @@ def test_streamed_lanes_with_shared_data_and_the_sweep_setting(batch):
     passed through to the solver. Starts 0 and 1 of the batch have d = 1.5; three starts
     through two lanes."""
     from graspjax import SweepConfig
-    from graspjax.grasp_optimization import settings_from_config
+    from graspjax.optimize.solve import settings_from_config
 
     assert settings_from_config(SweepConfig().replace(solver={"lanes": 3})).lanes == 3
     x0, d, res = batch
@@ -184,7 +184,7 @@ def test_lbfgs_direction_matches_optax():
     negative curvature; some directions are capped."""
     import optax
 
-    from graspjax.augmented_lagrangian import _lbfgs_direction, _lbfgs_init
+    from graspjax.solvers.augmented_lagrangian import _lbfgs_direction, _lbfgs_init
 
     n, memory, max_step = 7, 4, 0.3
     rng = np.random.default_rng(0)
@@ -235,7 +235,7 @@ def test_stall_window_stops_the_inner_solve_where_its_progress_says():
     assert int(on.status[0]) == ALStatus.CONVERGED
     np.testing.assert_array_equal(np.asarray(on.history.objective[0, :expected]), z[:expected])
     from graspjax import SweepConfig
-    from graspjax.grasp_optimization import settings_from_config
+    from graspjax.optimize.solve import settings_from_config
 
     st = settings_from_config(SweepConfig().replace(solver={"stall_window": 0, "stall_rtol": 1e-5}))
     assert (st.stall_window, st.stall_rtol) == (0, 1e-5)  # [solver] stall_window / stall_rtol reach the solver
@@ -255,7 +255,7 @@ def test_float32_solve_matches_slsqp():
     res = jax.jit(lambda x, dd: al_solve(_rosenbrock, x, dd, lower=jnp.asarray(LOWER, jnp.float32), settings=settings))(
         jnp.asarray(x0, jnp.float32), jnp.asarray(d, jnp.float32))
     assert res.x.dtype == jnp.float32 and res.objective.dtype == jnp.float32
-    assert np.all(ALStatus.feasible(np.asarray(res.status)))
+    assert np.all(ALStatus.ok(np.asarray(res.status)))
     assert np.all(np.asarray(res.violation) <= settings.tol)
     for i in range(len(d)):
         np.testing.assert_allclose(np.asarray(res.x[i], np.float64), _slsqp(d[i], [0.5, 0.5]), atol=5e-5)
@@ -320,7 +320,7 @@ def test_handoff_ends_the_outer_loop_early_and_the_polish_finishes(batch):
     with pytest.raises(ValueError, match="handoff_violation.*polish_steps"):
         al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(handoff_violation=1e-3, polish_steps=0))
     from graspjax import SweepConfig
-    from graspjax.grasp_optimization import settings_from_config
+    from graspjax.optimize.solve import settings_from_config
 
     assert settings_from_config(SweepConfig().replace(solver={"handoff_violation": 1e-4})).handoff_violation == 1e-4
     assert ALSettings().handoff_violation == SweepConfig().solver.handoff_violation == 0.0

@@ -1,6 +1,6 @@
-"""Clearances (graspjax.clearance) against independent references.
+"""Clearances (graspjax.grasp.clearance) against independent references.
 
-* MuJoCo C: ``mj_geomDistance`` on the MJCF that ``graspjax.hand_mjcf`` generates, plus an
+* MuJoCo C: ``mj_geomDistance`` on the MJCF that ``graspjax.verify.mjcf.hand_mjcf`` generates, plus an
   object geom. mj_geomDistance (MuJoCo 3.17) runs the pair's collision function with
   ``distmax`` as the margin and returns the least contact distance; for the pairs that use the
   general convex collider (``mjc_Convex``: anything with an ellipsoid, capsule-cylinder,
@@ -28,8 +28,8 @@ import numpy as np
 import pytest
 
 import graspjax as gj
-from graspjax import clearance as gc
-from graspjax import mjcf
+from graspjax.grasp import clearance as gc
+from graspjax.verify import mjcf
 from helpers import central_fd, jaxpr_equations
 
 # Named tolerances [m].
@@ -51,13 +51,13 @@ _BATCH = 8
 
 # Compile once per object type and shape for the whole module.
 clearances_jit = jax.jit(gj.clearances)
-capsules_jit = jax.jit(gj.hand_capsules)
-seg_obj_jit = jax.jit(gj.segment_object_distance)
-seg_obj_grad_jit = jax.jit(jax.vmap(jax.grad(gj.segment_object_distance, argnums=(1, 2)), in_axes=(None, 0, 0)))
-seg_seg_jit = jax.jit(gj.segment_segment_distance)
-seg_seg_grad_jit = jax.jit(jax.vmap(jax.grad(gj.segment_segment_distance, argnums=(0, 1, 2, 3))))
+capsules_jit = jax.jit(gj.grasp.clearance.hand_capsules)
+seg_obj_jit = jax.jit(gj.grasp.distances.segment_object_distance)
+seg_obj_grad_jit = jax.jit(jax.vmap(jax.grad(gj.grasp.distances.segment_object_distance, argnums=(1, 2)), in_axes=(None, 0, 0)))
+seg_seg_jit = jax.jit(gj.grasp.distances.segment_segment_distance)
+seg_seg_grad_jit = jax.jit(jax.vmap(jax.grad(gj.grasp.distances.segment_segment_distance, argnums=(0, 1, 2, 3))))
 sd_jit = jax.jit(gj.signed_distance)
-box_obj_jit = jax.jit(gj.box_object_distance)
+box_obj_jit = jax.jit(gj.grasp.distances.box_object_distance)
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +99,7 @@ def _object_geom(parent, obj, name="object", pos=None, R=None):
 
 
 def _scene(hand, obj):
-    root = ET.fromstring(gj.hand_mjcf(hand))
+    root = ET.fromstring(gj.verify.mjcf.hand_mjcf(hand))
     _object_geom(root.find("worldbody"), obj)
     return mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
 
@@ -176,7 +176,7 @@ def test_clearances_against_mujoco(hand_r, kind):
 
 
 def test_hand_capsules_are_the_mjcf_geoms(hand_r):
-    model = mujoco.MjModel.from_xml_string(gj.hand_mjcf(hand_r))
+    model = mujoco.MjModel.from_xml_string(gj.verify.mjcf.hand_mjcf(hand_r))
     data = mujoco.MjData(model)
     q, wrist = _postures(hand_r, np.random.default_rng(3), n=4)
     wrist[:, :3] *= 20  # up to ~0.5 m from the origin
@@ -271,7 +271,7 @@ def test_segment_object_distance_matches_dense_sampling(kind):
     if kind == "box":
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = np.asarray(obj.rotation), np.asarray(obj.position)
-        np.testing.assert_allclose(jax.jit(gj.segment_box_distance)(T, obj.half_extents, a, b), ours, atol=1e-15)
+        np.testing.assert_allclose(jax.jit(gj.grasp.distances.segment_box_distance)(T, obj.half_extents, a, b), ours, atol=1e-15)
 
 
 @pytest.mark.parametrize("kind", ["cylinder", "box", "ellipsoid", "sphere"])
@@ -428,12 +428,12 @@ def test_clearance_gradients_match_finite_differences(hand_r):
         return gj.cylinder(obj.radius, obj.height, position=pos, rotation=obj.rotation)
 
     def scalar(q_, w_, pos):
-        return jnp.dot(gj.clearance_vector(gj.clearances(hand_r, cylinder_at(pos), q_, w_)), weights)
+        return jnp.dot(gj.grasp.clearance.clearance_vector(gj.clearances(hand_r, cylinder_at(pos), q_, w_)), weights)
 
     grads = jax.jit(jax.grad(scalar, argnums=(0, 1, 2)))(q[0], wrist[0], obj.position)
 
     def value(v):  # the single-posture compilation of test_jit_vmap_equals_python_loop
-        return np.dot(gj.clearance_vector(clearances_jit(hand_r, cylinder_at(v[21:]), v[:15], v[15:21])), weights)
+        return np.dot(gj.grasp.clearance.clearance_vector(clearances_jit(hand_r, cylinder_at(v[21:]), v[:15], v[15:21])), weights)
 
     x = np.concatenate([q[0], wrist[0], np.asarray(obj.position)])
     fd = central_fd(value, x, eps=_FD_STEP)
@@ -463,18 +463,18 @@ def test_self_clearance_is_the_self_part_of_clearances(hand_r):
     palm_ref = np.min(c.link_palm, axis=(1, 2))
     ref = np.minimum(pairs_ref, palm_ref)
     assert ref[-2] > 0 and (ref[:-2] < 0).all() and palm_ref[-1] < min(pairs_ref[-1], 0.0)
-    ours = np.asarray(jax.jit(gj.self_clearance)(hand_r, q))
+    ours = np.asarray(jax.jit(gj.grasp.clearance.self_clearance)(hand_r, q))
     np.testing.assert_allclose(ours, ref, atol=_EXACT_TOL)
-    np.testing.assert_allclose(gj.self_clearance(hand_r, q[3]), ours[3], atol=1e-15)
+    np.testing.assert_allclose(gj.grasp.clearance.self_clearance(hand_r, q[3]), ours[3], atol=1e-15)
     # its two stages (the start sampler calls them apart): the capsule pairs, the palm search
     pairs = jax.jit(jax.vmap(lambda q_: gc._self_pair_margin_core(hand_r, q_)))(q)
     palm = jax.jit(jax.vmap(lambda q_: gc._link_palm_margin_core(hand_r, q_)))(q)
     np.testing.assert_allclose(pairs, pairs_ref, atol=_EXACT_TOL)
     np.testing.assert_allclose(palm, palm_ref, atol=_EXACT_TOL)
     with pytest.raises(ValueError, match="^q:"):
-        gj.self_clearance(hand_r, q[:, :14])
+        gj.grasp.clearance.self_clearance(hand_r, q[:, :14])
     with pytest.raises(TypeError, match="^hand:"):
-        gj.self_clearance(_OBJECTS["box"], q)
+        gj.grasp.clearance.self_clearance(_OBJECTS["box"], q)
 
 
 def test_float32_runs_without_nan(hand_r):
@@ -485,7 +485,7 @@ def test_float32_runs_without_nan(hand_r):
 
     def least(q_, w_):
         c = gj.clearances(hand32, obj32, q_, w_)
-        return jnp.sum(gj.min_clearance(c)), c
+        return jnp.sum(gj.grasp.clearance.min_clearance(c)), c
 
     (g_q, g_w), c32 = jax.jit(jax.grad(least, argnums=(0, 1), has_aux=True))(q.astype(np.float32), wrist.astype(np.float32))
     c64 = clearances_jit(hand_r, o, q, wrist)
@@ -506,11 +506,11 @@ def test_layout_of_the_constraint_vector(hand_r):
     obj = _OBJECTS["sphere"]
     q, wrist = _postures(hand_r, np.random.default_rng(7))
     c = clearances_jit(hand_r, obj, q, wrist)
-    v = np.asarray(gj.clearance_vector(c))
+    v = np.asarray(gj.grasp.clearance.clearance_vector(c))
     assert v.shape == (_BATCH, 271)
     parts = [c.link_object, c.mount_object, c.palm_object[:, None], c.finger_finger, c.link_palm, c.link_mount]
     np.testing.assert_array_equal(v, np.concatenate([np.asarray(x).reshape(_BATCH, -1) for x in parts], axis=1))
-    np.testing.assert_array_equal(gj.min_clearance(c), v.min(axis=1))
+    np.testing.assert_array_equal(gj.grasp.clearance.min_clearance(c), v.min(axis=1))
 
 
 @pytest.mark.parametrize("kind", list(_OBJECTS))
@@ -521,7 +521,7 @@ def test_clearance_gradient_has_no_scatter_add(hand_r, kind):
     q, wrist = _postures(hand_r, np.random.default_rng(3), n=1)
 
     def scalar(q_, w_):
-        return jnp.sum(gj.clearance_vector(gj.clearances(hand_r, _OBJECTS[kind], q_, w_)))
+        return jnp.sum(gj.grasp.clearance.clearance_vector(gj.clearances(hand_r, _OBJECTS[kind], q_, w_)))
 
     jaxpr = jax.make_jaxpr(jax.grad(scalar, argnums=(0, 1)))(q[0], wrist[0]).jaxpr
     names = {eqn.primitive.name for eqn in jaxpr_equations(jaxpr)}
@@ -533,7 +533,7 @@ def test_clearance_gradient_has_no_scatter_add(hand_r, kind):
 def test_pair_rows_follow_finger_pair_index_for_any_finger_count(n_fingers):
     """``finger_finger`` of a hand with fewer fingers: row r is capsule k of finger i against
     capsule l of finger j for (i, j, k, l) = finger_pair_index(nf)[r] (none for one finger)."""
-    from graspjax import hand_model as hm
+    from graspjax.model import hand as hm
 
     nf = n_fingers
     hand = hm.make_hand(T_wrist_base=hm.dlr_base_transforms()[:nf], dh_alpha=hm._DLR_DH_ALPHA, dh_a=hm._DLR_DH_A,
@@ -543,7 +543,7 @@ def test_pair_rows_follow_finger_pair_index_for_any_finger_count(n_fingers):
     c = clearances_jit(hand, _OBJECTS["sphere"], q[0], wrist[0])
     idx = gc.finger_pair_index(nf)
     assert c.finger_finger.shape == (len(idx),) == (16 * nf * (nf - 1) // 2,)
-    assert gj.clearance_vector(c).shape == (7 * nf + 1 + len(idx) + 3 * nf * nf,)  # 271 for five fingers
+    assert gj.grasp.clearance.clearance_vector(c).shape == (7 * nf + 1 + len(idx) + 3 * nf * nf,)  # 271 for five fingers
     if nf > 1:
         caps = capsules_jit(hand, q[0], wrist[0])
         seg, rad = np.asarray(caps.segments), np.asarray(caps.radii)
@@ -558,24 +558,24 @@ def test_input_validation(hand_r):
     with pytest.raises(ValueError, match="^q:"):
         gj.clearances(hand_r, obj, q[:14], wrist)
     with pytest.raises(ValueError, match="^wrist:"):
-        gj.hand_capsules(hand_r, q, np.zeros(5))
+        gj.grasp.clearance.hand_capsules(hand_r, q, np.zeros(5))
     with pytest.raises(ValueError, match="^wrist:"):
         gj.clearances(hand_r, obj, q, np.full(6, np.nan))
     with pytest.raises(TypeError, match="^obj:"):
         gj.clearances(hand_r, "cylinder", q, wrist)
     with pytest.raises(TypeError, match="^hand:"):
-        gj.hand_capsules(obj, q, wrist)
+        gj.grasp.clearance.hand_capsules(obj, q, wrist)
     with pytest.raises(ValueError, match="^a:"):
-        gj.segment_object_distance(obj, np.zeros(2), np.zeros(3))
+        gj.grasp.distances.segment_object_distance(obj, np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match="^b1:"):
-        gj.segment_segment_distance(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((2, 4)))
+        gj.grasp.distances.segment_segment_distance(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros((2, 4)))
     with pytest.raises(ValueError, match="^T_world_box:"):
-        gj.box_object_distance(np.eye(3), np.ones(3), obj)
+        gj.grasp.distances.box_object_distance(np.eye(3), np.ones(3), obj)
     with pytest.raises(ValueError, match="^half_extents:"):
-        gj.segment_box_distance(np.eye(4), np.ones(2), np.zeros(3), np.zeros(3))
+        gj.grasp.distances.segment_box_distance(np.eye(4), np.ones(2), np.zeros(3), np.zeros(3))
     with pytest.raises(ValueError, match="^half_extents:"):
-        gj.box_object_distance(np.eye(4), np.array([0.01, -0.01, 0.01]), obj)
+        gj.grasp.distances.box_object_distance(np.eye(4), np.array([0.01, -0.01, 0.01]), obj)
     with pytest.raises(ValueError, match="^T_world_box:"):
-        gj.box_object_distance(np.diag([1.0, 1.0, -1.0, 1.0]), np.ones(3), obj)  # a reflection
+        gj.grasp.distances.box_object_distance(np.diag([1.0, 1.0, -1.0, 1.0]), np.ones(3), obj)  # a reflection
     with pytest.raises(ValueError, match="^R_world_box:"):
-        gj.box_object_distance((2 * np.eye(3), np.zeros(3)), np.ones(3), obj)
+        gj.grasp.distances.box_object_distance((2 * np.eye(3), np.zeros(3)), np.ones(3), obj)

@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 
 import graspjax
+import graspjax.cli.compile_cache
+import graspjax.cli.grasp
+import graspjax.cli.sweep
 from graspjax import cli
 
 
@@ -21,13 +24,13 @@ def run_cli(*args, cwd=None):
 
 @pytest.fixture(scope="module")
 def default_report():
-    return cli.evaluate(cli._load(None), source="built-in grasp")
+    return cli.grasp.evaluate(cli.grasp._load(None), source="built-in grasp")
 
 
 def test_default_grasp_report_is_consistent(default_report, hand):
     rep = default_report
-    q = np.array(cli.DEFAULT_GRASP["grasp"]["q"])
-    wrist = np.array(cli.DEFAULT_GRASP["grasp"]["wrist"])
+    q = np.array(cli.grasp.DEFAULT_GRASP["grasp"]["q"])
+    wrist = np.array(cli.grasp.DEFAULT_GRASP["grasp"]["wrist"])
     tips = np.array([f["tip_world_m"] for f in rep["fingers"]])
     np.testing.assert_allclose(tips, graspjax.fingertip_positions(hand, q, wrist), atol=1e-15)
     # the built-in grasp puts every fingertip on the cylinder, within the joint limits
@@ -107,7 +110,7 @@ def test_mjcf_command_writes_a_loadable_model(tmp_path, capsys):
     assert not (tmp_path / "h2.xml").exists()
     # the command writes exactly the model the library generates (full float64 precision)
     assert cli.main(["mjcf", "--out", str(tmp_path / "h3.xml")]) == 0
-    assert (tmp_path / "h3.xml").read_text() == graspjax.hand_mjcf(graspjax.dlr_hit2())
+    assert (tmp_path / "h3.xml").read_text() == graspjax.verify.mjcf.hand_mjcf(graspjax.dlr_hit2())
 
 
 def test_example_configs_place_their_fingertips_on_the_surface():
@@ -116,7 +119,7 @@ def test_example_configs_place_their_fingertips_on_the_surface():
     files = sorted((pathlib.Path(__file__).parents[1] / "configs" / "grasps").glob("*.toml"))
     assert files
     for path in files:
-        rep = cli.evaluate(cli._load(str(path)), source=str(path))
+        rep = cli.grasp.evaluate(cli.grasp._load(str(path)), source=str(path))
         assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < 1e-9, path
         assert all(f["within_limits"] for f in rep["fingers"]), path
         assert rep["metrics"]["rank_G"] == 6
@@ -128,7 +131,7 @@ def no_jax_cache():
     import jax
     from jax.experimental.compilation_cache import compilation_cache
 
-    from graspjax import _trace_cache
+    from graspjax.io import trace_cache as _trace_cache
 
     saved = (jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs,
              _trace_cache.directory(), jax.config.jax_compilation_cache_max_size)
@@ -147,12 +150,12 @@ def test_compile_cache_directory_follows_the_environment(monkeypatch, tmp_path):
     monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
     monkeypatch.delenv("GRASPJAX_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert cli.compile_cache_dir() == tmp_path / "xdg" / "graspjax" / "jax"
+    assert cli.compile_cache.compile_cache_dir() == tmp_path / "xdg" / "graspjax" / "jax"
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "mine"))
-    assert cli.compile_cache_dir() == tmp_path / "mine"
+    assert cli.compile_cache.compile_cache_dir() == tmp_path / "mine"
     for off in ("off", "0", "False", " no "):
         monkeypatch.setenv("GRASPJAX_COMPILE_CACHE", off)
-        assert cli.compile_cache_dir() is None
+        assert cli.compile_cache.compile_cache_dir() is None
 
 
 def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys, no_jax_cache):
@@ -173,7 +176,7 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
     # programs of >= 0.1 s are kept (JAX's own threshold, 1 s, misses most of a sweep's pieces)
     assert jax.config.jax_persistent_cache_min_compile_time_secs == 0.1
     # bounded, so that JAX locks it (concurrent runs never read a half-written entry)
-    assert jax.config.jax_compilation_cache_max_size == cli.COMPILE_CACHE_MAX_BYTES
+    assert jax.config.jax_compilation_cache_max_size == cli.compile_cache.COMPILE_CACHE_MAX_BYTES
     # the cache is live: a compiled program lands in it (any compile time counts here), written
     # through JAX's locked LRU path (its lock file and the entry's access time)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
@@ -187,7 +190,7 @@ def test_the_command_line_caches_compiled_programs(monkeypatch, tmp_path, capsys
     assert (tmp_path / "cache" / ".lockfile").exists()
     # a directory the user configured for JAX is kept, whatever graspjax's variables say
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "other"))
-    assert cli.enable_compile_cache() == str(tmp_path / "cache") and not (tmp_path / "other").exists()
+    assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache") and not (tmp_path / "other").exists()
 
 
 def test_a_threshold_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_jax_cache):
@@ -197,7 +200,7 @@ def test_a_threshold_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_jax_
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "2.5")
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.5)  # as JAX read it at start-up
-    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_persistent_cache_min_compile_time_secs == 2.5
 
 
@@ -208,13 +211,13 @@ def test_a_cache_bound_the_user_set_for_jax_is_kept(monkeypatch, tmp_path, no_ja
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
     monkeypatch.setenv("JAX_COMPILATION_CACHE_MAX_SIZE", "-1")
     jax.config.update("jax_compilation_cache_max_size", -1)  # as JAX read it at start-up
-    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_compilation_cache_max_size == -1
     monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE")
     jax.config.update("jax_compilation_cache_dir", None)
     jax.config.update("jax_compilation_cache_max_size", 12345)  # set in code, not the environment
     (tmp_path / "cache" / "oldkey-cache").write_bytes(b"x")
-    assert cli.enable_compile_cache() == str(tmp_path / "cache")
+    assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_compilation_cache_max_size == 12345
     assert (tmp_path / "cache" / "oldkey-atime").exists()  # a bounded cache of theirs is stamped too
 
@@ -231,18 +234,18 @@ def test_no_bound_where_jax_could_not_lock(monkeypatch, tmp_path, no_jax_cache):
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(tmp_path / "cache"))
     jax.config.update("jax_compilation_cache_max_size", -1)
     with monkeypatch.context() as m:
-        m.setattr(cli.os, "access", lambda path, mode: False)
-        assert cli.enable_compile_cache() == str(tmp_path / "cache")
+        m.setattr(cli.compile_cache.os, "access", lambda path, mode: False)
+        assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_compilation_cache_max_size == -1
     jax.config.update("jax_compilation_cache_dir", None)
     find_spec = importlib.util.find_spec
     with monkeypatch.context() as m:
         m.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "filelock" else find_spec(name, *a))
-        assert cli.enable_compile_cache() == str(tmp_path / "cache")
+        assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache")
     assert jax.config.jax_compilation_cache_max_size == -1
     jax.config.update("jax_compilation_cache_dir", None)
-    assert cli.enable_compile_cache() == str(tmp_path / "cache")
-    assert jax.config.jax_compilation_cache_max_size == cli.COMPILE_CACHE_MAX_BYTES
+    assert cli.compile_cache.enable_compile_cache() == str(tmp_path / "cache")
+    assert jax.config.jax_compilation_cache_max_size == cli.compile_cache.COMPILE_CACHE_MAX_BYTES
 
 
 def test_entries_of_an_unbounded_cache_get_their_access_time(monkeypatch, tmp_path, no_jax_cache):
@@ -257,7 +260,7 @@ def test_entries_of_an_unbounded_cache_get_their_access_time(monkeypatch, tmp_pa
     monkeypatch.delenv("GRASPJAX_COMPILE_CACHE", raising=False)
     monkeypatch.delenv("JAX_COMPILATION_CACHE_MAX_SIZE", raising=False)
     monkeypatch.setenv("GRASPJAX_CACHE_DIR", str(cache))
-    assert cli.enable_compile_cache() == str(cache)
+    assert cli.compile_cache.enable_compile_cache() == str(cache)
     assert (cache / "oldkey-atime").stat().st_size == 8
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     with warnings.catch_warnings():

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from graspjax.config import ConfigError, SweepConfig, config_from_dict, config_to_dict, load_config
+from graspjax.io.config import ConfigError, SweepConfig, config_from_dict, config_to_dict, load_config
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 
@@ -25,8 +25,8 @@ def test_default_file_is_the_builtin_default():
 def test_auto_penalty_by_problem_class():
     """[solver] penalty = "auto" (the default): 3 for 4a, 4b and bilevel without pushes, 10 with pushes
     or synergies; a number is used as it is and reaches the solver's settings."""
-    from graspjax.config import initial_penalty
-    from graspjax.grasp_optimization import settings_from_config
+    from graspjax.io.config import initial_penalty
+    from graspjax.optimize.solve import settings_from_config
 
     assert SweepConfig().solver.penalty == "auto"
     assert initial_penalty(SweepConfig()) == 3.0

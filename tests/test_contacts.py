@@ -10,7 +10,7 @@ from helpers import central_fd, random_postures
 
 frames_fn = jax.jit(graspjax.contact_frames)
 gm = jax.jit(graspjax.grasp_matrix, static_argnames="contact")
-pinv = jax.jit(graspjax.grasp_pinv)
+pinv = jax.jit(graspjax.grasp.contacts.grasp_pinv)
 hoj = jax.jit(graspjax.hand_object_jacobian)
 jac = jax.jit(graspjax.hand_jacobian, static_argnames="contact")
 
@@ -40,8 +40,8 @@ def random_rotations(rng, n):
 
 def test_skew_is_the_cross_product(rng):
     r, x = rng.normal(size=(2, 4, 3))
-    np.testing.assert_allclose(graspjax.skew(r) @ x[..., None], np.cross(r, x)[..., None], atol=1e-15)
-    np.testing.assert_array_equal(graspjax.skew(r[0]), np_skew(r[0]))
+    np.testing.assert_allclose(graspjax.grasp.contacts.skew(r) @ x[..., None], np.cross(r, x)[..., None], atol=1e-15)
+    np.testing.assert_array_equal(graspjax.grasp.contacts.skew(r[0]), np_skew(r[0]))
 
 
 def test_contact_frames_are_right_handed_with_the_given_normal(rng):
@@ -194,7 +194,7 @@ def test_hand_object_jacobian_batches_like_a_loop(hand, rng):
     loop = np.stack([graspjax.hand_object_jacobian(g, j) for g, j in zip(G, J)])
     np.testing.assert_allclose(hoj(G, J), loop, atol=1e-13)
     np.testing.assert_allclose(jax.vmap(graspjax.hand_object_jacobian)(G, J), loop, atol=1e-13)
-    np.testing.assert_allclose(pinv(G), np.stack([graspjax.grasp_pinv(g) for g in G]), atol=1e-13)
+    np.testing.assert_allclose(pinv(G), np.stack([graspjax.grasp.contacts.grasp_pinv(g) for g in G]), atol=1e-13)
 
 
 # --- bad input ------------------------------------------------------------------------------------
@@ -227,7 +227,7 @@ def test_bad_input_raises_naming_the_field(rng):
         graspjax.grasp_matrix(points, None, com, frames=random_rotations(rng, 4))
     G = graspjax.grasp_matrix(points, normals, com)
     with pytest.raises(ValueError, match=r"^G:"):
-        graspjax.grasp_pinv(G[:, :5])
+        graspjax.grasp.contacts.grasp_pinv(G[:, :5])
     with pytest.raises(ValueError, match=r"^J:"):
         graspjax.hand_object_jacobian(G, np.ones((12, 15)))
 
@@ -239,7 +239,7 @@ def test_pinv_and_grasp_matrix_derivatives_match_finite_differences(rng):
     points = np.stack([0.02 * np.cos(phi), h, -0.02 * np.sin(phi)], -1)
     normals = -np.stack([np.cos(phi), np.zeros(5), -np.sin(phi)], -1)
     com = np.array([0.001, -0.002, 0.003])
-    pinv = lambda x: graspjax.grasp_pinv(graspjax.grasp_matrix(x.reshape(5, 3), normals, com)).reshape(-1)  # noqa: E731
+    pinv = lambda x: graspjax.grasp.contacts.grasp_pinv(graspjax.grasp_matrix(x.reshape(5, 3), normals, com)).reshape(-1)  # noqa: E731
     np.testing.assert_allclose(jax.jacfwd(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(jax.jacrev(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=1e-6, atol=1e-6)
     of_com = lambda c: graspjax.grasp_matrix(points, normals, c).reshape(-1)  # noqa: E731
@@ -251,5 +251,5 @@ def test_rank_deficient_grasp_gives_nan_not_garbage():
     normals = np.tile([[-1.0, 0.0, 0.0]], (5, 1))
     G = graspjax.grasp_matrix(points, normals, np.zeros(3))
     assert np.linalg.matrix_rank(np.asarray(G)) == 3
-    assert bool(jnp.all(jnp.isnan(graspjax.grasp_pinv(G))))
+    assert bool(jnp.all(jnp.isnan(graspjax.grasp.contacts.grasp_pinv(G))))
     assert bool(jnp.all(jnp.isnan(graspjax.hand_object_jacobian(G, np.eye(15)))))

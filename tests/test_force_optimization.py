@@ -61,7 +61,7 @@ def test_returned_forces_and_multipliers_certify_optimality(grasps):
     for nc, Gs in grasps.items():
         res = solve(np.stack(Gs), W_EXT, mu)
         for k, G in enumerate(Gs):
-            if not GFOStatus.solved(int(res.status[k])):
+            if not GFOStatus.ok(int(res.status[k])):
                 continue
             f = np.asarray(res.f[k]).reshape(nc, 3)
             y = np.asarray(res.eq_multipliers[k])
@@ -85,7 +85,7 @@ def test_float32_matches_the_reference(grasps):
     assert ok.any()
     assert res32.f.dtype == jnp.float32
     # DEGENERATE in float32 = regular in float64 but ill-conditioned at float32 precision
-    assert np.all(GFOStatus.solved(np.asarray(res32.status))[ok])
+    assert np.all(GFOStatus.ok(np.asarray(res32.status))[ok])
     np.testing.assert_allclose(np.asarray(res32.F)[ok], np.asarray(res64.F)[ok], rtol=1e-5)
 
 

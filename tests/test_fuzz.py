@@ -16,8 +16,12 @@ import signal
 import numpy as np
 import pytest
 
+
+
+
+
 from graspjax import cli
-from graspjax.config import ConfigError, SweepConfig, _TABLE_TYPES, config_to_dict, load_config
+from graspjax.io.config import ConfigError, SweepConfig, _TABLE_TYPES, config_to_dict, load_config
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 SEED = 20240607
@@ -217,7 +221,7 @@ def sweep_dirs(tmp_path):
         "manifest_cfg": {"checkpoint/manifest.json": json.dumps({"format": 1, "chunks": {}, "n_chunks": 1, "fingerprint":
                                                                  {"chunk": 2, "history": True, "config": {"oops": {}}}})},
     }
-    from graspjax.outputs import savez_atomic
+    from graspjax.io.files import savez_atomic
 
     for name, files in contents.items():
         d = tmp_path / name

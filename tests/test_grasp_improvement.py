@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import graspjax as gj
-from graspjax import grasp_improvement as gi
-from graspjax import SensitivityStatus
-from graspjax.cli import DEFAULT_GRASP
+from graspjax.optimize import improvement as gi
+from graspjax.optimize.improvement import SensitivityStatus
+from graspjax.cli.grasp import DEFAULT_GRASP
 from helpers import central_fd
 
 HAND = gj.dlr_hit2()
@@ -17,12 +17,12 @@ WEIGHTS = (1.0, 0.3, 0.3)
 def default_p():
     """p = (h, φ, wrist) of the built-in ⌀4 cm cylinder grasp."""
     q, wrist = np.array(DEFAULT_GRASP["grasp"]["q"]), np.array(DEFAULT_GRASP["grasp"]["wrist"])
-    h_phi = np.asarray(gj.surface_coordinates(CYL, gj.fingertip_positions(HAND, q, wrist)))
+    h_phi = np.asarray(gj.model.objects.surface_coordinates(CYL, gj.fingertip_positions(HAND, q, wrist)))
     return np.concatenate([h_phi[:, 0], h_phi[:, 1], wrist])
 
 
 P0 = default_p()
-LOG_M_REF = float(gj.grasp_state(HAND, CYL, P0).log_M)
+LOG_M_REF = float(gj.optimize.improvement.grasp_state(HAND, CYL, P0).log_M)
 
 
 ARGS = (0.8, np.array(WEIGHTS), LOG_M_REF, np.array([0.0, -9.81, 0.0]))
@@ -58,7 +58,7 @@ def test_thesis_D_equals_implicit_jacobian_and_finite_differences():
     assert rel_err(s.D[:15], implicit[1:]) < 1e-9
     # var = (f*, λ*, μ*, z*) satisfies the KKT conditions (7.5)-(7.9) with the smooth cone form
     f, lam, mult = np.asarray(s.var[:15]), np.asarray(s.var[15:21]), np.asarray(s.var[21:26])
-    G = np.asarray(gj.grasp_state(HAND, CYL, P0).G)
+    G = np.asarray(gj.optimize.improvement.grasp_state(HAND, CYL, P0).G)
     fb = f.reshape(5, 3)
     grad_g = np.zeros((15, 5))
     for j in range(5):
@@ -78,7 +78,7 @@ def test_improve_lowers_z_with_both_step_rules_and_respects_the_stopping_rules()
         assert r.iterations >= 1 and len(h["z"]) == r.iterations + 1
         assert h["z"].min() < h["z"][0] - 0.05, m
         assert h["inv_M"][-1] < h["inv_M"][0], m
-        state = gj.grasp_state(HAND, CYL, r.p)
+        state = gj.optimize.improvement.grasp_state(HAND, CYL, r.p)
         assert bool(state.within_limits)  # the returned grasp satisfies the joint limits
         assert r.stop_reason in {"max iterations", "joint limit", "finger collision", "insignificant improvement",
                                  "insignificant predicted improvement", "no acceptable step (line search)",

@@ -20,17 +20,23 @@ import numpy as np
 import pytest
 
 import graspjax
+import graspjax.cli.compile_cache
+import graspjax.cli.grasp
+import graspjax.cli.sweep
 from graspjax import cli
-from graspjax.augmented_lagrangian import ALStatus
-from graspjax.config import load_config
-from graspjax.grasp_optimization import build_problem, evaluate_grasp, initial_guesses, sweep
+from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.io.config import load_config
+from graspjax.optimize.problem import build_problem
+from graspjax.optimize.formulations import evaluate_grasp
+from graspjax.optimize.starts import initial_guesses
+from graspjax.optimize.sweep import sweep
 
 from helpers import central_fd
 from helpers import clarabel_gfo as reference_gfo
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 TOL = 1e-6
-FLOOR = 2.0 / (0.8 * np.sqrt(5.0))  # SPEC §5: F >= 2 N / (μ √5) for lateral contacts
+FLOOR = 2.0 / (0.8 * np.sqrt(5.0))  # docs/model.md §5: F >= 2 N / (μ √5) for lateral contacts
 
 
 def _rotation_xyz(a):
@@ -159,7 +165,7 @@ def test_sweep_runs_in_float64_when_the_caller_has_x64_off(surface_sweep):
 def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
     """A sweep that changes only the solver's tolerances reuses the compiled program, and the new
     numbers take effect (a looser stall test ends the inner solves sooner)."""
-    from graspjax import grasp_optimization as go
+    from graspjax.optimize import solve as go
 
     cfg, res = surface_sweep
     n_programs = len(go._COMPILED)
@@ -168,7 +174,7 @@ def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
     assert loose.inner_iterations.sum() < res.inner_iterations.sum()
     # the benchmarks' entry point runs the same program: the sweep's result, bit for bit
     prob = build_problem(cfg)
-    run = go._compiled_solver(prob, go.settings_from_config(cfg), jnp.asarray(res.x0))
+    run = go.compiled_solver(prob, go.settings_from_config(cfg), jnp.asarray(res.x0))
     out, _, _ = run(prob, jnp.asarray(res.x0))
     assert len(go._COMPILED) == n_programs
     np.testing.assert_array_equal(np.asarray(out.x), res.x)
@@ -211,7 +217,7 @@ def test_task_term_is_the_public_compatibility_index():
     G = graspjax.grasp_matrix(ev.p_world_contact, None, np.zeros(3), frames=ev.R_world_contact)
     J = graspjax.hand_jacobian(prob.hand, ev.q, ev.wrist, ev.R_world_contact, ev.p_world_contact)
     C = graspjax.task_compatibility(graspjax.hand_object_jacobian(G, J), *prob.task)
-    inv_M = np.exp(float(graspjax.grasp_optimization.reference_log_manipulability(prob.hand)))
+    inv_M = np.exp(float(graspjax.optimize.problem.reference_log_manipulability(prob.hand)))
     inv_M /= float(graspjax.manipulability(J))
     np.testing.assert_allclose(float(ev.components[2]), float(C), rtol=1e-9)
     np.testing.assert_allclose(float(ev.components[1]), inv_M, rtol=1e-9)
@@ -260,11 +266,11 @@ def test_push_objective_is_the_worst_push_gfo():
     cfg = _small("ch4b_joint_cylinder_4cm.toml", **THESIS, objective={"disturbance": 1.0},
                  sweep={"restarts": 4, "seed": 1}, solver={"outer_iterations": 8, "inner_iterations": 300})
     # "auto" picks 10 with pushes (with 3 a feasible lane's t ended 1.1 % above the worst optimum)
-    assert graspjax.config.initial_penalty(cfg) == 10.0
+    assert graspjax.io.config.initial_penalty(cfg) == 10.0
     res = sweep(cfg, history=False)
     assert res.feasible.sum() >= 2
     obj = build_problem(cfg).obj
-    pushes = np.asarray(graspjax.push_wrenches(obj, cfg.objective.disturbance_accel))
+    pushes = np.asarray(graspjax.model.objects.push_wrenches(obj, cfg.objective.disturbance_accel))
     np.testing.assert_allclose(np.abs(pushes[:, :3]).sum(axis=1), cfg.object.mass * 10.0, rtol=1e-12)
     for b in np.flatnonzero(res.feasible):
         independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
@@ -319,14 +325,14 @@ def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
 
 def test_collision_free_starts_are_the_first_clear_candidates():
     # the start sampler tests its candidates in two stages and in blocks; the postures it keeps
-    # must be those that pass the hand's self-clearance (graspjax.self_clearance, checked against
+    # must be those that pass the hand's self-clearance (graspjax.grasp.clearance.self_clearance, checked against
     # clearances() and so against MuJoCo in test_clearance.py), in the order drawn; with a margin
     # no candidate meets, the least-overlapping ones
-    from graspjax.grasp_optimization import _self_clear_postures
+    from graspjax.optimize.starts import _self_clear_postures
 
     prob = build_problem(load_config(CONFIGS / "default.toml"))
     hand = prob.hand
-    full = jax.jit(lambda q: graspjax.self_clearance(hand, q))
+    full = jax.jit(lambda q: graspjax.grasp.clearance.self_clearance(hand, q))
 
     def reference(seed, n, margin, lo, hi):
         rng = np.random.default_rng(seed)

@@ -1,4 +1,4 @@
-"""Hand model: SPEC §3 parameters, errata, validation, pytree behaviour."""
+"""Hand model: docs/model.md §3 parameters, errata, validation, pytree behaviour."""
 import dataclasses
 
 import jax
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import graspjax
-from graspjax import hand_model as hm
+from graspjax.model import hand as hm
 
 
 def test_base_transforms_are_proper_rotations(hand):
@@ -29,7 +29,7 @@ def test_units_are_si_and_translations_are_centimetres(hand):
 
 
 def test_fingers_extend_along_wrist_z_and_flex_towards_palm_side(hand):
-    """SPEC §3: with cm translations the fingers extend along +z of {W}, spread along y, flex to +x."""
+    """docs/model.md §3: with cm translations the fingers extend along +z of {W}, spread along y, flex to +x."""
     q_straight = np.tile([0.0, 0.0, 0.0], 5)
     q_flexed = np.tile([0.0, 0.5, 0.5], 5)
     p0 = np.asarray(graspjax.fingertip_positions(hand, q_straight, np.zeros(6)))
@@ -43,7 +43,7 @@ def test_fingers_extend_along_wrist_z_and_flex_towards_palm_side(hand):
 
 def test_ring_rotation_as_printed_is_rejected():
     printed = hm._DLR_BASE_ROTATIONS[3].copy()
-    printed[0, 1] = -0.087156  # the thesis' misprint (SPEC erratum 2)
+    printed[0, 1] = -0.087156  # the thesis' misprint (docs/model.md §7 erratum 2)
     with pytest.raises(ValueError, match="ring"):
         hm.orthonormalize("T_wrist_base[ring]", printed)
     T = hm.dlr_base_transforms()
@@ -98,7 +98,7 @@ def test_validate_transform_checks_last_row():
     T = np.eye(4)
     T[3, 0] = 1.0
     with pytest.raises(ValueError, match="T_test: last row"):
-        graspjax.validate_transform("T_test", T)
+        graspjax.model.hand.validate_transform("T_test", T)
 
 
 def test_model_is_an_immutable_pytree_with_static_names(hand):
@@ -130,7 +130,7 @@ def test_dtype_float32(hand):
     np.testing.assert_allclose(p32, p64, atol=1e-6)
 
 
-# SPEC §3 typed in literally (rotation rows, translations in cm; ring entry (1, 2) = +0.087156),
+# docs/model.md §3 typed in literally (rotation rows, translations in cm; ring entry (1, 2) = +0.087156),
 # independent of the module's own tables.
 _SPEC_ROWS = {
     "thumb": ([[0.429051, -0.571047, -0.699872], [0.187173, 0.814200, -0.549586], [0.883675, 0.104803, 0.456218]],

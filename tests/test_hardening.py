@@ -17,11 +17,14 @@ import numpy as np
 import pytest
 
 import graspjax
+import graspjax.cli.compile_cache
+import graspjax.cli.grasp
+import graspjax.cli.sweep
 from graspjax import cli
-from graspjax import grasp_optimization as go
-from graspjax.augmented_lagrangian import ALStatus
-from graspjax.config import load_config
-from graspjax.outputs import load_sweep_outputs, sweep_summary, write_sweep_outputs
+from graspjax.optimize import sweep as go
+from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.io.config import load_config
+from graspjax.io.results import load_sweep_outputs, sweep_summary, write_sweep_outputs
 
 SMALL_TOML = """\
 [problem]
@@ -151,7 +154,7 @@ def test_sigterm_stops_after_the_chunk_and_restores_the_handlers(workdir, refere
     out = workdir / "sigterm"
     before = signal.getsignal(signal.SIGTERM)
 
-    class TermAfterFirstChunk(cli._Progress):
+    class TermAfterFirstChunk(cli.sweep._Progress):
         def __call__(self, done, total, feasible, best):
             super().__call__(done, total, feasible, best)
             if done < total:
@@ -211,7 +214,7 @@ def test_a_bad_lane_is_frozen_and_the_others_are_bit_identical(small_cfg, monkey
         assert a.tobytes() == b.tobytes(), name
     counts = sweep_summary(bad)["status_counts"]
     assert counts["nan"] == 3 and sum(counts.values()) == 4
-    assert counts == {name: int(np.sum(bad.status == code)) for code, name in enumerate(ALStatus.names)}
+    assert counts == {name: int(np.sum(bad.status == code)) for code, name in enumerate(ALStatus.names())}
 
 
 def test_corrupt_or_truncated_results_are_detected_on_load(reference, tmp_path, capsys):

@@ -12,7 +12,7 @@ from helpers import central_fd, random_postures
 
 fk = jax.jit(graspjax.fingertip_positions)
 ik = jax.jit(graspjax.inverse_kinematics)
-frames_fn = jax.jit(graspjax.link_frames)
+frames_fn = jax.jit(graspjax.model.kinematics.link_frames)
 jac = jax.jit(graspjax.hand_jacobian, static_argnames="contact")
 
 
@@ -97,12 +97,12 @@ def test_hand_jacobian_at_offset_contact_points_and_other_contact_models(hand, r
     q, wrist = random_postures(hand, rng, 1)
     q, wrist = q[0], wrist[0]
     R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(5, 3))))
-    T_tip = np.asarray(graspjax.fingertip_frames(hand, q, wrist))
+    T_tip = np.asarray(graspjax.model.kinematics.fingertip_frames(hand, q, wrist))
     offset_local = rng.normal(size=(5, 3)) * 0.01  # points fixed in {E}
     c = np.einsum("fij,fj->fi", T_tip[:, :3, :3], offset_local) + T_tip[:, :3, 3]
 
     def attached_points(qq):
-        T = graspjax.fingertip_frames(hand, qq, wrist)
+        T = graspjax.model.kinematics.fingertip_frames(hand, qq, wrist)
         return (jnp.einsum("fij,fj->fi", T[:, :3, :3], offset_local) + T[:, :3, 3]).reshape(-1)
 
     J_ad = np.asarray(jax.jacfwd(attached_points)(q))
@@ -110,7 +110,7 @@ def test_hand_jacobian_at_offset_contact_points_and_other_contact_models(hand, r
     np.testing.assert_allclose(J_hard, _world_to_contact_rows(R, J_ad), atol=1e-13)
 
     # angular velocity of the distal link: ω = Σ ẑ_j q̇_j, read off d(R_tip)/dq
-    dR = np.asarray(jax.jacfwd(lambda qq: graspjax.fingertip_frames(hand, qq, wrist)[:, :3, :3])(q))  # (5,3,3,15)
+    dR = np.asarray(jax.jacfwd(lambda qq: graspjax.model.kinematics.fingertip_frames(hand, qq, wrist)[:, :3, :3])(q))  # (5,3,3,15)
     omega = np.zeros((5, 3, 15))
     for f in range(5):
         for j in range(15):
@@ -176,7 +176,7 @@ def test_wrist_transform_is_xyz_fixed_angles():
 
     # fixed angles X-Y-Z: rotate about world x by α, then world y by β, then world z by γ
     R_ref = R_axis([0, 0, 1], g) @ R_axis([0, 1, 0], b) @ R_axis([1, 0, 0], a)
-    T = np.asarray(graspjax.wrist_transform(np.array([1.0, 2.0, 3.0, a, b, g])))
+    T = np.asarray(graspjax.model.kinematics.wrist_transform(np.array([1.0, 2.0, 3.0, a, b, g])))
     np.testing.assert_allclose(T[:3, :3], R_ref, atol=1e-15)
     np.testing.assert_allclose(T[:3, 3], [1, 2, 3])
 
@@ -203,7 +203,7 @@ def test_link_frame_orientations_match_finite_differences(hand, rng):
     """d(link frames)/dq by autodiff equals central finite differences (rotations included)."""
     q, wrist = random_postures(hand, rng, 1)
     f = lambda qq: np.asarray(frames_fn(hand, qq, wrist[0]))[..., :3, :].reshape(-1)  # noqa: E731
-    J_ad = np.asarray(jax.jacfwd(lambda qq: graspjax.link_frames(hand, qq, wrist[0])[..., :3, :].reshape(-1))(q[0]))
+    J_ad = np.asarray(jax.jacfwd(lambda qq: graspjax.model.kinematics.link_frames(hand, qq, wrist[0])[..., :3, :].reshape(-1))(q[0]))
     np.testing.assert_allclose(J_ad, central_fd(f, q[0]), atol=1e-8)
 
 

@@ -1,4 +1,4 @@
-"""graspjax._linalg (plain-JAX LU/QR/triangular solves) against NumPy's LAPACK and central
+"""graspjax.solvers.linalg (plain-JAX LU/QR/triangular solves) against NumPy's LAPACK and central
 finite differences, and the sweep program free of LAPACK custom calls (the multi-device CPU
 deadlock of jaxlib 0.10's batched LAPACK kernels; see the module docstring)."""
 
@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from graspjax import _linalg
+from graspjax.solvers import linalg as _linalg
 from helpers import dot_precisions
 
 # the plain-JAX versions (used where several CPU devices run at once), checked directly
@@ -86,18 +86,19 @@ def test_jit_vmap_loop_agree():
 
 
 def test_sweep_program_has_no_lapack_calls(monkeypatch):
-    from graspjax import grasp_optimization as go
+    from graspjax.optimize import problem, solve, starts
+    from graspjax.io.config import SweepConfig
 
     monkeypatch.setenv("GRASPJAX_PLAIN_LINALG", "1")  # as on a CPU with several devices
 
-    cfg = go.SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
-    prob = go.build_problem(cfg)
-    x0, _, _ = go.initial_guesses(prob, cfg, 2, 0)
-    st = go.settings_from_config(cfg, False)
-    text = jax.jit(lambda p, x: go._solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
+    cfg = SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
+    prob = problem.build_problem(cfg)
+    x0, _, _ = starts.initial_guesses(prob, cfg, 2, 0)
+    st = solve.settings_from_config(cfg, False)
+    text = jax.jit(lambda p, x: solve.solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
     assert "lapack" not in text.lower()
     monkeypatch.setenv("GRASPJAX_PLAIN_LINALG", "0")  # one CPU device: LAPACK, as before
-    text = jax.jit(lambda p, x: go._solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
+    text = jax.jit(lambda p, x: solve.solve_and_check(p, x, st)).lower(prob, jnp.asarray(x0)).as_text()
     assert "lapack" in text.lower()
 
 
@@ -107,17 +108,18 @@ def test_float32_programs_use_full_precision_products():
     for HIGHEST in every dot_general, also when traced inside a caller's jit/grad (checked here on
     the traced program, which the CPU can do)."""
     import graspjax
-    from graspjax import grasp_optimization as go
+    from graspjax.optimize import formulations, problem, solve, starts
+    from graspjax.io.config import SweepConfig
 
     highest = (jax.lax.Precision.HIGHEST, jax.lax.Precision.HIGHEST)
-    cfg = go.SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0},
+    cfg = SweepConfig().replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0},
                                    objective={"manipulability": 0.1, "disturbance": 0.5})
-    prob = go.build_problem(cfg, dtype=jnp.float32)
-    x0 = jnp.asarray(go.initial_guesses(prob, cfg, 2, 0)[0], jnp.float32)
-    st = go.settings_from_config(cfg, False)
+    prob = problem.build_problem(cfg, dtype=jnp.float32)
+    x0 = jnp.asarray(starts.initial_guesses(prob, cfg, 2, 0)[0], jnp.float32)
+    st = solve.settings_from_config(cfg, False)
     programs = {
-        "solver": jax.make_jaxpr(lambda p, x: go._solve_and_check(p, x, st))(prob, x0),
-        "grad of z": jax.make_jaxpr(jax.grad(lambda x: go.evaluate_grasp(prob, x).objective))(x0[0]),
+        "solver": jax.make_jaxpr(lambda p, x: solve.solve_and_check(p, x, st))(prob, x0),
+        "grad of z": jax.make_jaxpr(jax.grad(lambda x: formulations.evaluate_grasp(prob, x).objective))(x0[0]),
         "grad of the GFO": jax.make_jaxpr(jax.grad(lambda G: graspjax.solve_gfo(G, prob.w_ext, prob.mu).F))(
             jnp.ones((6, 15), jnp.float32)),
     }

@@ -12,11 +12,11 @@ from helpers import central_fd, random_postures
 
 fnorm = jax.jit(graspjax.force_norm, static_argnames="contact")
 manip = jax.jit(graspjax.manipulability)
-log_manip = jax.jit(graspjax.log_manipulability)
-qdist = jax.jit(graspjax.joint_limit_distance)
-ratios = jax.jit(graspjax.transmission_ratios)
+log_manip = jax.jit(graspjax.grasp.metrics.log_manipulability)
+qdist = jax.jit(graspjax.grasp.metrics.joint_limit_distance)
+ratios = jax.jit(graspjax.grasp.metrics.transmission_ratios)
 compat = jax.jit(graspjax.task_compatibility)
-wrenches = jax.jit(graspjax.primitive_wrenches, static_argnames="k")
+wrenches = jax.jit(graspjax.grasp.metrics.primitive_wrenches, static_argnames="k")
 
 # Task of thesis ch. 6: torque and angular velocity about +y, plus a second direction each.
 FORCE_DIRS = np.array([[0, 0, 0, 0, 1.0, 0], [1.0, 0.5, 0, 0, 0, 0.02]])
@@ -112,9 +112,9 @@ def test_jit_vmap_and_loop_agree(rng):
     loop_c = np.array([compat_task(h) for h in H])
     np.testing.assert_allclose(jax.jit(compat_task)(H), loop_c, rtol=1e-13)
     np.testing.assert_allclose(jax.vmap(compat_task)(H), loop_c, rtol=1e-13)
-    loop_a = np.stack([graspjax.transmission_ratios(h, VEL_DIRS)[1] for h in H])
+    loop_a = np.stack([graspjax.grasp.metrics.transmission_ratios(h, VEL_DIRS)[1] for h in H])
     np.testing.assert_allclose(ratios(H, VEL_DIRS)[1], loop_a, rtol=1e-13)
-    np.testing.assert_allclose(jax.vmap(graspjax.transmission_ratios, (0, None))(H, VEL_DIRS)[1], loop_a, rtol=1e-13)
+    np.testing.assert_allclose(jax.vmap(graspjax.grasp.metrics.transmission_ratios, (0, None))(H, VEL_DIRS)[1], loop_a, rtol=1e-13)
     loop_m = np.array([graspjax.manipulability(j) for j in J])
     np.testing.assert_allclose(manip(J), loop_m, rtol=1e-13)
     np.testing.assert_allclose(jax.vmap(graspjax.manipulability)(J), loop_m, rtol=1e-13)
@@ -128,12 +128,12 @@ def _metric_vector(hand, q, wrist, p_world_contact, R_world_contact, com):
     G = graspjax.grasp_matrix(p_world_contact, None, com, frames=R_world_contact)
     J = graspjax.hand_jacobian(hand, q, wrist, R_world_contact, p_world_contact)
     H = graspjax.hand_object_jacobian(G, J)
-    alpha, _ = graspjax.transmission_ratios(H, FORCE_DIRS)
-    _, beta = graspjax.transmission_ratios(H, VEL_DIRS)
+    alpha, _ = graspjax.grasp.metrics.transmission_ratios(H, FORCE_DIRS)
+    _, beta = graspjax.grasp.metrics.transmission_ratios(H, VEL_DIRS)
     scalars = [
         1e20 * graspjax.manipulability(J),  # M ~ 1e-20 m^15 for the DLR hand
-        graspjax.log_manipulability(J),
-        graspjax.joint_limit_distance(q, np.asarray(hand.q_min), np.asarray(hand.q_max)),
+        graspjax.grasp.metrics.log_manipulability(J),
+        graspjax.grasp.metrics.joint_limit_distance(q, np.asarray(hand.q_min), np.asarray(hand.q_max)),
     ]
     return jnp.concatenate([jnp.stack(scalars), alpha, beta, compat_task(H)[None]])
 
@@ -187,17 +187,17 @@ def test_hull_epsilon_of_known_polytopes():
     s = -sign(c): (1 - |c|_1)/√6. The cube [-1, 1]^6 has insphere radius 1."""
     E = np.eye(6)
     cross = np.concatenate([E, -E])
-    np.testing.assert_allclose(graspjax.wrench_hull_epsilon(cross), 1 / np.sqrt(6), rtol=1e-12)
+    np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cross), 1 / np.sqrt(6), rtol=1e-12)
     for shift in (0.5, 2.0):
         c = shift * E[2]
-        np.testing.assert_allclose(graspjax.wrench_hull_epsilon(cross + c), (1 - shift) / np.sqrt(6), rtol=1e-12)
+        np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cross + c), (1 - shift) / np.sqrt(6), rtol=1e-12)
     cube = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6)).reshape(6, -1).T
-    np.testing.assert_allclose(graspjax.wrench_hull_epsilon(cube), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cube), 1.0, rtol=1e-12)
     flat = cross.copy()
     flat[:, 5] = 0.0  # in a hyperplane: no 6-ball fits
-    assert graspjax.wrench_hull_epsilon(flat) == 0.0
-    assert graspjax.wrench_hull_epsilon(cross[:6]) == 0.0  # 6 points: a simplex at best, flat here
-    out = graspjax.wrench_hull_epsilon(np.stack([cross, cross + 2 * E[0], flat]))
+    assert graspjax.grasp.metrics.wrench_hull_epsilon(flat) == 0.0
+    assert graspjax.grasp.metrics.wrench_hull_epsilon(cross[:6]) == 0.0  # 6 points: a simplex at best, flat here
+    out = graspjax.grasp.metrics.wrench_hull_epsilon(np.stack([cross, cross + 2 * E[0], flat]))
     assert out.shape == (3,)
 
 
@@ -311,7 +311,7 @@ def test_primitive_wrenches_match_their_formula(rng):
     assert W.shape == (5, 6, 6)
     np.testing.assert_allclose(W.reshape(-1, 6), np_cylinder_wrenches(points, normals, 0.7, 6), atol=1e-14)
     # Pure JAX: differentiable in the contact points.
-    f = lambda p: graspjax.primitive_wrenches(p.reshape(5, 3), normals, jnp.zeros(3), 0.7, k=6, torque_scale=0.03)
+    f = lambda p: graspjax.grasp.metrics.primitive_wrenches(p.reshape(5, 3), normals, jnp.zeros(3), 0.7, k=6, torque_scale=0.03)
     J = np.asarray(jax.jacfwd(f)(jnp.asarray(points.ravel())))
     np.testing.assert_allclose(J, central_fd(jax.jit(f), points.ravel()), atol=1e-7)
 
@@ -378,7 +378,7 @@ def test_bad_input_raises_naming_the_field(hand, rng):
     with pytest.raises(ValueError, match=r"^k:"):
         graspjax.is_force_closure(points, normals, com, 0.8, k=2)
     with pytest.raises(ValueError, match="torque_scale"):
-        graspjax.primitive_wrenches(points, normals, com, 0.8, torque_scale=0.0)
+        graspjax.grasp.metrics.primitive_wrenches(points, normals, com, 0.8, torque_scale=0.0)
     with pytest.raises(ValueError, match="normals"):
         graspjax.ferrari_canny_epsilon(points, normals[:, :2], com, 0.8)
     with pytest.raises(ValueError, match=r"^f:"):
@@ -388,18 +388,18 @@ def test_bad_input_raises_naming_the_field(hand, rng):
     with pytest.raises(ValueError, match=r"^J:"):
         graspjax.manipulability(np.ones(15))
     with pytest.raises(ValueError, match="q_max"):
-        graspjax.joint_limit_distance(hand.q_mid, hand.q_max, hand.q_min)
+        graspjax.grasp.metrics.joint_limit_distance(hand.q_mid, hand.q_max, hand.q_min)
     with pytest.raises(ValueError, match="q_min"):
-        graspjax.joint_limit_distance(hand.q_mid, hand.q_min[:3], hand.q_max)
+        graspjax.grasp.metrics.joint_limit_distance(hand.q_mid, hand.q_min[:3], hand.q_max)
     H = rng.normal(size=(6, 15))
     bad_H = H.copy()
     bad_H[0, 0] = np.nan
     with pytest.raises(ValueError, match=r"^H:"):
-        graspjax.transmission_ratios(bad_H, FORCE_DIRS)
+        graspjax.grasp.metrics.transmission_ratios(bad_H, FORCE_DIRS)
     with pytest.raises(ValueError, match="eta"):
-        graspjax.transmission_ratios(H, np.zeros((1, 6)))
+        graspjax.grasp.metrics.transmission_ratios(H, np.zeros((1, 6)))
     with pytest.raises(ValueError, match="eta"):
-        graspjax.transmission_ratios(H, np.ones((2, 5)))
+        graspjax.grasp.metrics.transmission_ratios(H, np.ones((2, 5)))
     empty, none = np.zeros((0, 6)), np.zeros(0)
     with pytest.raises(ValueError, match="force_directions"):
         graspjax.task_compatibility(H, np.zeros((1, 6)), [1.0], [1.0], empty, none, none)

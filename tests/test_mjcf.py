@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import graspjax
-from graspjax import mjcf
+from graspjax.verify import mjcf
 from helpers import random_postures
 
-frames_fn = jax.jit(graspjax.link_frames)
+frames_fn = jax.jit(graspjax.model.kinematics.link_frames)
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +39,7 @@ def _same_xml(a: ET.Element, b: ET.Element, path: str = "") -> None:
 
 def test_shipped_model_is_generated_from_the_hand_parameters(hand):
     stale = "graspjax/assets/dlr_hit2.xml is stale: regenerate with `graspjax mjcf --out graspjax/assets/dlr_hit2.xml`"
-    shipped, generated = mjcf.DEFAULT_MJCF_PATH.read_text(), graspjax.hand_mjcf(hand)
+    shipped, generated = mjcf.DEFAULT_MJCF_PATH.read_text(), graspjax.verify.mjcf.hand_mjcf(hand)
     try:
         _same_xml(ET.fromstring(shipped), ET.fromstring(generated))
     except AssertionError as exc:
@@ -118,4 +118,4 @@ def test_fingertip_sphere_and_file_round_trip(tmp_path, hand):
     assert not list(tmp_path.glob("*.tmp"))  # written atomically, nothing left behind
     # the point-fingertip model has no tip spheres
     with pytest.raises(KeyError):
-        mujoco.MjModel.from_xml_string(graspjax.hand_mjcf(hand)).geom("index_tip")
+        mujoco.MjModel.from_xml_string(graspjax.verify.mjcf.hand_mjcf(hand)).geom("index_tip")

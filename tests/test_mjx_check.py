@@ -1,4 +1,4 @@
-"""MJX contact check (graspjax.mjx_check) against C MuJoCo and the optimizer's clearances.
+"""MJX contact check (graspjax.verify.mjx_check) against C MuJoCo and the optimizer's clearances.
 
 One MJX model (the stored grasp's ⌀4 cm cylinder, palm–cylinder measured analytically since
 MJX 3.17 has no box–cylinder function) and one compiled check of a batch of four postures
@@ -10,7 +10,7 @@ are shared by every test (module fixtures; an MJX compilation costs ~20 s here):
   3. the grasp with the wrist pulled back 1 cm along the palm normal (fingertips off).
 
 References: C MuJoCo's ``mj_collision`` on the same check model (geom margins make it report
-every pair within ``report_range``) and ``mj_geomDistance``, and graspjax.clearance.
+every pair within ``report_range``) and ``mj_geomDistance``, and graspjax.grasp.clearance.
 """
 
 import json
@@ -23,15 +23,15 @@ import numpy as np
 import pytest
 
 import graspjax as gj
-from graspjax import mjcf
-from graspjax import mjx_check as mc
+from graspjax.verify import mjcf
+from graspjax.verify import mjx_check as mc
 from helpers import dot_precisions
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
 # MJX's closed-form colliders regularize the closest-point parameters (1e-6 added to |ab|^2 and
 # to 1 - cos^2): a second-order error, observed <= 5e-8 m on the hand's capsules.
 _MJ_TOL = 1e-6  # [m] MJX vs C MuJoCo, closed-form pairs (sphere/capsule pairs)
-_ANALYTIC_TOL = 1e-6  # [m] MJX vs graspjax.clearance, closed-form pairs
+_ANALYTIC_TOL = 1e-6  # [m] MJX vs graspjax.grasp.clearance, closed-form pairs
 
 
 def _stored_grasp():
@@ -151,19 +151,19 @@ def test_mjx_agrees_with_analytic_clearances(setup):
     """Finger-finger capsule/sphere pairs: MJX = the optimizer's exact distances to 1e-6 m.
 
     The optimizer's ``clearances(...).finger_finger`` is segment_segment_distance of the
-    hand_capsules minus the radii (graspjax.clearance); those two are evaluated here directly
+    hand_capsules minus the radii (graspjax.grasp.clearance); those two are evaluated here directly
     (the full clearances would cost a further ~30 s of compilation in this suite)."""
     hand, obj, hm, qs, wrists, rep = setup
-    caps = jax.device_get(jax.jit(gj.hand_capsules)(hand, qs, wrists))
-    idx = gj.FINGER_PAIR_INDEX
+    caps = jax.device_get(jax.jit(gj.grasp.clearance.hand_capsules)(hand, qs, wrists))
+    idx = gj.grasp.clearance.FINGER_PAIR_INDEX
     seg = caps.segments  # (B, nf, 4, 2, 3)
     A, B_ = seg[:, idx[:, 0], idx[:, 2]], seg[:, idx[:, 1], idx[:, 3]]  # (B, P, 2, 3)
-    d = np.asarray(jax.jit(gj.segment_segment_distance)(A[..., 0, :], A[..., 1, :], B_[..., 0, :], B_[..., 1, :]))
+    d = np.asarray(jax.jit(gj.grasp.distances.segment_segment_distance)(A[..., 0, :], A[..., 1, :], B_[..., 0, :], B_[..., 1, :]))
     finger_finger = d - caps.radii[:, idx[:, 0], idx[:, 2]] - caps.radii[:, idx[:, 1], idx[:, 3]]
     index = {}
     for r, (i, j, k, l) in enumerate(idx):
-        a = f"{hand.finger_names[i]}_{gj.CAPSULE_NAMES[k]}"
-        b = f"{hand.finger_names[j]}_{gj.CAPSULE_NAMES[l]}"
+        a = f"{hand.finger_names[i]}_{gj.grasp.clearance.CAPSULE_NAMES[k]}"
+        b = f"{hand.finger_names[j]}_{gj.grasp.clearance.CAPSULE_NAMES[l]}"
         index[tuple(sorted((a, b)))] = r
     compared = 0
     for p, names in enumerate(hm.pair_names):
@@ -246,9 +246,9 @@ def test_the_check_traces_full_precision_products(setup):
 
 
 def test_the_trace_cache_gives_the_same_report_without_tracing_again(setup, tmp_path, monkeypatch):
-    """The CLI keeps the check's traced program on disk (graspjax._trace_cache); a new model of the
+    """The CLI keeps the check's traced program on disk (graspjax.io.trace_cache); a new model of the
     same scene must load it, not trace MJX again, and report exactly what the traced check does."""
-    from graspjax import _trace_cache
+    from graspjax.io import trace_cache as _trace_cache
 
     hand, obj, _, qs, wrists, report = setup
     monkeypatch.setattr(_trace_cache, "_directory", tmp_path)  # restored after the test

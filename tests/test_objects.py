@@ -1,6 +1,6 @@
 """Analytic objects: surface frames, exact signed distances, gradients, poses, validation.
 
-References are independent of graspjax.objects wherever possible: closed forms for the
+References are independent of graspjax.model.objects wherever possible: closed forms for the
 sphere, hand-picked points for the box and the cylinder, scipy least squares over the surface
 parametrization and exact offsets along the normal (Blaschke's rolling-ball theorem) for the
 ellipsoid, central finite differences in float64 for every derivative.
@@ -35,15 +35,15 @@ PARAMETRIZED = ("cylinder", "sphere", "ellipsoid")
 
 # Jit once, reuse everywhere (objects of one type and inputs of one shape share a compile).
 sd_jit = jax.jit(gj.signed_distance)
-normal_jit = jax.jit(gj.surface_normal)
-closest_jit = jax.jit(gj.closest_surface_point)
+normal_jit = jax.jit(gj.model.objects.surface_normal)
+closest_jit = jax.jit(gj.model.objects.closest_surface_point)
 frame_jit = jax.jit(gj.surface_frame)
 sd_grad_jit = jax.jit(jax.vmap(jax.grad(gj.signed_distance, argnums=1), in_axes=(None, 0)))
 sd_grad_obj_jit = jax.jit(jax.grad(gj.signed_distance, argnums=0))
 frame_jac_jit = jax.jit(jax.vmap(jax.jacfwd(gj.surface_frame, argnums=1), in_axes=(None, 0)))
-point_jit = jax.jit(gj.surface_point)
-coords_jit = jax.jit(gj.surface_coordinates)
-coords_jac_jit = jax.jit(jax.vmap(jax.jacfwd(gj.surface_coordinates, argnums=1), in_axes=(None, 0)))
+point_jit = jax.jit(gj.model.objects.surface_point)
+coords_jit = jax.jit(gj.model.objects.surface_coordinates)
+coords_jac_jit = jax.jit(jax.vmap(jax.jacfwd(gj.model.objects.surface_coordinates, argnums=1), in_axes=(None, 0)))
 sd_hess_jit = jax.jit(jax.vmap(jax.hessian(gj.signed_distance, argnums=1), in_axes=(None, 0)))
 
 
@@ -496,10 +496,10 @@ def test_weight_wrench():
 
 
 def test_volume():
-    assert float(gj.volume(gj.cylinder(0.02, 0.15))) == pytest.approx(np.pi * 0.02**2 * 0.15, rel=1e-14)
-    assert float(gj.volume(gj.sphere(0.02))) == pytest.approx(4 / 3 * np.pi * 0.02**3, rel=1e-14)
-    assert float(gj.volume(gj.box((0.01, 0.02, 0.03)))) == pytest.approx(8 * 0.01 * 0.02 * 0.03, rel=1e-14)
-    assert float(gj.volume(gj.ellipsoid((0.01, 0.02, 0.03)))) == pytest.approx(4 / 3 * np.pi * 6e-6, rel=1e-14)
+    assert float(gj.model.objects.volume(gj.cylinder(0.02, 0.15))) == pytest.approx(np.pi * 0.02**2 * 0.15, rel=1e-14)
+    assert float(gj.model.objects.volume(gj.sphere(0.02))) == pytest.approx(4 / 3 * np.pi * 0.02**3, rel=1e-14)
+    assert float(gj.model.objects.volume(gj.box((0.01, 0.02, 0.03)))) == pytest.approx(8 * 0.01 * 0.02 * 0.03, rel=1e-14)
+    assert float(gj.model.objects.volume(gj.ellipsoid((0.01, 0.02, 0.03)))) == pytest.approx(4 / 3 * np.pi * 6e-6, rel=1e-14)
 
 
 # --- validation -----------------------------------------------------------------------------
@@ -529,7 +529,7 @@ _BAD_INPUTS = [
     (lambda: gj.sphere(0.02, rotation=np.eye(3), orientation=(0.0, 0.0, 0.0)), "rotation, orientation"),
     (lambda: gj.sphere(0.02, dtype=jnp.int32), "dtype"),
     (lambda: gj.signed_distance(OBJECTS["box"], np.zeros(2)), "p_world"),
-    (lambda: gj.surface_normal(OBJECTS["box"], [0.0, np.nan, 0.0]), "p_world"),
+    (lambda: gj.model.objects.surface_normal(OBJECTS["box"], [0.0, np.nan, 0.0]), "p_world"),
     (lambda: gj.surface_frame(OBJECTS["cylinder"], np.zeros(3)), "coords"),
     (lambda: gj.weight_wrench(OBJECTS["cylinder"], (0.0, -9.81)), "gravity"),
 ]

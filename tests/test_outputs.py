@@ -14,14 +14,15 @@ import numpy as np
 import pytest
 
 import graspjax
-from graspjax import mjcf, outputs
+from graspjax.io import files, plots
+from graspjax.verify import mjcf
 from helpers import random_postures
 
-_TOLERANCE = 1e-9  # m, MuJoCo's FK against graspjax's (SPEC §3)
+_TOLERANCE = 1e-9  # m, MuJoCo's FK against graspjax's (docs/model.md §3)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 tips_fn = jax.jit(graspjax.fingertip_positions)
-frames_fn = jax.jit(graspjax.link_frames)
+frames_fn = jax.jit(graspjax.model.kinematics.link_frames)
 
 
 def _objects():
@@ -128,7 +129,7 @@ def test_scene_object_is_the_graspjax_object(hand, rng, kind):
     # graspjax surface points lie on the MuJoCo geom: a ray from delta outside along the inward
     # direction hits the geom after exactly delta (MuJoCo's own ray-primitive intersection)
     p_world_out = np.asarray(obj.position) + _exterior_points(obj, rng) @ np.asarray(obj.rotation).T
-    p_world_surface = np.asarray(graspjax.closest_surface_point(obj, p_world_out))
+    p_world_surface = np.asarray(graspjax.model.objects.closest_surface_point(obj, p_world_out))
     xpos, xmat = data.geom("object").xpos.copy(), data.geom("object").xmat.copy()
     delta = 2e-3
     for p_out, p_surf in zip(p_world_out, p_world_surface):
@@ -215,7 +216,7 @@ def test_write_json_atomic_converts_and_leaves_nothing_behind(tmp_path):
         "result": _Result(F=float("nan"), status=np.int32(1)),
         7: "int key",
     }
-    assert outputs.write_json_atomic(path, obj) == path
+    assert files.write_json_atomic(path, obj) == path
     loaded = json.loads(path.read_text())  # strict JSON: no NaN/Infinity tokens
     assert loaded == {
         "F": 1.5, "n": 3, "ok": True, "q": [0.1, None, None], "tips": [[1.0] * 3] * 2,
@@ -228,27 +229,27 @@ def test_write_json_atomic_converts_and_leaves_nothing_behind(tmp_path):
 
 def test_failed_writes_keep_the_previous_file(tmp_path, monkeypatch):
     path = tmp_path / "summary.json"
-    outputs.write_json_atomic(path, {"F": 1.0})
+    files.write_json_atomic(path, {"F": 1.0})
     before = path.read_bytes()
     with pytest.raises(TypeError, match=r"obj\['runs'\]\[1\]"):  # names where the bad value sits
-        outputs.write_json_atomic(path, {"runs": [1.0, object()]})
+        files.write_json_atomic(path, {"runs": [1.0, object()]})
     with pytest.raises(TypeError, match="complex"):
-        outputs.write_json_atomic(path, {"z": np.array([1j])})
+        files.write_json_atomic(path, {"z": np.array([1j])})
     assert path.read_bytes() == before
     _no_temporaries(tmp_path, {"summary.json"})
 
     # a writer that fails half-way through its output
     npz = tmp_path / "runs.npz"
-    outputs.savez_atomic(npz, q=np.zeros(3))
+    files.savez_atomic(npz, q=np.zeros(3))
     npz_before = npz.read_bytes()
 
     def half_then_fail(f, arrays):
         f.write(b"PK\x03\x04 partial")
         raise OSError("disk full")
 
-    monkeypatch.setattr(outputs, "_write_npz", half_then_fail)
+    monkeypatch.setattr(files, "_write_npz", half_then_fail)
     with pytest.raises(OSError, match="disk full"):
-        outputs.savez_atomic(npz, q=np.ones(3))
+        files.savez_atomic(npz, q=np.ones(3))
     monkeypatch.undo()
     assert npz.read_bytes() == npz_before
     np.testing.assert_array_equal(np.load(npz)["q"], np.zeros(3))
@@ -260,23 +261,23 @@ def test_failed_writes_keep_the_previous_file(tmp_path, monkeypatch):
     fig = Figure()
     monkeypatch.setattr(fig, "savefig", lambda f, **kw: (f.write(b"\x89PNG half"), 1 / 0))
     with pytest.raises(ZeroDivisionError):
-        outputs.savefig_atomic(fig, png)
+        files.savefig_atomic(fig, png)
     assert png.read_bytes() == b"old"
     _no_temporaries(tmp_path, {"summary.json", "runs.npz", "plot.png"})
 
 
 def test_savez_and_text_writers(tmp_path):
     path = tmp_path / "runs"  # written exactly there: no ".npz" appended
-    outputs.savez_atomic(path, q=jax.numpy.arange(4.0), F=np.array([1.0, np.nan]))
+    files.savez_atomic(path, q=jax.numpy.arange(4.0), F=np.array([1.0, np.nan]))
     with np.load(path) as z:
         np.testing.assert_array_equal(z["q"], np.arange(4.0))
         assert np.isnan(z["F"][1])
     with pytest.raises(ValueError, match="bad"):
-        outputs.savez_atomic(tmp_path / "x.npz", bad=np.array([{}, 1], dtype=object))
+        files.savez_atomic(tmp_path / "x.npz", bad=np.array([{}, 1], dtype=object))
     text = tmp_path / "best.xml"
     text.write_text("old")
     text.chmod(0o640)
-    outputs.write_text_atomic(text, "<mujoco/>\n")
+    files.write_text_atomic(text, "<mujoco/>\n")
     assert text.read_text() == "<mujoco/>\n"
     assert stat.S_IMODE(text.stat().st_mode) == 0o640  # an existing file keeps its permissions
     _no_temporaries(tmp_path, {"runs", "best.xml"})
@@ -303,33 +304,33 @@ def _history(rng, shape):
 
 
 def test_plot_convergence_one_run_and_restarts(tmp_path, rng):
-    one = outputs.plot_convergence(tmp_path / "one.png", _history(rng, (60,)), title="one run")
+    one = plots.plot_convergence(tmp_path / "one.png", _history(rng, (60,)), title="one run")
     _check_png(one)
     many = _history(rng, (8, 60))
     many["F"][2, 45:] = np.nan  # a restart that stopped early, NaN-padded
     many["objective"][2, 45:] = np.nan
-    _check_png(outputs.plot_convergence(tmp_path / "many.png", many, title="8 restarts"))
-    _check_png(outputs.plot_convergence(tmp_path / "v.png", {"violation": many["violation"], "F": None}))
+    _check_png(plots.plot_convergence(tmp_path / "many.png", many, title="8 restarts"))
+    _check_png(plots.plot_convergence(tmp_path / "v.png", {"violation": many["violation"], "F": None}))
     _no_temporaries(tmp_path, {"one.png", "many.png", "v.png"})
     with pytest.raises(ValueError, match="nothing to draw"):
-        outputs.plot_convergence(tmp_path / "x.png", {"C": np.zeros(5)})
+        plots.plot_convergence(tmp_path / "x.png", {"C": np.zeros(5)})
     with pytest.raises(ValueError, match="restarts"):
-        outputs.plot_convergence(tmp_path / "x.png", {"F": np.ones((3, 5)), "violation": np.ones((4, 5))})
+        plots.plot_convergence(tmp_path / "x.png", {"F": np.ones((3, 5)), "violation": np.ones((4, 5))})
     with pytest.raises(ValueError, match=r"history\['F'\]"):
-        outputs.plot_convergence(tmp_path / "x.png", {"F": np.ones((2, 3, 4))})
+        plots.plot_convergence(tmp_path / "x.png", {"F": np.ones((2, 3, 4))})
 
 
 def test_best_restart_prefers_feasible_runs():
     z = np.array([[3.0, 1.0], [3.0, 0.5], [3.0, 2.0]])
     v = np.array([[1.0, 0.0], [1.0, 1e-2], [1.0, np.nan]])  # #1 is lowest but infeasible
-    assert outputs._best_restart(z, v, 1e-6) == 0
-    assert outputs._best_restart(z, np.ones_like(v) * [[1], [0.1], [1]], 1e-6) == 1  # none feasible: least violated
-    assert outputs._best_restart(z, None, 1e-6) == 1
+    assert plots._best_restart(z, v, 1e-6) == 0
+    assert plots._best_restart(z, np.ones_like(v) * [[1], [0.1], [1]], 1e-6) == 1  # none feasible: least violated
+    assert plots._best_restart(z, None, 1e-6) == 1
 
 
 def test_hand_points_follow_the_kinematics(hand, rng):
     q, wrist = random_postures(hand, rng, 1)
-    pts = outputs._hand_points(hand, q[0], wrist[0])
+    pts = plots._hand_points(hand, q[0], wrist[0])
     T = np.asarray(frames_fn(hand, q[0], wrist[0]))
     assert pts["chain"].shape == (hand.n_fingers, 4, 3)
     np.testing.assert_allclose(pts["chain"][:, 0], T[:, 0, :3, 3], atol=1e-12)  # base
@@ -343,16 +344,16 @@ def test_plot_grasp_3d(tmp_path, hand, rng, kind):
     obj = OBJECTS[kind]
     q, wrist = random_postures(hand, rng, 2)
     tips = np.asarray(tips_fn(hand, q[0], wrist[0]))
-    forces = np.asarray(graspjax.surface_normal(obj, tips)) * rng.uniform(0.5, 2.0, (5, 1))
-    path = outputs.plot_grasp_3d(tmp_path / f"{kind}.png", hand, obj, q[0], wrist[0], q_initial=q[1], wrist_initial=wrist[1],
+    forces = np.asarray(graspjax.model.objects.surface_normal(obj, tips)) * rng.uniform(0.5, 2.0, (5, 1))
+    path = plots.plot_grasp_3d(tmp_path / f"{kind}.png", hand, obj, q[0], wrist[0], q_initial=q[1], wrist_initial=wrist[1],
                                  contacts=tips, forces=forces, title=kind)
     _check_png(path)
     _no_temporaries(tmp_path, {f"{kind}.png"})
     with pytest.raises(ValueError, match="forces"):
-        outputs.plot_grasp_3d(tmp_path / "x.png", hand, obj, q[0], wrist[0], forces=forces)
+        plots.plot_grasp_3d(tmp_path / "x.png", hand, obj, q[0], wrist[0], forces=forces)
 
 
 def test_plot_grasp_3d_box_and_ellipsoid_single_view(tmp_path, hand, rng):
     q, wrist = random_postures(hand, rng, 1)
     for kind in ("box", "ellipsoid"):
-        _check_png(outputs.plot_grasp_3d(tmp_path / f"{kind}.png", hand, OBJECTS[kind], q[0], wrist[0], views=((30.0, -60.0),)))
+        _check_png(plots.plot_grasp_3d(tmp_path / f"{kind}.png", hand, OBJECTS[kind], q[0], wrist[0], views=((30.0, -60.0),)))

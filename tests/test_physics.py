@@ -1,4 +1,4 @@
-"""Physics validation (graspjax.physics): the six-push protocol in C MuJoCo.
+"""Physics validation (graspjax.verify.physics): the six-push protocol in C MuJoCo.
 
 A real optimized grasp (tests/data, from a sweep) holds; the same hand posture around a
 cylinder 1 cm thinner -- every fingertip 1 cm off the surface -- lets the object go. The
@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 import graspjax as gj
-from graspjax import physics
-from graspjax.config import ConfigError, config_from_dict
+from graspjax.verify import physics
+from graspjax.io.config import ConfigError, config_from_dict
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
 

@@ -12,8 +12,8 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import graspjax as gj
-from graspjax.augmented_lagrangian import ALSettings, ALStatus, al_solve
-from graspjax.config import config_from_dict, config_to_dict, config_to_toml, load_config
+from graspjax.solvers.augmented_lagrangian import ALSettings, ALStatus, al_solve
+from graspjax.io.config import config_from_dict, config_to_dict, config_to_toml, load_config
 
 HAND = gj.dlr_hit2(0.01)
 LO, HI = np.asarray(HAND.q_min), np.asarray(HAND.q_max)
@@ -91,7 +91,7 @@ def test_gfo_optimum_satisfies_kkt_and_infeasible_means_no_force_exists(h, phi, 
         assert code == gj.GFOStatus.INFEASIBLE and bool(jnp.all(jnp.isnan(res.f)))
         return
     assume(status == "optimal")
-    assert gj.GFOStatus.solved(code)
+    assert gj.GFOStatus.ok(code)
     f = np.asarray(res.f).reshape(5, 3)
     y, z = np.asarray(res.eq_multipliers), np.asarray(res.cone_duals)
     Gty = (G.T @ y).reshape(5, 3)

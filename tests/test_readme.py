@@ -1,16 +1,23 @@
-"""The README's library example runs as written (docs that cannot rot)."""
+"""The README's library examples run as written (docs that cannot rot)."""
 import pathlib
 import re
 
 import numpy as np
 import pytest
 
+import graspjax
+
+README = pathlib.Path(__file__).parents[1] / "README.md"
+
+
+def _python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
 
 @pytest.fixture(scope="module")
 def ns():
     """The README's python blocks, executed once in order in one namespace."""
-    text = (pathlib.Path(__file__).parents[1] / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    blocks = _python_blocks()
     assert len(blocks) >= 2, "README lost its python examples"
     namespace: dict = {}
     for block in blocks:
@@ -18,30 +25,32 @@ def ns():
     return namespace
 
 
-def test_readme_python_example_runs(ns):
-    # the example's values are real: a 15 x 15 Jacobian, finite metrics and gradient
-    assert ns["J"].shape == (15, 15) and ns["G"].shape == (6, 15)
-    assert np.linalg.matrix_rank(np.asarray(ns["G"])) == 6 and ns["eps"] > 0
-    assert float(ns["M"]) > 0 and np.all(np.isfinite(ns["dM_dq"]))
-    assert bool(np.all(ns["sol"].within_limits))
-    np.testing.assert_allclose(ns["p"], ns["p_tip"], atol=1e-12)  # the fingertips are on the surface
-    np.testing.assert_allclose(ns["sol"].q, ns["q"], atol=1e-9)
+def test_readme_uses_only_the_public_api():
+    used = set(re.findall(r"\bgj\.(\w+)", "\n".join(_python_blocks())))
+    assert used and used <= set(graspjax.__all__), sorted(used - set(graspjax.__all__))
 
 
-def test_readme_learning_layer_trains_and_its_gradient_matches_finite_differences(ns):
-    losses = ns["losses"]
-    assert losses[-1] < 0.8 * losses[0]  # optax lowered the mean F* through solve_gfo
-    jax, jnp = ns["jax"], ns["jnp"]
-    params, gravity = ns["params"], ns["gravity"]
-    _, grads = ns["loss_and_grad"](params, gravity)
-    # directional derivative along a random parameter direction vs central differences
-    leaves, tree = jax.tree_util.tree_flatten(params)
-    rng = np.random.default_rng(0)
-    direction = jax.tree_util.tree_unflatten(tree, [jnp.asarray(rng.normal(size=x.shape)) for x in leaves])
-    analytic = sum(float(jnp.sum(g * d)) for g, d in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(direction)))
-    loss = ns["loss_and_grad"]
+def test_readme_grasp_analysis(ns):
+    G, w_ext, gfo = np.asarray(ns["G"]), np.asarray(ns["w_ext"]), ns["gfo"]
+    assert G.shape == (6, 15) and np.linalg.matrix_rank(G) == 6
+    assert ns["eps"] > 0
+    assert int(gfo.status) == int(graspjax.GFOStatus.CONVERGED)
+    np.testing.assert_allclose(G @ np.asarray(gfo.f), -w_ext, atol=1e-9)  # the forces hold the weight
+    weight = float(np.linalg.norm(w_ext[:3]))
+    assert float(ns["F"]) >= weight / (0.8 * np.sqrt(5.0)) - 1e-9  # docs/model.md §5: the lateral-contact floor
+
+
+def test_readme_gradients_are_right(ns):
+    jnp, F_and_grad, h_phi = ns["jnp"], ns["F_and_grad"], ns["h_phi"]
+    F = float(ns["F"])
+    np.testing.assert_allclose(float(ns["dF_dmass"]), F / 0.2, rtol=1e-6)  # F* is linear in the weight
+    assert float(ns["dF_dmu"]) <= 1e-12  # more friction never needs more force
+    assert float(ns["F_next"]) < F  # the README's downhill step lowers F*
+    # the derivative along a random direction of the contact coordinates against central differences
+    direction = jnp.asarray(np.random.default_rng(0).normal(size=h_phi.shape))
     eps = 1e-6
-    plus = jax.tree_util.tree_map(lambda p, d: p + eps * d, params, direction)
-    minus = jax.tree_util.tree_map(lambda p, d: p - eps * d, params, direction)
-    fd = (float(loss(plus, gravity)[0]) - float(loss(minus, gravity)[0])) / (2 * eps)
-    assert abs(analytic - fd) <= 1e-5 * max(abs(fd), 1e-3)
+    plus, minus = (float(F_and_grad(h_phi + s * eps * direction, 0.2, 0.8)[0][0]) for s in (1.0, -1.0))
+    fd = (plus - minus) / (2 * eps)
+    analytic = float(jnp.sum(ns["dF_dcoords"] * direction))
+    assert abs(fd) > 1e-3  # the contacts do matter here
+    assert abs(analytic - fd) <= 1e-5 * abs(fd)

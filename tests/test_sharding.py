@@ -70,13 +70,13 @@ def test_resolve_devices_forms():
 @pytest.mark.parametrize("bad", [0, -1, "x", True, None, 2.5])
 def test_bad_cpu_device_counts_rejected(bad):
     with pytest.raises(ValueError, match="devices"):
-        gj.sharding.request_cpu_devices(bad)
+        gj.optimize.sharding.request_cpu_devices(bad)
 
 
 def test_request_cpu_devices_respects_a_count_set_in_xla_flags():
     """The count is fixed when JAX starts, so each case is a fresh process: "all" is one device
     per usable core; a count in XLA_FLAGS stands against a request, unless overridden."""
-    code = ("import sys, jax; from graspjax.sharding import request_cpu_devices, usable_cores; "
+    code = ("import sys, jax; from graspjax.optimize.sharding import request_cpu_devices, usable_cores; "
             "n, over = sys.argv[1], sys.argv[2] == '1'; "
             "request_cpu_devices(n if n == 'all' else int(n), override_xla_flags=over); "
             "print(len(jax.devices('cpu')), usable_cores())")

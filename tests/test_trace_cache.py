@@ -1,10 +1,10 @@
-"""graspjax._trace_cache: traced programs kept on disk with jax.export (the CLI's MJX check)."""
+"""graspjax.io.trace_cache: traced programs kept on disk with jax.export (the CLI's MJX check)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from graspjax import _trace_cache
+from graspjax.io import trace_cache as _trace_cache
 
 
 def _fn(xs, y):

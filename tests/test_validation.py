@@ -5,8 +5,11 @@ import numpy as np
 import pytest
 
 import graspjax as gj
+import graspjax.cli.compile_cache
+import graspjax.cli.grasp
+import graspjax.cli.sweep
 from graspjax import cli
-from graspjax.config import ConfigError, load_config
+from graspjax.io.config import ConfigError, load_config
 
 THESIS = dict(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
 
@@ -99,7 +102,7 @@ def test_reach_bound_is_conservative(rng):
     """No posture within the limits puts a contact farther from its base than finger_reach says,
     or the thumb's and another finger's contacts farther apart than largest_span."""
     hand = gj.dlr_hit2(0.01)
-    p_base, reach = gj.finger_reach(hand)
+    p_base, reach = gj.model.hand.finger_reach(hand)
     q = rng.uniform(np.asarray(hand.q_min), np.asarray(hand.q_max), size=(2000, 15))
     import jax
 
@@ -108,7 +111,7 @@ def test_reach_bound_is_conservative(rng):
     assert np.all(dist <= reach[None] + 1e-12)
     assert dist.max() > 0.9 * reach.max()  # and not vacuous
     span = np.linalg.norm(tips[:, 1:] - tips[:, :1], axis=-1).max() + 2 * float(hand.fingertip_radius)
-    assert span <= gj.largest_span(hand)
+    assert span <= gj.model.hand.largest_span(hand)
 
 
 @pytest.mark.parametrize(
@@ -141,16 +144,16 @@ def test_bad_posture_csv_is_named_by_line(tmp_path, rows, needle):
     path = tmp_path / "postures.csv"
     path.write_text("\n".join(rows) + "\n")
     with pytest.raises(ValueError, match="^hand.synergies: " + str(path).replace(".", r"\.")) as exc:
-        gj.load_postures(path)
+        gj.model.synergies.load_postures(path)
     assert needle in str(exc.value)
 
 
 def test_posture_csv_that_is_not_a_file(tmp_path):
     with pytest.raises(ValueError, match="is a directory"):
-        gj.load_postures(tmp_path)
+        gj.model.synergies.load_postures(tmp_path)
     (tmp_path / "bin.csv").write_bytes(b"\xff\xfe\x00\x81" * 10)
     with pytest.raises(ValueError, match="not a text"):
-        gj.load_postures(tmp_path / "bin.csv")
+        gj.model.synergies.load_postures(tmp_path / "bin.csv")
 
 
 def test_cli_rejects_a_bad_posture_csv_before_compiling(tmp_path, capsys):

@@ -1,0 +1,3 @@
+"""The package version (a leaf: imported by the build stamp of checkpoints and by ``graspjax``)."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,253 @@
+"""The files a sweep writes and reads back: ``summary.json`` (:func:`sweep_summary`, with
+:func:`environment_info`), ``grasps.npz``, ``best.xml`` and the plots (:func:`write_sweep_outputs`),
+and :func:`load_sweep_outputs`, which verifies the recorded digests. The top of the io layer: it
+may import every stage.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+
+import numpy as np
+
+from graspjax.io.config import config_to_dict, initial_penalty
+from graspjax.io.files import (
+    CheckpointError,
+    file_digest,
+    savez_atomic,
+    to_jsonable,
+    verify_file,
+    write_json_atomic,
+)
+from graspjax.io.plots import plot_convergence, plot_grasp_3d
+from graspjax.optimize.problem import COMPONENTS, build_problem
+from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.verify.mjcf import write_scene_mjcf
+from graspjax.verify.mjx_check import ContactStatus
+
+
+def cpu_model() -> str:
+    """The CPU's model name (from /proc/cpuinfo where there is one)."""
+    import platform
+
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def environment_info() -> dict:
+    """Versions of the stack and a description of the machine, for result files."""
+    import sys
+
+    import jax
+
+    versions = {"python": sys.version.split()[0]}
+    for name in ("graspjax", "jax", "jaxlib", "numpy", "scipy", "mujoco", "mujoco_mjx", "matplotlib"):
+        try:
+            mod = __import__(name)
+            versions[name] = getattr(mod, "__version__", "?")
+        except Exception:  # noqa: BLE001 - an optional package missing is not an error here
+            versions[name] = None
+    cpu = cpu_model()
+    dev = jax.devices()[0]
+    return {"versions": versions, "device": {"platform": dev.platform, "kind": getattr(dev, "device_kind", "?"),
+                                             "count": jax.device_count(), "cpu": cpu, "cpu_count": os.cpu_count(),
+                                             "x64": bool(jax.config.jax_enable_x64)}}
+
+
+def sweep_summary(result) -> dict:
+    """The JSON summary of a :class:`graspjax.SweepResult` (config, versions, timings, best grasp)."""
+
+    cfg = result.config
+    n = int(result.objective.shape[0])
+    feas = np.asarray(result.feasible)
+    obj_feas = np.asarray(result.objective)[feas]
+    status_counts = {name: int(np.sum(result.status == code)) for code, name in enumerate(ALStatus.names())}
+    summary = {
+        "constraints": ("thesis constraints only: a reproduction, finger links may pass through the object (docs/model.md §5)"
+                        if result.reproduction_only else
+                        "thesis constraints + non-penetration (links, palm and fingers clear, with their thickness)"),
+        "config": config_to_dict(cfg),
+        **environment_info(),
+        "timings_s": result.timings,
+        "sweep_devices": {"devices": list(result.devices), "sharding": result.sharding},
+        "complete": bool(getattr(result, "complete", True)),
+        "restarts_requested": int(cfg.sweep.restarts),
+        "restarts": n,
+        "feasible": int(feas.sum()),
+        "feasible_fraction": float(feas.mean()) if n else 0.0,
+        "status_counts": status_counts,
+        "iterations": {"outer_median": float(np.median(result.outer_iterations)),
+                       "inner_median": float(np.median(result.inner_iterations)),
+                       "inner_max": int(np.max(result.inner_iterations)),
+                       "inner_bound": cfg.solver.outer_iterations * cfg.solver.inner_iterations},
+        "initial_penalty": initial_penalty(cfg),  # what [solver] penalty (default "auto") resolved to
+        "objective": {"best": float(obj_feas.min()) if obj_feas.size else None,
+                      "median_feasible": float(np.median(obj_feas)) if obj_feas.size else None},
+        "F": {"best": float(np.min(result.components[feas, 0])) if feas.any() else None,
+              "median_feasible": float(np.median(result.components[feas, 0])) if feas.any() else None},
+        "best": None,
+    }
+    b = result.best
+    if b >= 0:
+        chk = {k: float(np.asarray(getattr(result.checks, k))[b]) for k in result.checks._fields if k != "feasible"}
+        summary["best"] = {
+            "restart": b,
+            "objective": float(result.objective[b]),
+            "components": {name: float(result.components[b, i]) for i, name in enumerate(COMPONENTS)},
+            "q_rad": result.q[b], "wrist": result.wrist[b],
+            "p_world_contact_m": result.p_world_contact[b],
+            "f_contact_frame_N": result.f[b], "f_world_N": result.f_world[b],
+            "checks": chk,
+            "status": ALStatus.names()[int(result.status[b])],
+            "outer_iterations": int(result.outer_iterations[b]), "inner_iterations": int(result.inner_iterations[b]),
+        }
+    if getattr(result, "contact_check", None) is not None:
+        summary["contact_check"] = contact_check_summary(result)
+        summary["status_counts"]["collision"] = summary["contact_check"]["collision"]
+    return to_jsonable(summary)
+
+
+def contact_check_summary(result) -> dict:
+    """The ``contact_check`` block of ``summary.json`` (after :func:`graspjax.apply_contact_check`):
+    how many analytically feasible restarts MJX finds collision-free, the reasons, and the
+    penetration statistics [m] over those restarts."""
+
+    info = result.contact_check
+    rep = info["report"]
+    fa = np.asarray(info["feasible_analytic"])
+    status = np.asarray(rep.status)
+    reasons = {f.name: int(np.sum(fa & ((status & f.value) != 0))) for f in ContactStatus if f.value}
+
+    def stat(x):
+        x = np.asarray(x)[fa]
+        return {"max": float(x.max()), "median": float(np.median(x))} if x.size else None
+
+    tip = np.abs(np.asarray(rep.tip_distance))
+    return {
+        "checker": "MJX (mujoco-mjx) collision of the DLR/HIT II MJCF with the object as a primitive",
+        "analytic_pairs": info["analytic_pairs"],
+        "collision": int(np.sum(np.asarray(info["collision"]))),
+        "feasible_analytic": int(fa.sum()),
+        "feasible_analytic_and_collision_free": int(np.sum(fa & np.asarray(rep.passed))),
+        "reasons_among_feasible_analytic": reasons,
+        "penetration_m_among_feasible_analytic": {
+            "finger_finger": stat(rep.finger_finger_penetration), "finger_palm": stat(rep.finger_palm_penetration),
+            "hand_object": stat(np.max(np.asarray(rep.object_penetration), axis=-1)),
+            "fingertip_abs_distance": stat(np.max(tip, axis=-1))},
+        "timings_s": info["timings"],
+    }
+
+
+def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pathlib.Path]:
+    """Write a sweep's files into ``out_dir`` (created if needed), each atomically.
+
+    ``summary.json`` (:func:`sweep_summary`), ``grasps.npz`` (every restart: x, x0, q, wrist,
+    q0, wrist0, contacts, frames, forces, status, objective and its components, violation,
+    iteration counts, checks, the history as float32), ``best.xml`` (a MuJoCo scene of hand and
+    object in the best grasp, keyframes "grasp" and "initial"; only when a restart is feasible)
+    and the plots ``convergence.png`` (thesis Figs. 4.5-4.6) and ``grasp_3d.png`` (Fig. 4.3).
+    Returns the paths written.
+    """
+
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    arrays = {k: np.asarray(getattr(result, k)) for k in (
+        "x", "x0", "q", "wrist", "q0", "wrist0", "p_world_contact", "R_world_contact", "f", "f_world", "objective",
+        "components", "violation", "status", "outer_iterations", "inner_iterations", "feasible")}
+    arrays.update({f"check_{k}": np.asarray(getattr(result.checks, k)) for k in result.checks._fields})
+    arrays["component_names"] = np.asarray(COMPONENTS)
+    if getattr(result, "contact_check", None) is not None:
+        info = result.contact_check
+        arrays["collision"] = np.asarray(info["collision"])
+        arrays["feasible_analytic"] = np.asarray(info["feasible_analytic"])
+        arrays.update({f"contact_{k}": np.asarray(v) for k, v in info["report"]._asdict().items()})
+    if result.history is not None:
+        arrays.update({f"history_{k}": np.asarray(v, np.float32) for k, v in result.history.items()})
+        arrays["history_length"] = np.asarray(result.history_length)
+    paths["grasps"] = savez_atomic(out / "grasps.npz", **arrays)
+    prob = build_problem(result.config) if (result.best >= 0 or plots) else None
+    if result.best >= 0:
+        b = result.best
+        paths["best_scene"] = write_scene_mjcf(out / "best.xml", prob.hand, prob.obj, result.q[b], result.wrist[b],
+                                               q_initial=result.q0[b], wrist_initial=result.wrist0[b],
+                                               contacts=result.p_world_contact[b])
+    if plots:
+        label = result.config.problem.label or result.config.problem.formulation
+        tag = "\nthesis constraints only: a reproduction, links may pass through the object" if result.reproduction_only else ""
+        if result.history is not None:
+            hist = {}
+            for k, v in result.history.items():
+                v = np.array(v, np.float64)
+                idx = np.arange(v.shape[1])[None, :]
+                v[idx >= np.asarray(result.history_length)[:, None]] = np.nan  # padding past each restart's end
+                hist[k] = v
+            # every component; plot_convergence skips the all-zero ones (unused terms)
+            paths["convergence"] = plot_convergence(out / "convergence.png", hist, title=f"{label}{tag}",
+                                                    components=COMPONENTS, best=result.best if result.best >= 0 else None,
+                                                    feasibility_tol=result.config.solver.tol)
+        b = result.best if result.best >= 0 else int(np.argmin(result.violation))
+        paths["grasp_3d"] = plot_grasp_3d(
+            out / "grasp_3d.png", prob.hand, prob.obj, result.q[b], result.wrist[b], q_initial=result.q0[b],
+            wrist_initial=result.wrist0[b], contacts=result.p_world_contact[b], forces=result.f_world[b],
+            title=f"{label}: restart {b}, F = {result.components[b, 0]:.4f} N{tag}")
+    summary = sweep_summary(result)
+    # checksums of the array file: a reader (graspjax evaluate, load_sweep_outputs) detects a
+    # corrupt or truncated grasps.npz, or one that does not belong to this summary
+
+    summary["files"] = {"grasps.npz": file_digest(paths["grasps"])}
+    paths["summary"] = write_json_atomic(out / "summary.json", summary)
+    return paths
+
+
+def load_sweep_outputs(out_dir) -> tuple[dict, dict[str, np.ndarray]]:
+    """Read a complete sweep's ``summary.json`` and ``grasps.npz``, verifying the array file.
+
+    Returns:
+      (summary dict, {name: array}).
+    Raises:
+      graspjax.io.files.CheckpointError (a ``ValueError``) naming the file: a missing file,
+      a summary that is not valid JSON or not a sweep summary, an interrupted sweep (resume it
+      with ``graspjax sweep --resume DIR``), or a ``grasps.npz`` whose size or SHA-256 differs
+      from the one recorded in ``summary.json`` (corrupt, truncated or from another run).
+    """
+
+    d = pathlib.Path(out_dir)
+    path = d / "summary.json"
+    try:
+        summary = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"{d}: no summary.json (run graspjax sweep --out {d} first)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path}: unreadable ({exc})") from None
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: corrupt or truncated (not valid JSON: {exc})") from None
+    if not isinstance(summary, dict) or not isinstance(summary.get("config"), dict):
+        raise CheckpointError(f"{path}: not a graspjax sweep summary (no [config] table)")
+    if summary.get("complete") is False:
+        raise CheckpointError(f"{d}: the sweep there was interrupted ({summary.get('restarts')} of "
+                              f"{summary.get('restarts_requested')} restarts); finish it with graspjax sweep --resume {d}")
+    digest = (summary.get("files") or {}).get("grasps.npz")
+    if isinstance(digest, dict):
+        verify_file(d / "grasps.npz", digest, "grasps.npz (recorded in summary.json)")
+    try:
+        with open(d / "grasps.npz", "rb") as fh:
+            if fh.read(4) != b"PK\x03\x04":
+                raise CheckpointError(f"{d / 'grasps.npz'}: not an .npz file (corrupt, or not written by graspjax)")
+        with np.load(d / "grasps.npz", allow_pickle=False) as z:
+            grasps = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise CheckpointError(f"{d}: no grasps.npz (run graspjax sweep --out {d} first)") from None
+    except CheckpointError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - zipfile/format errors of a file without a recorded checksum
+        raise CheckpointError(f"{d / 'grasps.npz'}: unreadable ({type(exc).__name__}: {exc})") from None
+    return summary, grasps

@@ -1,0 +1,82 @@
+"""Independent checks of returned grasps in SI units (:func:`check_grasps`): forward kinematics,
+the object's exact distance field, a direct sum of forces and moments (no grasp matrix), the
+cones, the joint limits, the finger succession and the non-penetration clearances.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from graspjax.grasp.clearance import clearance_vector, clearances
+from graspjax.model.kinematics import (
+    fingertip_positions,
+    rotation_xyz_fixed,
+)
+from graspjax.model.objects import (
+    signed_distance,
+    surface_normal,
+)
+from graspjax.optimize.formulations import _safe_norm
+from graspjax.optimize.problem import _NEIGHBOURS, GraspProblem
+from graspjax.solvers.linalg import full_precision
+
+CHECK_TOL = 1e-6  # [m], [N], [rad]: tolerance of the independent checks
+
+
+class GraspChecks(NamedTuple):
+    """Independent checks of returned grasps, in SI units (batched like the grasps).
+
+    Each field is the worst violation over the grasp (0 or negative = satisfied), except
+    ``min_clearance`` (>= 0 = satisfied; +inf when non-penetration is not checked).
+    """
+
+    joint_limits: jax.Array  # [rad] max(q_min - q, q - q_max)
+    surface: jax.Array  # [m] max |sd(E_i) - r|: fingertip spheres touching ∂O
+    cone: jax.Array  # [N] max(|f_t| - μ f_n)
+    equilibrium: jax.Array  # [N, N m] max |Σ f_i + m g|, |Σ (c_i - c_m) × f_i|
+    finger_order: jax.Array  # [m] max(gap - (c_i - c_j)·y_W), gap - |c_thumb - c_k|
+    min_clearance: jax.Array  # [m] min clearance of links, palm, fingers (non-penetration)
+    feasible: jax.Array  # bool: all within CHECK_TOL
+
+
+def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance: bool):
+    hand, obj = prob.hand, prob.obj
+    r = hand.fingertip_radius
+    tips = fingertip_positions(hand, q, wrist)
+    lim = jnp.max(jnp.maximum(hand.q_min - q, q - hand.q_max))
+    surf = jnp.max(jnp.abs(signed_distance(obj, tips) - r))
+    n = surface_normal(obj, tips)
+    c = tips + r * n
+    f_world = jnp.einsum("cij,cj->ci", R_world_contact, f)
+    fn = jnp.sum(f_world * n, axis=-1)
+    ft = _safe_norm(f_world - fn[:, None] * n)
+    cone = jnp.max(ft - prob.mu * fn)
+    force = jnp.sum(f_world, axis=0) + prob.w_ext[:3]
+    moment = jnp.sum(jnp.cross(c - obj.position[None, :], f_world), axis=0) + prob.w_ext[3:]
+    eq = jnp.maximum(jnp.max(jnp.abs(force)), jnp.max(jnp.abs(moment)))
+    y_w = rotation_xyz_fixed(wrist[3:])[:, 1]
+    order = jnp.stack([prob.finger_gap - (c[i] - c[j]) @ y_w for i, j in _NEIGHBOURS])
+    order = jnp.maximum(jnp.max(order), jnp.max(prob.finger_gap - _safe_norm(c[1:] - c[0][None, :])))
+    if check_clearance:
+        clear = jnp.min(clearance_vector(clearances(hand, obj, q, wrist)))
+    else:
+        clear = jnp.asarray(jnp.inf, q.dtype)
+    feasible = (lim <= CHECK_TOL) & (surf <= CHECK_TOL) & (cone <= CHECK_TOL) & (eq <= CHECK_TOL) \
+        & (order <= CHECK_TOL) & (clear >= -CHECK_TOL)
+    feasible &= jnp.all(jnp.isfinite(f)) & jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(wrist))
+    return GraspChecks(lim, surf, cone, eq, order, clear, feasible)
+
+
+@full_precision
+def check_grasps(prob: GraspProblem, q, wrist, R_world_contact, f, *, check_clearance: bool | None = None) -> GraspChecks:
+    """Re-check grasps from (q, wrist, contact frames, contact forces) alone, in SI units.
+
+    Independent of the formulation's constraint functions: the fingertips come from forward
+    kinematics, contacts and normals from the object's exact distance field, the balance of
+    forces and moments is summed directly (no grasp matrix). Batched over the leading axis.
+    """
+    check_clearance = prob.non_penetration if check_clearance is None else check_clearance
+    return jax.vmap(lambda a, b, c, d: _check_one(prob, a, b, c, d, check_clearance))(q, wrist, R_world_contact, f)

@@ -1,0 +1,261 @@
+"""The batched random-restart sweep (the ``graspjax sweep`` job): chunks of restarts through the
+compiled solver (:mod:`graspjax.optimize.solve`), spread over devices
+(:mod:`graspjax.optimize.sharding`), checkpointed for resume (:mod:`graspjax.io.checkpoint`), and
+gathered into one :class:`SweepResult`.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from graspjax.io.checkpoint import ChunkStore, build_id
+from graspjax.io.config import SweepConfig, config_to_dict
+from graspjax.io.files import array_digest
+from graspjax.optimize.checks import GraspChecks
+from graspjax.optimize.problem import COMPONENTS, build_problem
+from graspjax.optimize.sharding import MODES, StepRunner, resolve_devices
+from graspjax.optimize.solve import (
+    compiled_program,
+    float64,
+    packed_program,
+    settings_from_config,
+)
+from graspjax.optimize.starts import initial_guesses
+from graspjax.solvers.augmented_lagrangian import (
+    ALStatus,
+)
+
+
+class SweepResult(NamedTuple):
+    """Every restart of a sweep (NumPy arrays, leading axis = restart) and its summary.
+
+    Attributes:
+      config: the :class:`graspjax.io.config.SweepConfig`.
+      x, x0: (B, n_x) final and initial decision vectors.
+      q, wrist, q0, wrist0: final and initial postures.
+      p_world_contact (B, nc, 3), R_world_contact (B, nc, 3, 3), f (B, nc, 3) contact-frame
+        forces, f_world (B, nc, 3).
+      objective (B,), components (B, 4) (F, M_ref/M, C, F_push: see COMPONENTS), violation (B,) solver constraint
+        violation (scaled units), status (B,) :class:`ALStatus`, outer/inner iteration counts.
+      checks: :class:`GraspChecks`; feasible (B,) = solver finished feasibly and the checks pass.
+      best: index of the feasible restart with the lowest objective (-1 if none).
+      history: dict of (B, T) arrays (objective, violation, F, inv_M, C, F_push) or None.
+      timings: dict of seconds: setup_s (the problem's arrays and the random starts, host side),
+        compile_s (the solver program), solve_s (the chunks), total_s.
+      contact_check: None, or after :func:`apply_contact_check` a dict with the MJX
+        :class:`graspjax.verify.mjx_check.ContactReport` (NumPy), ``collision`` (B,) bool (lanes that
+        fail it: status "collision"), ``feasible_analytic`` (B,) (``feasible`` before the check),
+        ``analytic_pairs`` and ``timings``.
+      complete: False when the sweep was stopped (``sweep(stop=...)``): the arrays then hold
+        the first restarts only, ``config.sweep.restarts`` the number asked for.
+      devices: the devices the chunks ran on (names); sharding: "replicas" or "spmd".
+    """
+
+    config: SweepConfig
+    x: np.ndarray
+    x0: np.ndarray
+    q: np.ndarray
+    wrist: np.ndarray
+    q0: np.ndarray
+    wrist0: np.ndarray
+    p_world_contact: np.ndarray
+    R_world_contact: np.ndarray
+    f: np.ndarray
+    f_world: np.ndarray
+    objective: np.ndarray
+    components: np.ndarray
+    violation: np.ndarray
+    status: np.ndarray
+    outer_iterations: np.ndarray
+    inner_iterations: np.ndarray
+    checks: GraspChecks
+    feasible: np.ndarray
+    best: int
+    history: dict | None
+    history_length: np.ndarray | None
+    timings: dict
+    contact_check: dict | None = None
+    complete: bool = True
+    devices: tuple = ()
+    sharding: str = "replicas"
+
+    @property
+    def reproduction_only(self) -> bool:
+        """True when non-penetration was off: thesis constraints only (docs/model.md §5)."""
+        return not self.config.problem.non_penetration
+
+
+def _print_progress(done: int, total: int, feasible: int, best: float) -> None:
+    print(f"graspjax sweep: {done}/{total} restarts, {feasible} feasible, best z {best:.6g}", file=sys.stderr, flush=True)
+
+
+def _chunk_arrays(out) -> dict[str, np.ndarray]:
+    """One chunk's solver, grasp and check outputs as flat NumPy arrays (the chunk-file format)."""
+    res, ev, chk = out
+    arrays = {k: np.asarray(getattr(res, k)) for k in (
+        "x", "objective", "components", "violation", "status", "outer_iterations", "inner_iterations")}
+    arrays.update({f"ev_{k}": np.asarray(getattr(ev, k)) for k in ("q", "wrist", "p_world_contact", "R_world_contact", "f")})
+    arrays.update({f"check_{k}": np.asarray(v) for k, v in chk._asdict().items()})
+    if res.history is not None:
+        arrays.update({f"history_{k}": np.asarray(v) for k, v in res.history._asdict().items()})
+    return arrays
+
+
+@float64
+def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
+          history: bool = True, chunk: int | None = None, progress: Callable | bool | None = None,
+          synergies=None, checkpoint=None, stop: Callable[[], bool] | None = None, devices=None,
+          sharding: str = "replicas") -> SweepResult:
+    """Run a batched random-restart grasp optimization (the ``graspjax sweep`` job).
+
+    Args:
+      config: a :class:`SweepConfig` (default: the built-in default sweep).
+      restarts, seed: override ``config.sweep``.
+      history: keep the per-iteration history (objective, components, violation).
+      chunk: restarts per compiled batch and device (default min(restarts, 256)); the last
+        chunk is padded so that every chunk reuses one compilation.
+      progress: optional callback ``progress(done, total, feasible, best_objective)`` after
+        each chunk; ``True`` prints one line per chunk to stderr, ``False``/``None`` nothing.
+      synergies: optional (W, q_mean) for the "synergy" formulation.
+      checkpoint: optional directory (:class:`graspjax.io.checkpoint.ChunkStore`): every finished
+        chunk is written there atomically, and chunks already recorded there by the same sweep
+        (same configuration, restarts, chunk size, history switch and starts) are loaded, after
+        their checksums are verified, instead of recomputed -- an interrupted sweep resumes.
+      stop: optional callable polled after each chunk (e.g.
+        :class:`graspjax.io.checkpoint.StopOnSignals`); when it returns True the sweep returns the
+        restarts finished so far with ``complete=False``.
+      devices: None (one device), "all", a device count N or a list of :class:`jax.Device`: the
+        chunks are spread over a 1-D mesh of these devices, D chunks per step
+        (:mod:`graspjax.optimize.sharding`; several hosts after :func:`graspjax.initialize_distributed`).
+      sharding: "replicas" (default: the one-device program on every device -- bit-identical
+        results whatever the device count) or "spmd" (one ``shard_map`` program; identical for
+        every device count >= 2, not bitwise equal to a one-device run).
+    Returns:
+      :class:`SweepResult` (NumPy arrays). The sweep always runs in float64 (``jax.enable_x64``
+        inside the call), whatever the caller's setting. The starts depend only on (config,
+        restarts, seed) and are drawn all at once; with the same device and versions the result is
+        bit-identical run to run, and with or without an interruption and resume.
+    """
+    cfg = SweepConfig() if config is None else config
+    if not isinstance(cfg, SweepConfig):
+        raise ValueError(f"config: expected a SweepConfig (graspjax.load_config), got {type(cfg).__name__}")
+    if progress is True:
+        progress = _print_progress
+    elif progress is False:
+        progress = None
+    elif progress is not None and not callable(progress):
+        raise ValueError(f"progress: expected a callable, True, False or None, got {type(progress).__name__}")
+    if stop is not None and not callable(stop):
+        raise ValueError(f"stop: expected a callable or None, got {type(stop).__name__}")
+    if not isinstance(history, (bool, np.bool_)):
+        raise ValueError(f"history: expected True or False, got {type(history).__name__}")
+    for name, v in (("restarts", restarts), ("seed", seed), ("chunk", chunk)):
+        if v is not None and (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer))):
+            raise ValueError(f"{name}: expected an integer, got {type(v).__name__}")
+    if chunk is not None and chunk < 1:
+        raise ValueError(f"chunk: must be >= 1, got {chunk}")
+
+    if sharding not in MODES:
+        raise ValueError(f"sharding: expected one of {', '.join(MODES)}, got {sharding!r}")
+    devs = resolve_devices(devices)
+    if restarts is not None or seed is not None:
+        cfg = cfg.replace(sweep={"restarts": cfg.sweep.restarts if restarts is None else int(restarts),
+                                 "seed": cfg.sweep.seed if seed is None else int(seed)})
+    t_start = time.perf_counter()
+    prob = build_problem(cfg, synergies=synergies)
+    n = cfg.sweep.restarts
+    x0, q0, wrist0 = initial_guesses(prob, cfg, n, cfg.sweep.seed)
+    t_setup = time.perf_counter() - t_start  # the problem's arrays and the random starts (host side)
+    settings = settings_from_config(cfg, history)
+    chunk = min(n, 256) if chunk is None else min(int(chunk), n)
+    n_chunks = math.ceil(n / chunk)
+    pad = n_chunks * chunk - n
+    x0_padded = np.concatenate([x0, np.repeat(x0[-1:], pad, axis=0)]) if pad else x0
+    store, loaded = None, {}
+    if checkpoint is not None:
+        fingerprint = {"config": config_to_dict(cfg), "restarts": n, "chunk": chunk, "history": bool(history),
+                       "problem_sha256": array_digest(*jax.tree.leaves(prob)),
+                       "x0_sha256": array_digest(x0, q0, wrist0), "build": build_id()}
+        if sharding == "spmd" and len(devs) > 1:  # its chunks differ from one-device chunks
+            fingerprint["spmd"] = True
+        store = ChunkStore(checkpoint, fingerprint, n_chunks)
+        loaded = store.load()
+        if jax.process_index() == 0:
+            store.begin()
+    results = dict(loaded)
+    runner, t_compile = None, 0.0
+    feasible_so_far, best_so_far = 0, math.inf
+
+    def tally(k, arrays):
+        nonlocal feasible_so_far, best_so_far
+        valid = slice(0, chunk - (pad if k == n_chunks - 1 else 0))
+        ok = arrays["check_feasible"][valid] & ALStatus.ok(arrays["status"][valid])
+        feasible_so_far += int(ok.sum())
+        if ok.any():
+            best_so_far = min(best_so_far, float(np.min(arrays["objective"][valid][ok])))
+
+    for k in sorted(loaded):
+        tally(k, loaded[k])
+    pending = [k for k in range(n_chunks) if k not in loaded]
+    D = len(devs)
+    for s in range(0, len(pending), D):
+        ks = pending[s:s + D]
+        slots = ks + [ks[-1]] * (D - len(ks))  # a short last step repeats its last chunk (discarded)
+        x_step = np.concatenate([x0_padded[k * chunk:(k + 1) * chunk] for k in slots]).astype(prob.mu.dtype)
+        if runner is None:
+            t0 = time.perf_counter()
+            static, numbers = settings.split(prob.mu.dtype)
+            runner = StepRunner(packed_program(static), lambda p, x: compiled_program(p, static, x), devs, sharding)
+            runner.compile((prob, numbers), jnp.asarray(x_step[:chunk]))
+            t_compile = time.perf_counter() - t0
+        for k, out in zip(ks, runner(x_step)):
+            arrays = _chunk_arrays(out)
+            if store is not None and jax.process_index() == 0:  # several hosts: process 0 writes
+                store.save(k, arrays)
+            results[k] = arrays
+            tally(k, arrays)
+        if progress is not None:
+            progress(min(len(results) * chunk, n), n, feasible_so_far, best_so_far)
+        if stop is not None and s + D < len(pending) and stop():
+            break
+    outputs = []
+    for k in range(n_chunks):  # the finished chunks from the first on
+        if k not in results:
+            break
+        outputs.append(results[k])
+    t_total = time.perf_counter() - t_start
+    n_done = min(len(outputs) * chunk, n)
+
+    def cat(key):
+        return np.concatenate([o[key] for o in outputs])[:n_done]
+
+    res_status = cat("status")
+    checks = GraspChecks(*(cat(f"check_{k}") for k in GraspChecks._fields))
+    feasible = checks.feasible & ALStatus.ok(res_status)
+    objective = cat("objective")
+    best = int(np.argmin(np.where(feasible, objective, np.inf))) if feasible.any() else -1
+    R_c = cat("ev_R_world_contact")
+    f = cat("ev_f")
+    hist, hist_len = None, None
+    if history:
+        comps = cat("history_components")
+        hist = {"objective": cat("history_objective"), "violation": cat("history_violation")}
+        hist.update({name: comps[..., i] for i, name in enumerate(COMPONENTS)})
+        hist_len = cat("history_length")
+    return SweepResult(
+        config=cfg, x=cat("x"), x0=x0[:n_done], q=cat("ev_q"), wrist=cat("ev_wrist"), q0=q0[:n_done],
+        wrist0=wrist0[:n_done], p_world_contact=cat("ev_p_world_contact"), R_world_contact=R_c, f=f,
+        f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat("components"),
+        violation=cat("violation"), status=res_status, outer_iterations=cat("outer_iterations"),
+        inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
+        history_length=hist_len,
+        timings={"setup_s": t_setup, "compile_s": t_compile, "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
+        complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=sharding,
+    )

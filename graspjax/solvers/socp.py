@@ -1,0 +1,323 @@
+"""Primal-dual interior-point solver of the GFO cone program, one problem, fixed shapes.
+
+The problem (``graspjax.grasp.forces`` states it and owns the public API) is
+
+    min t  s.t.  [G 0] x = -w,   s = -Gc x ∈ K,   K = Q^{nc+1} × (Q³)^nc,
+
+x = (f (3 nc), t), with Gc's rows (t, fn_1..fn_nc) and (μ fn_i, ft_i, fo_i). It is solved on the
+homogeneous self-dual embedding (Mehrotra predictor-corrector with Nesterov-Todd scaling, as
+ECOS and Clarabel do), which certifies infeasibility (no force-closure force exists) instead
+of returning a plausible force.
+
+The Newton systems are solved in the scaled quasi-definite form [[δI, Aᵀ, Mᵀ], [A, -δI, 0],
+[M, 0, -I]] with M = W⁻¹ Gc by dense LU plus iterative refinement: the normal equations
+(Gcᵀ W⁻² Gc, condition up to 1e18 near the optimum) stalled at ~1e-9.
+
+Everything here is private: the public wrapper adds validation, batching, NaN masking of
+unsolved problems and implicit differentiation.
+"""
+
+from __future__ import annotations
+
+import enum
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from graspjax.solvers import linalg as _linalg
+from graspjax.status import Status
+
+_REFINEMENT_STEPS = 3
+
+
+class IPMStatus(Status):
+    """Status of the interior point method (:func:`solve_socp`); ``IPMStatus.ok`` = CONVERGED."""
+
+    CONVERGED = 0, "primal and dual residuals and the gap within the tolerance"
+    INFEASIBLE = 1, "a primal infeasibility certificate"
+    MAX_ITERATIONS = 2, "the iteration bound was reached"
+    NUMERICAL_FAILURE = 3, "NaN/inf in the data or the iterates"
+
+    OK = enum.nonmember((0,))
+
+
+class IPMSolution(NamedTuple):
+    """Final iterate in the caller's scale, always finite (the last finite iterate).
+
+    x = (f, t), y (6) multipliers of [G 0] x = -w, z (m) cone duals, s = -Gc x (m) slacks,
+    with c + Aᵀy + Gcᵀz = 0 and s ∘ z ≈ 0 at convergence.
+    """
+
+    x: jax.Array
+    y: jax.Array
+    z: jax.Array
+    s: jax.Array
+    iterations: jax.Array
+    status: jax.Array
+    primal_residual: jax.Array
+    dual_residual: jax.Array
+    gap: jax.Array
+
+
+# --- second-order-cone algebra, for a group of k cones of equal dimension d: arrays (k, d) ------
+
+
+def _jdot(u, v):
+    return u[:, 0] * v[:, 0] - jnp.sum(u[:, 1:] * v[:, 1:], axis=1)
+
+
+def jordan_product(u, v):
+    """u ∘ v = (uᵀv, u0 v1 + v0 u1)."""
+    return jnp.concatenate([jnp.sum(u * v, axis=1, keepdims=True), u[:, :1] * v[:, 1:] + v[:, :1] * u[:, 1:]], axis=1)
+
+
+def _jordan_solve(lam, d):
+    """x with lam ∘ x = d."""
+    det = _jdot(lam, lam)
+    x0 = (lam[:, 0] * d[:, 0] - jnp.sum(lam[:, 1:] * d[:, 1:], axis=1)) / det
+    x1 = (d[:, 1:] - x0[:, None] * lam[:, 1:]) / lam[:, :1]
+    return jnp.concatenate([x0[:, None], x1], axis=1)
+
+
+def nt_scaling(s, z):
+    """Nesterov-Todd scaling of each cone: matrices W (k, d, d) with W z = W⁻¹ s = λ, and λ."""
+    k, d = s.shape
+    s_norm = jnp.sqrt(_jdot(s, s))
+    z_norm = jnp.sqrt(_jdot(z, z))
+    s_bar = s / s_norm[:, None]
+    z_bar = z / z_norm[:, None]
+    gamma = jnp.sqrt(0.5 * (1.0 + jnp.sum(s_bar * z_bar, axis=1)))
+    J = jnp.concatenate([jnp.ones((1,), s.dtype), -jnp.ones((d - 1,), s.dtype)])
+    w_bar = (s_bar + z_bar * J[None, :]) / (2.0 * gamma[:, None])  # w̄ᵀ J w̄ = 1
+    eta = jnp.sqrt(s_norm / z_norm)
+
+    def hyperbolic(wb):  # M(w̄) = [[w̄0, w̄1ᵀ], [w̄1, I + w̄1 w̄1ᵀ / (1 + w̄0)]]
+        w0, w1 = wb[:, :1], wb[:, 1:]
+        top = jnp.concatenate([w0, w1], axis=1)[:, None, :]
+        eye = jnp.broadcast_to(jnp.eye(d - 1, dtype=s.dtype), (k, d - 1, d - 1))
+        bottom = jnp.concatenate([w1[:, :, None], eye + w1[:, :, None] * w1[:, None, :] / (1.0 + w0[:, :, None])], axis=2)
+        return jnp.concatenate([top, bottom], axis=1)
+
+    W = eta[:, None, None] * hyperbolic(w_bar)
+    W_inv = hyperbolic(w_bar * J[None, :]) / eta[:, None, None]
+    lam = jnp.sum(W * z[:, None, :], axis=2)
+    return W, W_inv, lam
+
+
+def _max_step(x, dx):
+    """Largest α >= 0 with x + α dx in the cones (x interior); +inf if unbounded. (k,)"""
+    sq = jnp.sqrt(_jdot(x, x))
+    x_bar = x / sq[:, None]
+    rho0 = (x_bar[:, 0] * dx[:, 0] - jnp.sum(x_bar[:, 1:] * dx[:, 1:], axis=1)) / sq
+    rho1 = dx[:, 1:] / sq[:, None] - ((rho0 + dx[:, 0] / sq) / (x_bar[:, 0] + 1.0))[:, None] * x_bar[:, 1:]
+    denom = jnp.linalg.norm(rho1, axis=1) - rho0
+    return jnp.where(denom > 0, 1.0 / jnp.where(denom > 0, denom, 1.0), jnp.inf)
+
+
+def dense_scaling(cones: "Cones", s, z):
+    """Dense block-diagonal NT scaling W, W⁻¹ (m, m) of the whole cone K at (s, z)."""
+    m, nc = cones.m, cones.nc
+    s_a, s_b = cones.split(s)
+    z_a, z_b = cones.split(z)
+    W_a, Wi_a, _ = nt_scaling(s_a, z_a)
+    W_b, Wi_b, _ = nt_scaling(s_b, z_b)
+
+    def blocks(Xa, Xb):
+        out = jnp.zeros((m, m), s.dtype).at[: nc + 1, : nc + 1].set(Xa[0])
+        for i in range(nc):  # nc is static and small
+            j = nc + 1 + 3 * i
+            out = out.at[j : j + 3, j : j + 3].set(Xb[i])
+        return out
+
+    return blocks(W_a, W_b), blocks(Wi_a, Wi_b)
+
+
+# --- the conic program --------------------------------------------------------------------------
+
+
+class Cones(NamedTuple):
+    nc: int
+
+    @property
+    def m(self):
+        return (self.nc + 1) + 3 * self.nc
+
+    def split(self, v):
+        return v[: self.nc + 1][None, :], v[self.nc + 1 :].reshape(self.nc, 3)
+
+    def join(self, a, b):
+        return jnp.concatenate([a.reshape(-1), b.reshape(-1)])
+
+    def map2(self, fn, u, v):
+        ua, ub = self.split(u)
+        va, vb = self.split(v)
+        return self.join(fn(ua, va), fn(ub, vb))
+
+    def identity(self, dtype):
+        e = jnp.zeros(self.m, dtype)
+        return e.at[0].set(1.0).at[self.nc + 1 + 3 * jnp.arange(self.nc)].set(1.0)
+
+
+def cone_matrix(nc: int, mu, dtype):
+    """Gc with s = -Gc x: rows (t, fn_1..fn_nc) then (μ fn_i, ft_i, fo_i); x = (f (3nc), t)."""
+    n = 3 * nc + 1
+    rows0 = jnp.zeros((nc + 1, n), dtype).at[0, n - 1].set(-1.0)
+    rows0 = rows0.at[1 + jnp.arange(nc), 3 * jnp.arange(nc)].set(-1.0)
+    rows = jnp.zeros((3 * nc, n), dtype)
+    idx = jnp.arange(nc)
+    rows = rows.at[3 * idx, 3 * idx].set(-mu)
+    rows = rows.at[3 * idx + 1, 3 * idx + 1].set(-1.0)
+    rows = rows.at[3 * idx + 2, 3 * idx + 2].set(-1.0)
+    return jnp.concatenate([rows0, rows], axis=0)
+
+
+def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
+    """Interior-point solve of one GFO cone program (no batch axes); see the module docstring."""
+    dtype = G.dtype
+    nc = G.shape[1] // 3
+    n, p = 3 * nc + 1, 6
+    cones = Cones(nc)
+    m = cones.m
+    w_scale = jnp.maximum(jnp.linalg.norm(w), jnp.finfo(dtype).tiny)
+    b = -w / w_scale
+    A = jnp.concatenate([G, jnp.zeros((p, 1), dtype)], axis=1)
+    Gc = cone_matrix(nc, mu, dtype)
+    h = jnp.zeros(m, dtype)
+    c = jnp.zeros(n, dtype).at[n - 1].set(1.0)
+    e = cones.identity(dtype)
+    degree = nc + 1
+    eps = jnp.finfo(dtype).eps
+    reg = 1e3 * eps  # static regularization of the two Cholesky factorizations
+
+    def scale_blocks(W_a, W_b):
+        """Dense block-diagonal (m, m) from the two cone groups' (k, d, d) blocks."""
+        out = jnp.zeros((m, m), dtype)
+        out = out.at[: nc + 1, : nc + 1].set(W_a[0])
+        for i in range(nc):  # nc is static and small
+            j = nc + 1 + 3 * i
+            out = out.at[j : j + 3, j : j + 3].set(W_b[i])
+        return out
+
+    def residuals(state):
+        x, y, z, s, tau, kappa = state[:6]
+        r_x = -(A.T @ y + Gc.T @ z + c * tau)
+        r_y = A @ x - b * tau
+        r_z = s + Gc @ x - h * tau
+        r_t = kappa + c @ x + b @ y + h @ z
+        return r_x, r_y, r_z, r_t
+
+    def metrics(state):
+        x, y, z, s, tau, kappa = state[:6]
+        xt, yt, zt, st = x / tau, y / tau, z / tau, s / tau
+        pres = jnp.maximum(jnp.linalg.norm(A @ xt - b) / (1.0 + jnp.linalg.norm(b)), jnp.linalg.norm(Gc @ xt + st - h))
+        dres = jnp.linalg.norm(A.T @ yt + Gc.T @ zt + c) / (1.0 + jnp.linalg.norm(c))
+        pcost = c @ xt
+        dcost = -(b @ yt + h @ zt)
+        gap = st @ zt
+        rel_gap = jnp.abs(pcost - dcost) / jnp.maximum(1.0, jnp.abs(pcost))
+        converged = (pres < tol) & (dres < tol) & ((gap < tol) | (rel_gap < tol))
+        # primal infeasibility certificate: Aᵀy + Gcᵀz = 0, z ∈ K, bᵀy + hᵀz < 0
+        certificate = b @ y + h @ z
+        infeasible = (certificate < 0) & (
+            jnp.linalg.norm(A.T @ y + Gc.T @ z) / jnp.maximum(-certificate, jnp.finfo(dtype).tiny) < tol
+        )
+        return converged, infeasible, pres, dres, gap
+
+    def body(state):
+        x, y, z, s, tau, kappa, it, status = state
+        r_x, r_y, r_z, r_t = residuals(state)
+        mu_gap = (s @ z + tau * kappa) / (degree + 1)
+
+        W_a, Wi_a, lam_a = nt_scaling(*(cones.split(s)[0], cones.split(z)[0]))
+        W_b, Wi_b, lam_b = nt_scaling(*(cones.split(s)[1], cones.split(z)[1]))
+        W = scale_blocks(W_a, W_b)
+        W_inv = scale_blocks(Wi_a, Wi_b)
+        lam = cones.join(lam_a, lam_b)
+        # Scaled quasi-definite KKT system in (dx, dy, dz̃ = W dz), solved densely with LU:
+        # [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc. Unlike the normal equations
+        # (cond up to 1e18 near the optimum) it stays well conditioned.
+        Mw = W_inv @ Gc
+        N = n + p + m
+        K = jnp.zeros((N, N), dtype)
+        K = K.at[:n, n : n + p].set(A.T).at[:n, n + p :].set(Mw.T)
+        K = K.at[n : n + p, :n].set(A).at[n + p :, :n].set(Mw)
+        K = K.at[n + p :, n + p :].set(-jnp.eye(m, dtype=dtype))
+        K_true = K
+        K = K.at[:n, :n].add(reg * jnp.eye(n, dtype=dtype)).at[n : n + p, n : n + p].add(-reg * jnp.eye(p, dtype=dtype))
+        lu = _linalg.lu_factor(K)
+
+        def kkt(r1, r2, r3):
+            """K [dx; dy; dz] = [r1; r2; r3], K = [[0, Aᵀ, Gcᵀ], [A, 0, 0], [Gc, 0, -W²]]."""
+            rhs = jnp.concatenate([r1, r2, W_inv @ r3])
+            sol = _linalg.lu_solve(lu, rhs)
+            for _ in range(_REFINEMENT_STEPS):
+                sol = sol + _linalg.lu_solve(lu, rhs - K_true @ sol)
+            dx, dy, dzt = sol[:n], sol[n : n + p], sol[n + p :]
+            return dx, dy, W_inv @ dzt
+
+        x1, y1, z1 = kkt(-c, b, h)
+        denom = c @ x1 + b @ y1 + h @ z1 - kappa / tau
+
+        def direction(sigma, d_s, d_k):
+            x2, y2, z2 = kkt((1 - sigma) * r_x, -(1 - sigma) * r_y, -(1 - sigma) * r_z - W @ cones.map2(_jordan_solve, lam, d_s))
+            dtau = (-(1 - sigma) * r_t - d_k / tau - (c @ x2 + b @ y2 + h @ z2)) / denom
+            dx, dy, dz = x2 + dtau * x1, y2 + dtau * y1, z2 + dtau * z1
+            # Δs from the linearized primal residual (eq. (c)): keeps s + Gc x = h τ consistent
+            # (the equivalent W(λ \ d_s) - W²Δz loses digits near the optimum).
+            ds = -(1 - sigma) * r_z - Gc @ dx + h * dtau
+            dkappa = (d_k - kappa * dtau) / tau
+            return dx, dy, dz, ds, dtau, dkappa
+
+        def step_length(ds, dz, dtau, dkappa):
+            steps = [
+                cones.map2(lambda u, v: _max_step(u, v)[:, None] * jnp.ones_like(u), s, ds),
+                cones.map2(lambda u, v: _max_step(u, v)[:, None] * jnp.ones_like(u), z, dz),
+            ]
+            a = jnp.minimum(jnp.min(steps[0]), jnp.min(steps[1]))
+            a = jnp.minimum(a, jnp.where(dtau < 0, -tau / jnp.where(dtau < 0, dtau, -1.0), jnp.inf))
+            a = jnp.minimum(a, jnp.where(dkappa < 0, -kappa / jnp.where(dkappa < 0, dkappa, -1.0), jnp.inf))
+            return a
+
+        # predictor (affine scaling)
+        d_s_aff = -_jordan_all(cones, lam, lam)
+        aff = direction(0.0, d_s_aff, -tau * kappa)
+        alpha_aff = jnp.minimum(1.0, step_length(aff[3], aff[2], aff[4], aff[5]))
+        sigma = (1.0 - alpha_aff) ** 3
+        # corrector (Mehrotra second-order term in the scaled space)
+        ds_scaled = W_inv @ aff[3]
+        dz_scaled = W @ aff[2]
+        d_s = -_jordan_all(cones, lam, lam) + sigma * mu_gap * e - _jordan_all(cones, ds_scaled, dz_scaled)
+        d_k = -tau * kappa + sigma * mu_gap - aff[4] * aff[5]
+        dx, dy, dz, ds, dtau, dkappa = direction(sigma, d_s, d_k)
+        alpha = jnp.minimum(1.0, 0.99 * step_length(ds, dz, dtau, dkappa))
+        new = (x + alpha * dx, y + alpha * dy, z + alpha * dz, s + alpha * ds, tau + alpha * dtau, kappa + alpha * dkappa)
+        converged, infeasible, *_ = metrics(new)
+        finite = jnp.all(jnp.array([jnp.all(jnp.isfinite(v)) for v in new]))
+        status = jnp.where(
+            ~finite,
+            IPMStatus.NUMERICAL_FAILURE,
+            jnp.where(converged, IPMStatus.CONVERGED, jnp.where(infeasible, IPMStatus.INFEASIBLE, IPMStatus.MAX_ITERATIONS)),
+        ).astype(jnp.int32)
+        new = tuple(jnp.where(finite, v_new, v_old) for v_new, v_old in zip(new, (x, y, z, s, tau, kappa)))
+        return (*new, it + 1, status)
+
+    def cond(state):
+        it, status = state[6], state[7]
+        return (it < max_iterations) & (status == IPMStatus.MAX_ITERATIONS)
+
+    data_ok = jnp.all(jnp.isfinite(G)) & jnp.all(jnp.isfinite(w)) & jnp.isfinite(mu)
+    state0 = (
+        jnp.zeros(n, dtype), jnp.zeros(p, dtype), e, e, jnp.ones((), dtype), jnp.ones((), dtype),
+        jnp.zeros((), jnp.int32),
+        jnp.where(data_ok, IPMStatus.MAX_ITERATIONS, IPMStatus.NUMERICAL_FAILURE).astype(jnp.int32),
+    )
+    x, y, z, s, tau, kappa, it, status = jax.lax.while_loop(cond, body, state0)
+    _, _, pres, dres, gap = metrics((x, y, z, s, tau, kappa))
+    # back to the caller's scale: x and s scale with |w|, the duals y and z do not
+    return IPMSolution(x=x / tau * w_scale, y=y / tau, z=z / tau, s=s / tau * w_scale, iterations=it,
+                       status=status, primal_residual=pres, dual_residual=dres, gap=gap)
+
+
+def _jordan_all(cones: Cones, u, v):
+    return cones.map2(jordan_product, u, v)

@@ -1,0 +1,341 @@
+"""Physics validation of grasps in C MuJoCo: does the object stay put when pushed?
+
+Stage "checks" of the data flow, after :mod:`graspjax.verify.mjx_check`. The protocol is the one
+peers use (DexGraspBench of BODex): the hand holds the grasp under position control, a short
+squeeze, then gravity off and an external force of m × ``force_accel`` (10 m/s², about the
+object's weight) on the object's centre along +x, -x, +y, -y, +z, -z of the world frame {N},
+each in its own trial of ``force_time`` (2 s); the grasp succeeds when in all six trials the
+object's centre moves less than ``max_displacement`` (5 cm) and the object turns less than
+``max_rotation`` (15°) from its initial pose.
+
+Model (:func:`physics_model_xml`): the MJCF of :func:`graspjax.hand_mjcf` with the wrist body
+*welded* -- its six wrist joints removed, so the palm is fixed at the origin of the simulation
+frame, which is the wrist frame {W} of the grasp (gravity is off, so only relative poses
+matter) --; the object a free body (the MJCF primitive of :func:`graspjax.verify.mjcf.object_geom_attributes`)
+with the configured mass, placed at T_W_O = (T_N_W)⁻¹ T_N_O; the fingers' 15 position servos
+(gain ``kp`` of the parameters, the coupling q3 = q2 as a joint equality). The disturbance directions of {N}
+are rotated into {W}. No geom margins (contacts act only on touch).
+
+Squeeze: the servo targets are the grasp posture moved so that every fingertip centre E goes
+``squeeze`` (m) further along the inward surface normal n̂ (one damped least-squares step
+with the fingertip Jacobian of :func:`graspjax.fingertip_positions`, clipped to the joint
+limits) -- "commanded slightly inside the object", so that the servos press.
+
+Simulation: ``mujoco.rollout`` (available in MuJoCo 3.17) runs all trials of all grasps
+multi-threaded in C, one ``MjData`` per thread; the controls (servo targets and the
+external force ``xfrc_applied``) are constant per phase, so each phase is one rollout call
+over short segments of steps (memory stays bounded). The squeeze phase is simulated once per
+grasp and its final state starts the six force trials.
+
+SI units, radians; frames in names (``T_world_wrist``, ``p_wrist_object``).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import xml.etree.ElementTree as ET
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from graspjax.io.config import PhysicsConfig
+from graspjax.model.hand import HandModel
+from graspjax.model.kinematics import fingertip_positions, rotation_xyz_fixed
+from graspjax.model.objects import PUSH_DIRECTIONS, surface_normal
+from graspjax.verify.mjcf import finger_joint_names, hand_mjcf, object_geom_attributes
+
+__all__ = ["PhysicsParams", "PhysicsReport", "DIRECTIONS", "physics_model_xml", "squeeze_targets",
+           "validate_grasps", "physics_summary"]
+
+DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
+_DIRECTION_VECTORS = PUSH_DIRECTIONS  # the rows of graspjax.push_wrenches, in DIRECTIONS' order
+_SEGMENT_STEPS = 250  # steps per rollout call (bounds the state buffer)
+
+
+PhysicsParams = PhysicsConfig  # the [physics] table of a sweep configuration
+
+
+class PhysicsReport(NamedTuple):
+    """Outcome of :func:`validate_grasps` (NumPy arrays, leading axis = grasp).
+
+    Attributes:
+      displacement: (B, 6) [m] movement of the object's centre at the end of each push
+        (directions :data:`DIRECTIONS`), from its initial pose.
+      rotation: (B, 6) [rad] rotation angle of the object at the end of each push.
+      direction_ok: (B, 6) bool: displacement < max_displacement and rotation < max_rotation.
+      success: (B,) bool: all six pushes held.
+      squeeze_displacement: (B,) [m] movement of the object during the squeeze alone.
+      initial_penetration: (B,) [m] deepest contact penetration in the initial posture (C
+        MuJoCo ``mj_collision``, any pair, >= 0).
+      squeeze_penetration: (B,) [m] deepest contact penetration at the end of the squeeze.
+      timings: dict of seconds.
+    """
+
+    displacement: np.ndarray
+    rotation: np.ndarray
+    direction_ok: np.ndarray
+    success: np.ndarray
+    squeeze_displacement: np.ndarray
+    initial_penetration: np.ndarray
+    squeeze_penetration: np.ndarray
+    timings: dict
+
+
+def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None) -> str:
+    """MJCF of the validation scene (module docstring): the hand welded at the origin of the
+    wrist frame, gravity off, elliptic friction cones (the optimizer's Coulomb cones, docs/model.md §4;
+    MuJoCo's default pyramidal approximation lets grasps slip that the exact cone holds), the
+    servo gain ``kp`` (default: the MJCF's), and a free body ``object`` with a geom ``object``
+    of the given mass.
+
+    The object's pose is set per grasp through its free joint ``object_free`` (qpos).
+    """
+    if not (np.isfinite(mass) and mass > 0):
+        raise ValueError(f"mass: must be finite and > 0, got {mass!r}")
+    root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_physics"))
+    option = root.find("option")
+    option.set("gravity", "0 0 0")
+    option.set("timestep", repr(float(timestep)))
+    option.set("cone", "elliptic")
+    if kp is not None:
+        for servo in root.iter("position"):
+            servo.set("kp", repr(float(kp)))
+    wrist = root.find(".//body[@name='wrist']")
+    for joint in list(wrist.findall("joint")):
+        wrist.remove(joint)
+    attrs = object_geom_attributes(obj)
+    attrs.pop("pos"), attrs.pop("quat")
+    world = root.find("worldbody")
+    body = ET.SubElement(world, "body", name="object", pos="0 0 0")
+    ET.SubElement(body, "freejoint", name="object_free")
+    ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _R_world_wrist(wrist: np.ndarray) -> np.ndarray:
+    return np.asarray(rotation_xyz_fixed(np.asarray(wrist, np.float64)[..., 3:]), np.float64)
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
+    return quat
+
+
+def _R_world_geom(obj) -> np.ndarray:
+    attrs = object_geom_attributes(obj)
+    quat = np.array([float(v) for v in attrs["quat"].split()])
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, quat)
+    return R.reshape(3, 3)
+
+
+def squeeze_targets(hand: HandModel, obj, q, wrist, squeeze: float) -> np.ndarray:
+    """Servo targets that move every fingertip centre E by ``squeeze`` along the inward normal.
+
+    One damped least-squares step Δq_i = J_iᵀ(J_i J_iᵀ + λ²I)⁻¹ (squeeze · n̂_i) per finger with
+    the 3 × 3 Jacobian of E_i in (q0, q1, q2) (coupling included; λ = 1e-3 m), clipped to
+    the joint limits.
+
+    Args:
+      q: (B, 15) [rad]; wrist: (B, 6); squeeze: [m].
+    Returns:
+      (B, 15) [rad].
+    """
+    import jax.numpy as jnp
+
+    q = np.asarray(q, np.float64).reshape(-1, hand.n_q)
+    wrist = np.asarray(wrist, np.float64).reshape(-1, 6)
+    out = _squeeze_targets_jit()(hand, obj, jnp.asarray(q), jnp.asarray(wrist), jnp.asarray(float(squeeze)))
+    return np.asarray(out, np.float64)
+
+
+@functools.cache
+def _squeeze_targets_jit():
+    """The jitted core of :func:`squeeze_targets` (hand and object are pytree arguments, so one
+    compilation serves every object of a type)."""
+    import jax
+    import jax.numpy as jnp
+
+
+    def one(hand, obj, q_, w_, squeeze):
+        tips = fingertip_positions(hand, q_, w_)
+        n_in = surface_normal(obj, tips)
+        J = jax.jacfwd(fingertip_positions, argnums=1)(hand, q_, w_)  # (nf, 3, nq)
+        nf = hand.n_fingers
+        blocks = jnp.stack([J[i, :, 3 * i:3 * i + 3] for i in range(nf)])  # (nf, 3, 3)
+        JJt = blocks @ jnp.swapaxes(blocks, -1, -2) + 1e-6 * jnp.eye(3)[None]
+        dq = jnp.swapaxes(blocks, -1, -2) @ jnp.linalg.solve(JJt, squeeze * n_in[..., None])
+        return jnp.clip(q_ + dq.reshape(-1), hand.q_min, hand.q_max)
+
+    return jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None)))
+
+
+def _rotation_angle(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """Angle [rad] of the rotation between unit quaternions (..., 4)."""
+    dot = np.abs(np.sum(quat_a * quat_b, axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def _deepest_penetration(model, data) -> float:
+    mujoco.mj_forward(model, data)
+    depths = [-c.dist for c in data.contact[: data.ncon]]
+    return float(max([0.0] + depths))
+
+
+def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsParams = PhysicsParams()) -> PhysicsReport:
+    """Simulate every grasp in C MuJoCo with the six-push protocol (module docstring).
+
+    Args:
+      hand: the hand model (fingertip spheres as in the sweep).
+      obj: the object (its pose p_world_object, R_world_object and size); mass: [kg].
+      q: (B, 15) grasp joint angles [rad]; wrist: (B, 6) wrist poses (x, y, z, α, β, γ).
+      params: :class:`PhysicsParams`.
+    Returns:
+      :class:`PhysicsReport`; with B = 0 grasps, one of empty arrays (nothing is simulated).
+    Raises:
+      ValueError naming the argument for wrong shapes or NaN/inf.
+    """
+    import time
+
+    from mujoco import rollout
+
+    params.validate("params")
+    q = np.asarray(q, np.float64)
+    wrist = np.asarray(wrist, np.float64)
+    if q.ndim == 1:
+        q, wrist = q[None], wrist[None]
+    if q.ndim != 2 or q.shape[1] != hand.n_q:
+        raise ValueError(f"q: expected shape (B, {hand.n_q}), got {q.shape}")
+    if wrist.shape != (q.shape[0], 6):
+        raise ValueError(f"wrist: expected shape ({q.shape[0]}, 6), got {wrist.shape}")
+    for name, x in (("q", q), ("wrist", wrist)):
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name}: contains NaN or inf")
+    t0 = time.perf_counter()
+    n = q.shape[0]
+    threads = params.threads or os.cpu_count() or 1
+    if n == 0:  # e.g. res.q[res.feasible] of a sweep with none feasible: mujoco.rollout segfaults on 0 rollouts
+        per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
+        return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
+                             per_grasp.copy(), per_grasp.copy(),
+                             {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "threads": threads})
+    model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp))
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    data = datas[0]
+    body = model.body("object").id
+    free_adr = model.joint("object_free").qposadr[0]
+    finger_adr = np.array([model.joint(name).qposadr[0] for f in hand.finger_names for name in finger_joint_names(f)])
+    finger_src = np.array([3 * i + min(j, 2) for i in range(hand.n_fingers) for j in range(4)])
+    actuator_src = np.array([3 * i + j for i in range(hand.n_fingers) for j in range(3)])  # actuator order = q order
+    assert model.nu == hand.n_q
+
+    # object pose in the wrist frame: T_W_O = (T_N_W)^-1 T_N_O (of the geom frame, see physics_model_xml)
+    R_world_wrist = _R_world_wrist(wrist)  # (B, 3, 3)
+    p_world_object = np.asarray(obj.position, np.float64)
+    R_world_geom = _R_world_geom(obj)
+    p_wrist_object = np.einsum("bji,bj->bi", R_world_wrist, p_world_object[None] - wrist[:, :3])
+    R_wrist_geom = np.einsum("bji,jk->bik", R_world_wrist, R_world_geom)
+
+    nstate = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    init = np.zeros((n, nstate))
+    initial_penetration = np.zeros(n)
+    for b in range(n):
+        mujoco.mj_resetData(model, data)
+        data.qpos[finger_adr] = q[b, finger_src]
+        data.qpos[free_adr:free_adr + 3] = p_wrist_object[b]
+        data.qpos[free_adr + 3:free_adr + 7] = _quat(R_wrist_geom[b])
+        initial_penetration[b] = _deepest_penetration(model, data)
+        mujoco.mj_getState(model, data, init[b], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    targets = squeeze_targets(hand, obj, q, wrist, params.squeeze)[:, actuator_src]
+
+    spec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
+    nctrl = model.nu + 6 * model.nbody
+
+    def control(ctrl, force_wrist):
+        """(m, 1, nctrl): servo targets and the force on the object's centre (constant per phase)."""
+        c = np.zeros((ctrl.shape[0], 1, nctrl))
+        c[:, 0, : model.nu] = ctrl
+        c[:, 0, model.nu + 6 * body: model.nu + 6 * body + 3] = force_wrist
+        return c
+
+    def simulate(state, ctrl, force_wrist, duration):
+        steps = int(round(duration / params.timestep))
+        c = control(ctrl, force_wrist)
+        while steps > 0:
+            k = min(steps, _SEGMENT_STEPS)
+            out, _ = rollout.rollout(model, datas, state, c, control_spec=spec, nstep=k)
+            state = out[:, -1, :].copy()
+            steps -= k
+        return state
+
+    def object_pose(state):
+        qpos = state[:, 1:1 + model.nq]
+        return qpos[:, free_adr:free_adr + 3], qpos[:, free_adr + 3:free_adr + 7]
+
+    t_setup = time.perf_counter() - t0
+    squeezed = simulate(init, targets, np.zeros((n, 3)), params.squeeze_time)
+    p0, quat0 = object_pose(init)
+    p_sq, _ = object_pose(squeezed)
+    squeeze_penetration = np.zeros(n)
+    for b in range(n):
+        mujoco.mj_setState(model, data, squeezed[b], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        squeeze_penetration[b] = _deepest_penetration(model, data)
+
+    # the six pushes of every grasp in one batch: force m a u, u in {N}, as seen in {W}
+    force_world = float(mass) * params.force_accel * _DIRECTION_VECTORS  # (6, 3)
+    force_wrist = np.einsum("bji,dj->bdi", R_world_wrist, force_world).reshape(-1, 3)
+    final = simulate(np.repeat(squeezed, 6, axis=0), np.repeat(targets, 6, axis=0), force_wrist, params.force_time)
+    p1, quat1 = object_pose(final)
+    displacement = np.linalg.norm(p1 - np.repeat(p0, 6, axis=0), axis=-1).reshape(n, 6)
+    rotation = _rotation_angle(quat1, np.repeat(quat0, 6, axis=0)).reshape(n, 6)
+    finite = np.isfinite(displacement) & np.isfinite(rotation)
+    ok = finite & (displacement < params.max_displacement) & (rotation < params.max_rotation)
+    t_total = time.perf_counter() - t0
+    sim_steps = int(n * round(params.squeeze_time / params.timestep) + 6 * n * round(params.force_time / params.timestep))
+    return PhysicsReport(displacement, rotation, ok, ok.all(axis=1), np.linalg.norm(p_sq - p0, axis=-1),
+                         initial_penetration, squeeze_penetration,
+                         {"setup_s": t_setup, "simulate_s": t_total - t_setup, "total_s": t_total,
+                          "steps": sim_steps, "threads": threads})
+
+
+def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) -> dict:
+    """JSON-ready summary: success rate, failures per direction, penetration statistics.
+
+    Args:
+      order: optional indices of the grasps by rank (best first) for the best-k pass rate.
+    """
+    n = int(report.success.shape[0])
+    out = {
+        "protocol": (f"gravity off; force m x {params.force_accel} m/s² along ±x, ±y, ±z of the world frame, "
+                     f"{params.force_time} s each after a {params.squeeze_time} s squeeze ({params.squeeze} m, servo kp "
+                     f"{params.kp} N m/rad, elliptic cones); success: "
+                     f"object moves < {params.max_displacement} m and turns < {np.rad2deg(params.max_rotation):.1f}° "
+                     "in all six (DexGraspBench/BODex)"),
+        "simulator": f"C MuJoCo {mujoco.__version__}, mujoco.rollout ({report.timings['threads']} threads)",
+        "grasps": n,
+        "success": int(report.success.sum()),
+        "success_rate": float(report.success.mean()) if n else None,
+        "failures_per_direction": {d: int((~report.direction_ok[:, k]).sum()) for k, d in enumerate(DIRECTIONS)},
+        "displacement_m": {"median": float(np.median(report.displacement)) if n else None,
+                           "max": float(np.max(report.displacement)) if n else None},
+        "rotation_rad": {"median": float(np.median(report.rotation)) if n else None,
+                         "max": float(np.max(report.rotation)) if n else None},
+        "squeeze_displacement_m_max": float(np.max(report.squeeze_displacement)) if n else None,
+        "penetration_m": {
+            "initial_max": float(np.max(report.initial_penetration)) if n else None,
+            "initial_median": float(np.median(report.initial_penetration)) if n else None,
+            "after_squeeze_max": float(np.max(report.squeeze_penetration)) if n else None,
+            "after_squeeze_median": float(np.median(report.squeeze_penetration)) if n else None,
+        },
+        "timings_s": report.timings,
+    }
+    if order is not None:
+        k = min(params.best_k, len(order))
+        top = np.asarray(order[:k], dtype=int)
+        out["best_k"] = {"k": k, "success": int(report.success[top].sum()),
+                         "success_rate": float(report.success[top].mean()) if k else None}
+    return out
