@@ -1,19 +1,32 @@
-"""Shared benchmark utilities: machine/version metadata, timing with medians, atomic JSON."""
+"""Shared benchmark utilities: machine/version metadata, timing with medians, atomic JSON, the
+problems 4a/4b with their force floor, and the result figures several benchmarks compute alike.
+
+graspjax is imported inside the functions only: a benchmark may have to set ``jax_enable_x64``
+(or its CPU devices) before graspjax is first imported.
+"""
 from __future__ import annotations
 
 import datetime
 import importlib.metadata
 import json
+import math
 import os
 import pathlib
 import platform
+import resource
 import statistics
 import subprocess
+import sys
 import time
 
 import jax
+import numpy as np
 
 RESULTS = pathlib.Path(__file__).parent / "results"
+CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
+# the thesis' problems 4a (surface contacts) and 4b (joint angles), the ⌀4 cm cylinder
+PROBLEMS = {"4a": "ch4a_surface_cylinder_4cm.toml", "4b": "ch4b_joint_cylinder_4cm.toml"}
+FLOOR = 2.0 / (0.8 * math.sqrt(5.0))  # docs/model.md §5: F >= 1.118 N for five lateral contacts
 
 
 def _version(dist: str) -> str | None:
@@ -47,7 +60,7 @@ def machine_info() -> dict:
     import mujoco
     import numpy as np
 
-    from graspjax.outputs import cpu_model
+    from graspjax.io.results import cpu_model
 
     cpu = cpu_model()
     dev = jax.devices()[0]
@@ -105,3 +118,73 @@ def write_json(name: str, payload: dict, folder=None) -> pathlib.Path:
     tmp.write_text(json.dumps(payload, indent=2) + "\n")
     tmp.replace(path)
     return path
+
+
+def log(msg: str) -> None:
+    """A progress line on stderr (stdout carries the benchmark's own table)."""
+    print(msg, file=sys.stderr, flush=True)
+
+
+# --- the problems ------------------------------------------------------------------------------
+
+
+def thesis_constraints(cfg):
+    """``cfg`` under the thesis' constraints only (point fingertips, no non-penetration: links may
+    pass through the object), the reproduction mode of docs/model.md §5."""
+    return cfg.replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
+
+
+def problem_config(name: str, mode: str):
+    """The configuration of problem "4a"/"4b" in mode "thesis" (point tips, no non-penetration:
+    the reproduction mode) or "physical" (the config as shipped: 10 mm tips, non-penetration)."""
+    from graspjax.io.config import load_config
+
+    cfg = load_config(CONFIGS / PROBLEMS[name])
+    if mode == "thesis":
+        cfg = thesis_constraints(cfg)
+    elif mode != "physical":
+        raise ValueError(f"mode: expected 'thesis' or 'physical', got {mode!r}")
+    return cfg
+
+
+# --- figures of a set of restarts -------------------------------------------------------------
+
+
+def summarize(feasible: np.ndarray, F: np.ndarray) -> dict:
+    """Feasible count and fraction, best and median F of the feasible restarts, and how many of
+    them lie within 0.1 % of :data:`FLOOR`."""
+    n = int(feasible.shape[0])
+    k = int(feasible.sum())
+    Ff = F[feasible]
+    return {"restarts": n, "feasible": k, "feasible_fraction": k / n if n else None,
+            "best_F_N": float(Ff.min()) if k else None, "median_F_N": float(np.median(Ff)) if k else None,
+            "at_floor_0.1pct": int(np.sum(Ff <= FLOOR * 1.001)) if k else 0}
+
+
+def baseline_feasible_per_s(s: dict) -> float:
+    """A SciPy baseline's throughput for the ratios and plots (a ``"scipy"`` entry of a
+    scipy_baseline payload): the faster of its timings before and after graspjax."""
+    again = s.get("retimed_after_graspjax")
+    return max(s["feasible_per_s"], again["feasible_per_s"]) if again else s["feasible_per_s"]
+
+
+# --- devices and memory -----------------------------------------------------------------------
+
+
+def device_info() -> dict:
+    devs = jax.devices()
+    return {"devices": [str(d) for d in devs], "device_kind": getattr(devs[0], "device_kind", str(devs[0])),
+            "platform": devs[0].platform, "device_count": len(devs)}
+
+
+def peak_memory() -> dict:
+    """Peak device memory (GPU/TPU memory_stats) and the process' peak RSS, in MiB."""
+    out = {"peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
+    try:
+        stats = jax.devices()[0].memory_stats()
+    except Exception:  # noqa: BLE001 -- CPU backends may not implement it
+        stats = None
+    if stats:
+        out["device_peak_mib"] = stats.get("peak_bytes_in_use", 0) / 2**20
+        out["device_in_use_mib"] = stats.get("bytes_in_use", 0) / 2**20
+    return out

@@ -8,8 +8,8 @@ For each object (⌀4 cm and ⌀6 cm cylinders, ⌀4 cm sphere; 4b joint-angle f
 10 mm fingertip spheres) and mode ("penalty" = non-penetration constraints on, the default;
 "no_penalty" = the thesis' constraints with the same fingertip spheres; "penalty_push" = non-penetration
 and the objective F + max_k F(f_k) over the six test pushes, ``[objective] disturbance = 1``): a sweep, the MJX check of
-every restart (:func:`graspjax.grasp_optimization.apply_contact_check`) and the physics validation
-(:func:`graspjax.physics.validate_grasps`, C MuJoCo, six pushes) of every analytically feasible
+every restart (:func:`graspjax.verify.contact_check.apply_contact_check`) and the physics validation
+(:func:`graspjax.verify.physics.validate_grasps`, C MuJoCo, six pushes) of every analytically feasible
 restart. Reported: the fractions of analytically feasible grasps that pass MJX, physics and both,
 and the same for the best k (by objective; the issue's goal: >= 90 % of the best k pass both).
 JSON with machine and versions in benchmarks/results/contact_physics_<backend>.json.
@@ -29,10 +29,12 @@ jax.config.update("jax_enable_x64", True)  # as every benchmark (graspjax.sweep 
 import numpy as np  # noqa: E402
 
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
-from graspjax.outputs import write_json_atomic  # noqa: E402
-from graspjax import mjx_check, physics  # noqa: E402
-from graspjax.config import MAX_RESTARTS, ConfigError, load_config  # noqa: E402
-from graspjax.grasp_optimization import apply_contact_check, build_problem, sweep  # noqa: E402
+from graspjax.io.files import write_json_atomic  # noqa: E402
+from graspjax.verify import mjx_check, physics  # noqa: E402
+from graspjax.io.config import MAX_RESTARTS, ConfigError, load_config  # noqa: E402
+from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
+from graspjax.optimize.problem import build_problem  # noqa: E402
+from graspjax.optimize.sweep import sweep  # noqa: E402
 
 CONFIGS = pathlib.Path(__file__).resolve().parents[1] / "configs"
 OBJECTS = {

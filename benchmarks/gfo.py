@@ -93,7 +93,7 @@ def main(argv=None) -> dict:
         # timed as solve + VJP, reported as the VJP's extra cost relative to one solve
         def total_force(G):
             res = gj.solve_gfo(G, jnp.asarray(w, dtype), jnp.asarray(0.8, dtype))
-            return jnp.sum(jnp.where(gj.GFOStatus.solved(res.status), res.F, 0.0))
+            return jnp.sum(jnp.where(gj.GFOStatus.ok(res.status), res.F, 0.0))
 
         vjp_fn = jax.jit(jax.grad(total_force))
         tv = time_jitted(vjp_fn, G, repeats=args.repeats)

@@ -7,9 +7,9 @@ thesis' single-level λ formulation.
                                      [--physics-best 10] [--cpu-devices N]
 
 "thesis" = the thesis' constraints only (point fingertips, links may pass through the object:
-a reproduction, SPEC §5); "physical" = the configs as shipped (10 mm fingertip spheres, every
+a reproduction, docs/model.md §5); "physical" = the configs as shipped (10 mm fingertip spheres, every
 link, the palm and the other fingers clear). Each row's best ``--physics-best`` feasible grasps
-(by objective) also go through the physics validation (:func:`graspjax.physics.validate_grasps`:
+(by objective) also go through the physics validation (:func:`graspjax.verify.physics.validate_grasps`:
 C MuJoCo, the squeeze and the six pushes), in both modes: in thesis mode that measures how many
 of the reproduction's grasps would hold with real links (where links pass through the object,
 few do). Prints a table and writes benchmarks/results/grasp_sweep_<backend>.json with the
@@ -30,14 +30,13 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import graspjax  # noqa: E402
-from benchmarks._common import RESULTS, machine_info  # noqa: E402
-from benchmarks.run import physics_held  # noqa: E402
-from graspjax import physics  # noqa: E402
-from graspjax.config import load_config  # noqa: E402
-from graspjax.grasp_optimization import build_problem  # noqa: E402
-from graspjax.outputs import write_json_atomic  # noqa: E402
+from benchmarks._common import CONFIGS, FLOOR, RESULTS, machine_info, thesis_constraints  # noqa: E402
+from benchmarks._table import physics_held  # noqa: E402
+from graspjax.verify import physics  # noqa: E402
+from graspjax.io.config import load_config  # noqa: E402
+from graspjax.optimize.problem import build_problem  # noqa: E402
+from graspjax.io.files import write_json_atomic  # noqa: E402
 
-CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 EXPERIMENTS = {
     "4a": ("ch4a_surface_cylinder_4cm.toml", "F ≈ 1.65 N after ~70 iterations (with an M term)"),
     "4b": ("ch4b_joint_cylinder_4cm.toml", "F ≈ 2.2 N after ~70 iterations"),
@@ -46,7 +45,6 @@ EXPERIMENTS = {
     "6": ("ch6_task_cylinder_4cm.toml", "qualitative (Figs. 6.2-6.6)"),
     "6s": ("ch6_task_synergy_cylinder_4cm.toml", "qualitative: the synergistic hand converges more slowly"),
 }
-FLOOR = 2.0 / (0.8 * np.sqrt(5.0))
 
 
 def physics_of_best(cfg, res, k: int) -> dict:
@@ -78,7 +76,7 @@ def run_one(cfg, chunk, physics_best: int = 0, devices=None):
         "median_iterations": float(np.median(res.inner_iterations)),
         "median_iterations_feasible": float(np.median(res.inner_iterations[feas])) if feas.any() else None,
         "iteration_bound": cfg.solver.outer_iterations * cfg.solver.inner_iterations,
-        "status_counts": {n: int(np.sum(res.status == k)) for k, n in enumerate(graspjax.ALStatus.names)},
+        "status_counts": {n: int(np.sum(res.status == k)) for k, n in enumerate(graspjax.ALStatus.names())},
         "setup_s": res.timings["setup_s"],
         "compile_s": res.timings["compile_s"],
         "solve_s": res.timings["solve_s"],
@@ -108,7 +106,7 @@ def main(argv=None) -> int:
         ap.error("--physics-best must be >= 0")
     devices = None
     if args.cpu_devices is not None:
-        from graspjax.sharding import request_cpu_devices
+        from graspjax.optimize.sharding import request_cpu_devices
 
         try:
             request_cpu_devices(args.cpu_devices)
@@ -123,9 +121,7 @@ def main(argv=None) -> int:
         write_json_atomic(out, {"machine": info, "floor_N": FLOOR, "rows": rows})
 
     def mode_cfg(cfg, mode):
-        if mode == "thesis":
-            return cfg.replace(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
-        return cfg
+        return thesis_constraints(cfg) if mode == "thesis" else cfg
 
     for key in [k for k in args.experiments.split(",") if k]:
         fname, thesis_figure = EXPERIMENTS[key]

@@ -28,7 +28,7 @@ def _mujoco_baseline(hand, q, wrist, with_jacobian: bool) -> float:
     import mujoco
     import numpy as np
 
-    from graspjax import mjcf
+    from graspjax.verify import mjcf
 
     model = mujoco.MjModel.from_xml_string(mjcf.hand_mjcf(hand))
     data = mujoco.MjData(model)
@@ -79,17 +79,17 @@ def main(argv=None) -> dict:
         def evaluate(q, w, obj=gj.cylinder(0.02, 0.15, dtype=dtype)):
             """Whole grasp evaluation: tips, normals, frames, G, J, H, M, Q, F of f = G†(-w)."""
             p_tip = gj.fingertip_positions(hand, q, w)
-            R_c = gj.contact_frames(gj.surface_normal(obj, p_tip))
+            R_c = gj.contact_frames(gj.model.objects.surface_normal(obj, p_tip))
             G = gj.grasp_matrix(p_tip, None, obj.position, frames=R_c)
             J = gj.hand_jacobian(hand, q, w, R_c, p_tip)
             H = gj.hand_object_jacobian(G, J)
-            f0 = jnp.einsum("...ij,j->...i", gj.grasp_pinv(G), -gj.weight_wrench(obj))
-            return gj.force_norm(f0), gj.manipulability(J), gj.joint_limit_distance(q, hand.q_min, hand.q_max), H
+            f0 = jnp.einsum("...ij,j->...i", gj.grasp.contacts.grasp_pinv(G), -gj.weight_wrench(obj))
+            return gj.force_norm(f0), gj.manipulability(J), gj.grasp.metrics.joint_limit_distance(q, hand.q_min, hand.q_max), H
 
         cases = {
             "grasp_evaluation": (jax.jit(evaluate), (q, w)),
             "fingertip_positions": (jax.jit(lambda q, w: gj.fingertip_positions(hand, q, w)), (q, w)),
-            "link_frames": (jax.jit(lambda q, w: gj.link_frames(hand, q, w)), (q, w)),
+            "link_frames": (jax.jit(lambda q, w: gj.model.kinematics.link_frames(hand, q, w)), (q, w)),
             "inverse_kinematics": (jax.jit(lambda p, w: gj.inverse_kinematics(hand, p, w)), (p, w)),
             "hand_jacobian": (jax.jit(lambda q, w, R: gj.hand_jacobian(hand, q, w, R)), (q, w, R)),
         }

@@ -5,7 +5,7 @@ This script makes a substitute the project can ship and regenerate: collision-fr
 grasps (joint-angle formulation 4b, F alone as objective, non-penetration on) of cylinders and
 spheres of several sizes, one posture (15 joint angles, rad) per feasible restart; with
 ``--physics`` only those whose grasp also holds in the MuJoCo six-push physics test
-(:mod:`graspjax.physics`). These are robot-hand optimizer output, not human data; the CSV header
+(:mod:`graspjax.verify.physics`). These are robot-hand optimizer output, not human data; the CSV header
 says so.
 
     python -m benchmarks.make_postures [--restarts 32] [--kinds cylinder,sphere] [--physics] [--out FILE]
@@ -33,10 +33,10 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import graspjax  # noqa: E402
-from graspjax import physics  # noqa: E402
-from graspjax.config import ConfigError, SweepConfig  # noqa: E402
-from graspjax.grasp_optimization import build_problem  # noqa: E402
-from graspjax.outputs import write_text_atomic  # noqa: E402
+from graspjax.verify import physics  # noqa: E402
+from graspjax.io.config import ConfigError, SweepConfig  # noqa: E402
+from graspjax.optimize.problem import build_problem  # noqa: E402
+from graspjax.io.files import write_text_atomic  # noqa: E402
 
 ROOT = pathlib.Path(__file__).parents[1]
 OBJECTS = [("cylinder", r) for r in (0.015, 0.02, 0.025, 0.03, 0.035)] + [("sphere", r) for r in (0.02, 0.025, 0.03, 0.035)]
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
     ]
     text = "\n".join(header + [",".join(f"{v:.10f}" for v in row) for row in X]) + "\n"
     write_text_atomic(args.out, text)
-    W, cum = graspjax.fit_synergies(X, 5)
+    W, cum = graspjax.model.synergies.fit_synergies(X, 5)
     print(f"wrote {len(X)} postures to {args.out}; cumulative variance of PCs 1-5: "
           + ", ".join(f"{100 * float(c):.1f} %" for c in np.asarray(cum)[:5]))
     return 0

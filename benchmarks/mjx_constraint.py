@@ -2,8 +2,8 @@
 
 The same sweep (thesis 4b on the ⌀4 cm cylinder, 10 mm fingertips, non-penetration on) is run
 twice from the same random starts: with ``problem.clearance = "analytic"`` (the default: exact
-capsule/box distances, graspjax.clearance) and with ``"mjx"`` (the distances of MuJoCo MJX's
-collision functions on the check model, graspjax.mjx_check.clearance_distances). Every grasp is
+capsule/box distances, graspjax.grasp.clearance) and with ``"mjx"`` (the distances of MuJoCo MJX's
+collision functions on the check model, graspjax.verify.mjx_check.clearance_distances). Every grasp is
 judged by the same independent checks (analytic clearances, check_grasps) and by the MJX contact
 check; the JSON gives compile and solve time, feasible fractions, the MJX pass rate and F.
 
@@ -23,9 +23,10 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
-from graspjax.config import load_config  # noqa: E402
-from graspjax.grasp_optimization import apply_contact_check, sweep  # noqa: E402
-from graspjax.outputs import write_json_atomic  # noqa: E402
+from graspjax.io.config import load_config  # noqa: E402
+from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
+from graspjax.optimize.sweep import sweep  # noqa: E402
+from graspjax.io.files import write_json_atomic  # noqa: E402
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "configs" / "ch4b_joint_cylinder_4cm.toml"
 

@@ -38,8 +38,9 @@ def radii_for(count: int, lo: float = 0.02, hi: float = 0.035) -> list[float]:
 
 def shared_problem_program(cfg):
     """The one-object path: one GraspProblem shared by every lane (:func:`graspjax.solve_grasps`),
-    with the same outputs as :func:`benchmarks.scipy_baseline.multi_object_program`."""
-    from graspjax.grasp_optimization import check_grasps, settings_from_config, solve_grasps
+    with the same outputs as :func:`benchmarks._graspjax_runs.multi_object_program`."""
+    from graspjax.optimize.checks import check_grasps
+    from graspjax.optimize.solve import settings_from_config, solve_grasps
 
     settings = settings_from_config(cfg, history=False)
 
@@ -57,8 +58,9 @@ def measure(cfg, batch: int, counts: list[int], seed: int, repeats: int, log=pri
     rounds, so that this machine's drift over minutes falls on every row alike."""
     import jax.numpy as jnp
 
-    from benchmarks.scipy_baseline import multi_object_inputs, multi_object_program, multi_object_row
-    from graspjax.grasp_optimization import build_problem, initial_guesses
+    from benchmarks._graspjax_runs import multi_object_inputs, multi_object_program, multi_object_row
+    from graspjax.optimize.problem import build_problem
+    from graspjax.optimize.starts import initial_guesses
 
     prob = build_problem(cfg, dtype=jnp.float64)
     cases = [("shared problem", [float(cfg.object.radius)], shared_problem_program(cfg), prob,
@@ -108,7 +110,7 @@ def main(argv=None) -> dict:
     if bad:
         ap.error(f"--counts: {bad} do not divide --batch {args.batch}")
     problems = [p for p in args.problems.split(",") if p]
-    from benchmarks.scipy_baseline import PROBLEMS, problem_config
+    from benchmarks._common import PROBLEMS, problem_config
 
     unknown = [p for p in problems if p not in PROBLEMS]
     if unknown:
@@ -135,7 +137,7 @@ def plot(payload: dict, path) -> None:
     except ImportError:
         print("no matplotlib: no plot")
         return
-    from graspjax.outputs import savefig_atomic
+    from graspjax.io.files import savefig_atomic
 
     fig = Figure(figsize=(6.0, 4.0))
     ax = fig.add_subplot(1, 1, 1)

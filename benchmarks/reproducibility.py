@@ -34,7 +34,7 @@ DETERMINISTIC = "--xla_gpu_deterministic_ops=true"
 
 def _child(path: str, restarts: int, chunk: int, seed: int) -> None:
     import graspjax as gj
-    from graspjax.config import load_config
+    from graspjax.io.config import load_config
 
     cfg = load_config(CONFIG).replace(sweep={"restarts": restarts, "seed": seed},
                                       hand={"fingertip_radius": 0.010}, problem={"non_penetration": True})

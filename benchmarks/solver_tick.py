@@ -4,7 +4,7 @@ One tick of :func:`graspjax.al_solve` evaluates the augmented Lagrangian and its
 per lane. This script times, under ``jit(vmap(value_and_grad(...)))`` over a batch of the
 sweep's own random starts (⌀4 cm cylinder, 10 mm fingertips, the ``contact_physics`` set-up):
 
-* ``thesis``: the 4b problem's terms under the thesis' constraints (SPEC §4b);
+* ``thesis``: the 4b problem's terms under the thesis' constraints (docs/model.md §8.3);
 * ``non_penetration``: the same with the 271 clearance rows (the shipped default);
 * the clearance rows alone, and their parts: the capsules (forward kinematics),
   the object search (capsules and mounts against the cylinder, bisection), the palm search
@@ -36,9 +36,16 @@ CONFIG = pathlib.Path(__file__).resolve().parents[1] / "configs" / "ch4b_joint_c
 def _rows(batch: int, dtype, repeats: int) -> list[dict]:
     import jax.numpy as jnp
 
-    from graspjax import clearance as cl
-    from graspjax.config import load_config
-    from graspjax.grasp_optimization import _al_fun, build_problem, initial_guesses
+    from graspjax.grasp.clearance import MEDIAL, clearance_vector, clearances, hand_capsules
+    from graspjax.grasp.distances import segment_object_distance
+    from graspjax.io.config import load_config
+    from graspjax.optimize.formulations import al_objective
+    from graspjax.optimize.problem import build_problem
+    from graspjax.optimize.starts import initial_guesses
+
+    # the parts of the clearance rows have no public entry point yet (issue 34): the palm box of a
+    # wrist pose, the capsules' coordinate-major endpoints and the closed-form finger pairs
+    from graspjax.grasp.clearance import capsule_endpoints, palm_box, self_pairs
 
     base = load_config(CONFIG)
     probs = {}
@@ -57,33 +64,36 @@ def _rows(batch: int, dtype, repeats: int) -> list[dict]:
         return x[3 * nc: 3 * nc + nq], x[3 * nc + nq:]
 
     def capsules(x):
-        return cl._hand_capsules_core(hand, *posture(x))
+        return hand_capsules(hand, *posture(x))
 
     def lagrangian_like(p):  # z + a quadratic penalty of every row: the shape of one AL evaluation
         def f(x):
-            z, _, h, g = _al_fun(x, p)
+            z, _, h, g = al_objective(x, p)
             return z + jnp.sum(h * h) + jnp.sum(jnp.maximum(g, 0.0) ** 2)
         return f
 
-    def object_search(x):
-        P0, P1, M0, M1 = cl._endpoints(capsules(x))
-        return jnp.sum(cl._segments_object_distance(obj, jnp.concatenate([cl._flat(P0), M0], 1),
-                                                    jnp.concatenate([cl._flat(P1), M1], 1)) ** 2)
+    def distances(obj, a, b):  # segments a -> b, coordinate-major (3, k), against an object
+        return segment_object_distance(obj, a.T, b.T)
 
-    def palm_search(x):
-        P0, P1, _, _ = cl._endpoints(capsules(x))
-        palm = cl._palm_box(hand, posture(x)[1])
-        return jnp.sum(cl._segments_object_distance(palm, cl._beyond(P0), cl._beyond(P1)) ** 2)
+    def object_search(x):  # all four capsules of every finger and the mounts against the object
+        P0, P1, M0, M1 = capsule_endpoints(capsules(x))
+        return jnp.sum(distances(obj, jnp.concatenate([P0.reshape(3, -1), M0], 1),
+                                 jnp.concatenate([P1.reshape(3, -1), M1], 1)) ** 2)
+
+    def palm_search(x):  # the medial, distal and tip capsules against the palm box
+        P0, P1, _, _ = capsule_endpoints(capsules(x))
+        palm = palm_box(hand, posture(x)[1])
+        return jnp.sum(distances(palm, P0[:, :, MEDIAL:].reshape(3, -1), P1[:, :, MEDIAL:].reshape(3, -1)) ** 2)
 
     def finger_pairs(x):
         caps = capsules(x)
-        pairs, mounts = cl._self_pairs(caps, *cl._endpoints(caps))
+        pairs, mounts = self_pairs(caps, *capsule_endpoints(caps))
         return jnp.sum(pairs ** 2) + jnp.sum(mounts ** 2)
 
     parts = {
         "thesis": lagrangian_like(probs[False]),
         "non_penetration": lagrangian_like(prob),
-        "clearance_rows": lambda x: jnp.sum(cl.clearance_vector(cl._clearances_core(hand, obj, *posture(x))) ** 2),
+        "clearance_rows": lambda x: jnp.sum(clearance_vector(clearances(hand, obj, *posture(x))) ** 2),
         "capsules": lambda x: jnp.sum(capsules(x).segments ** 2),
         "object_search": object_search,
         "palm_search": palm_search,

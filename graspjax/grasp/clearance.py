@@ -152,7 +152,8 @@ class HandCapsules(NamedTuple):
     mount_radius: jax.Array
 
 
-def _palm_box(hand: HandModel, wrist: jax.Array) -> Box:
+def palm_box(hand: HandModel, wrist: jax.Array) -> Box:
+    """The palm as a box in the world frame, for the wrist pose ``wrist`` (x, y, z, α, β, γ)."""
     R_world_wrist = rotation_xyz_fixed(wrist[3:])
     return _box(R_world_wrist, wrist[:3] + _rotate(R_world_wrist, hand.palm_center[:, None])[:, 0], hand.palm_half_extents)
 
@@ -237,7 +238,7 @@ class Clearances(NamedTuple):
     link_mount: jax.Array
 
 
-def _endpoints(caps: HandCapsules):
+def capsule_endpoints(caps: HandCapsules):
     """Coordinate-major endpoints: P0[:, i, k], P1[:, i, k] of capsule k of finger i (3, nf, 4),
     and M0, M1 of the mounts (3, nf)."""
     P0, P1 = (jnp.transpose(caps.segments[:, :, e], (2, 0, 1)) for e in (0, 1))
@@ -252,7 +253,7 @@ def _beyond(P):  # the medial, distal and tip capsules of every finger (the prox
     return P[:, :, MEDIAL:].reshape(3, -1)
 
 
-def _self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Array]:
+def self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Array]:
     """``finger_finger`` (P,) and ``link_mount`` (nf, nf, 3): one closed-form batch of capsule pairs,
     every capsule of finger i vs every capsule of finger j > i, then the medial, distal and tip
     capsules of finger i vs the mount of finger j."""
@@ -292,8 +293,8 @@ def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Cl
     nf = hand.n_fingers
     caps = _hand_capsules_core(hand, q, wrist)
     radii, r_mount = caps.radii, caps.mount_radius
-    P0, P1, M0, M1 = _endpoints(caps)
-    palm = _palm_box(hand, wrist)
+    P0, P1, M0, M1 = capsule_endpoints(caps)
+    palm = palm_box(hand, wrist)
     palm_vs_object, palm_vs_box, palm_radius = _box_object_queries(palm, obj)
 
     # one search against the object: all four capsules of every finger, the mounts and the
@@ -317,7 +318,7 @@ def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Cl
         palm_object = jnp.minimum(palm_object, jnp.min(d_object[5 * nf :]))
     palm_object = palm_object - palm_radius
 
-    finger_finger, link_mount = _self_pairs(caps, P0, P1, M0, M1)
+    finger_finger, link_mount = self_pairs(caps, P0, P1, M0, M1)
     return Clearances(link_object, tip_object, mount_object, palm_object, finger_finger, link_palm, link_mount)
 
 
@@ -326,13 +327,13 @@ def _self_caps(hand: HandModel, q: jax.Array) -> HandCapsules:
 
 
 def _pair_margin(caps: HandCapsules) -> jax.Array:
-    finger_finger, link_mount = _self_pairs(caps, *_endpoints(caps))
+    finger_finger, link_mount = self_pairs(caps, *capsule_endpoints(caps))
     return jnp.minimum(jnp.min(finger_finger), jnp.min(link_mount))
 
 
 def _palm_margin(hand: HandModel, caps: HandCapsules) -> jax.Array:
-    P0, P1, _, _ = _endpoints(caps)
-    d_palm = _segments_object_distance(_palm_box(hand, jnp.zeros((6,), P0.dtype)), _beyond(P0), _beyond(P1))
+    P0, P1, _, _ = capsule_endpoints(caps)
+    d_palm = _segments_object_distance(palm_box(hand, jnp.zeros((6,), P0.dtype)), _beyond(P0), _beyond(P1))
     return jnp.min(d_palm.reshape(hand.n_fingers, 3) - caps.radii[:, MEDIAL:])
 
 

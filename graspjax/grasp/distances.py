@@ -318,7 +318,7 @@ def _box_edges(box: Box) -> tuple[jax.Array, jax.Array]:
     """The 12 edges of a box in the world frame: start and end points, (3, 12) each.
 
     Each end is placed from its own static corner signs (no gather of the 8 corners, whose
-    gradient would be a scatter-add: see ``_self_pairs``)."""
+    gradient would be a scatter-add: see ``self_pairs``)."""
     def place(corner_index):
         local = jnp.asarray(_BOX_SIGNS[corner_index].T, box.half_extents.dtype) * box.half_extents[:, None]
         return box.position[:, None] + _rotate(box.rotation, local)
