@@ -3,7 +3,7 @@
 Shapes are static, so shape errors are raised even under ``jit``. Value checks (NaN/inf,
 signs) can only look at concrete arrays: they run when a function is called eagerly and are
 skipped for tracers, where values are unknown -- inside jitted batches the solvers report a
-per-lane status instead (see SPEC "Errors" in STYLE.md).
+per-lane status instead (docs/architecture.md, "Errors").
 """
 
 from __future__ import annotations

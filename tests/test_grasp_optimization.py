@@ -25,7 +25,8 @@ import graspjax.cli.grasp
 import graspjax.cli.sweep
 from graspjax import cli
 from graspjax.solvers.augmented_lagrangian import ALStatus
-from graspjax.io.config import load_config
+from graspjax.grasp.forces import GFOStatus
+from graspjax.io.config import config_from_dict, load_config
 from graspjax.optimize.problem import build_problem
 from graspjax.optimize.formulations import evaluate_grasp
 from graspjax.optimize.starts import initial_guesses
@@ -175,7 +176,7 @@ def test_solver_numbers_are_arguments_of_the_compiled_program(surface_sweep):
     # the benchmarks' entry point runs the same program: the sweep's result, bit for bit
     prob = build_problem(cfg)
     run = go.compiled_solver(prob, go.settings_from_config(cfg), jnp.asarray(res.x0))
-    out, _, _ = run(prob, jnp.asarray(res.x0))
+    out = run(prob, jnp.asarray(res.x0)).result
     assert len(go._COMPILED) == n_programs
     np.testing.assert_array_equal(np.asarray(out.x), res.x)
 
@@ -353,3 +354,72 @@ def test_collision_free_starts_are_the_first_clear_candidates():
         np.testing.assert_array_equal(ours, ref)
         if margin < 0.01:
             assert np.all(np.asarray(full(jnp.asarray(np.resize(ours, (1024, hand.n_q))))) >= margin)
+
+
+# --- what a sweep reports (issue 33): forces at the optimum, a status partition, one sign convention ----
+
+
+def test_reported_forces_are_clarabels_optimum_at_the_returned_contacts(default_sweep_dir):
+    """Every feasible restart's F is the exact-cone GFO optimum at its own contacts: Clarabel (through
+    cvxpy), given only the contact points, frames, μ and the weight, finds the same F to 1e-6
+    (relative), and the reported forces are its minimizer's F; the solver's own forces are kept
+    apart (f_al) and are never below the optimum."""
+    from graspjax.io.results import load_sweep_outputs
+    from graspjax.model.objects import weight_wrench
+
+    summary, g = load_sweep_outputs(default_sweep_dir)
+    cfg = config_from_dict(summary["config"])
+    obj = graspjax.cylinder(cfg.object.radius, cfg.object.height, position=cfg.object.position,
+                      orientation=cfg.object.orientation, mass=cfg.object.mass)
+    w = np.asarray(weight_wrench(obj, np.asarray(cfg.contact.gravity)), np.float64)
+    feasible = np.flatnonzero(g["feasible"])
+    assert feasible.size >= 2
+    for b in feasible:
+        G = np.asarray(graspjax.grasp_matrix(g["p_world_contact"][b], None, np.asarray(obj.position), frames=g["R_world_contact"][b]))
+        status, F_ref, _ = reference_gfo(G, w, cfg.contact.mu)
+        assert status in ("optimal", "optimal_inaccurate")  # at its 1e-13 tolerances Clarabel may say "inaccurate"
+        F = float(g["components"][b, 0])
+        assert abs(F - F_ref) <= 1e-6 * F_ref, (b, F, F_ref)
+        assert F == pytest.approx(np.sqrt(np.sum(g["f"][b, :, 0] ** 2)), rel=1e-12)
+        assert float(np.sqrt(np.sum(g["f_al"][b, :, 0] ** 2))) >= F_ref * (1 - 1e-6)
+    assert summary["F"]["best"] == pytest.approx(float(np.min(g["components"][feasible, 0])), rel=1e-15)
+
+
+def test_statuses_partition_the_restarts(default_sweep_dir, capsys):
+    """One status per restart: the summary's counts, grasps.npz and the definition agree and add up."""
+    from graspjax.io.results import load_sweep_outputs
+    from graspjax.optimize.sweep import GraspStatus, grasp_status
+
+    summary, g = load_sweep_outputs(default_sweep_dir)
+    counts = summary["status_counts"]
+    assert set(counts) == set(GraspStatus.names())
+    assert sum(counts.values()) == summary["restarts"] == g["grasp_status"].size
+    for m in GraspStatus:
+        assert counts[m.name.lower()] == int(np.sum(g["grasp_status"] == m))
+    assert summary["feasible"] == counts["converged"] + counts["feasible_at_budget"] == int(g["feasible"].sum())
+    # the classes follow from the recorded parts (the MJX check turns feasible ones into "collision")
+    expected = grasp_status(g["status"], g["check_feasible"], g["gfo_status"], g["kkt_stationarity"],
+                            g["kkt_complementarity"], float(g["kkt_tol"]))
+    expected = np.where((expected <= GraspStatus.FEASIBLE_AT_BUDGET) & g["collision"], GraspStatus.COLLISION, expected)
+    np.testing.assert_array_equal(g["grasp_status"], expected)
+    assert float(g["kkt_tol"]) == summary["kkt"]["tol"] == 1e-6
+    # every check is a violation: satisfied at <= tolerance, named with its unit
+    for name, value in summary["best"]["checks"].items():
+        assert value <= 1e-6, name
+    assert set(summary["best"]["checks"]) == {"joint_limits_rad", "surface_m", "cone_N", "equilibrium_N_N_m",
+                                              "finger_order_m", "clearance_m"}
+
+
+def test_grasp_status_classes():
+    from graspjax.optimize.sweep import GraspStatus, grasp_status
+
+    al = np.array([ALStatus.CONVERGED, ALStatus.MAX_ITERATIONS, ALStatus.MAX_ITERATIONS, ALStatus.INFEASIBLE,
+                   ALStatus.NAN, ALStatus.CONVERGED, ALStatus.CONVERGED])
+    checks = np.array([True, True, True, True, False, False, True])
+    gfo = np.array([GFOStatus.CONVERGED] * 6 + [GFOStatus.INFEASIBLE])
+    stat = np.array([1e-9, 1e-9, 1e-3, 1e-9, np.nan, 1e-9, 1e-9])
+    comp = np.zeros(7)
+    got = grasp_status(al, checks, gfo, stat, comp, 1e-6)
+    assert [GraspStatus(int(c)).name for c in got] == ["CONVERGED", "CONVERGED", "FEASIBLE_AT_BUDGET", "INFEASIBLE",
+                                                       "NAN", "INFEASIBLE", "INFEASIBLE"]
+    assert GraspStatus.ok(got).tolist() == [True, True, True, False, False, False, False]

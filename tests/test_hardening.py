@@ -160,7 +160,7 @@ def test_sigterm_stops_after_the_chunk_and_restores_the_handlers(workdir, refere
             if done < total:
                 signal.raise_signal(signal.SIGTERM)
 
-    monkeypatch.setattr(cli, "_Progress", TermAfterFirstChunk)
+    monkeypatch.setattr(cli.sweep, "_Progress", TermAfterFirstChunk)
     assert cli.main(["sweep", str(workdir / "small.toml"), *FLAGS, "--out", str(out)]) == 143
     assert "stopped by SIGTERM after 4 of 8" in capsys.readouterr().err
     assert signal.getsignal(signal.SIGTERM) is before
@@ -212,9 +212,11 @@ def test_a_bad_lane_is_frozen_and_the_others_are_bit_identical(small_cfg, monkey
     for name in ("x", "q", "wrist", "f", "objective", "components", "violation", "status", "inner_iterations"):
         a, b = getattr(good, name)[0], getattr(bad, name)[0]
         assert a.tobytes() == b.tobytes(), name
-    counts = sweep_summary(bad)["status_counts"]
+    summary = sweep_summary(bad)
+    counts = summary["status_counts"]
     assert counts["nan"] == 3 and sum(counts.values()) == 4
-    assert counts == {name: int(np.sum(bad.status == code)) for code, name in enumerate(ALStatus.names())}
+    assert summary["solver_status_counts"] == {name: int(np.sum(bad.status == code))
+                                               for code, name in enumerate(ALStatus.names())}
 
 
 def test_corrupt_or_truncated_results_are_detected_on_load(reference, tmp_path, capsys):

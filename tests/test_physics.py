@@ -71,3 +71,29 @@ def test_no_grasps_gives_an_empty_report(grasp):
     assert rep.displacement.shape == (0, 6) and rep.direction_ok.shape == (0, 6) and rep.success.shape == (0,)
     summary = physics.physics_summary(rep, physics.PhysicsParams())
     assert summary["grasps"] == 0 and summary["success_rate"] is None
+
+
+def test_a_diverging_simulation_is_unstable_not_a_drop(grasp):
+    """Stiff servos on a coarse time step make MuJoCo diverge: the grasp is reported unstable (its
+    speed beyond what the push and the servos can give it), never held; a grasp that lets go in a
+    stable simulation is a drop: the object flies off at most at the push's own a t (20 m/s here)."""
+    import dataclasses
+
+    hand, o, q, wrist = grasp
+    obj = gj.cylinder(o["radius"], o["height"])
+    params = physics.PhysicsParams()
+    stiff = dataclasses.replace(params, timestep=0.05, kp=1e5)
+    rep = physics.validate_grasps(hand, obj, o["mass"], q, wrist, stiff)
+    assert rep.unstable.tolist() == [True] and rep.success.tolist() == [False]
+    assert rep.max_speed.max() > physics.speed_bound(stiff)
+    summary = physics.physics_summary(rep, stiff)
+    assert summary["outcomes"] == {"held": 0, "dropped": 0, "unstable": 1}
+
+    thin = gj.cylinder(o["radius"] - 0.01, o["height"])
+    drop = physics.validate_grasps(hand, thin, o["mass"], q, wrist, params)
+    assert drop.unstable.tolist() == [False] and drop.success.tolist() == [False]
+    a_t = params.force_accel * params.force_time
+    assert a_t * 0.9 < drop.max_speed.max() <= a_t * 1.01  # free flight under the push
+    assert physics.physics_summary(drop, params)["outcomes"] == {"held": 0, "dropped": 1, "unstable": 0}
+    held = physics.validate_grasps(hand, obj, o["mass"], q, wrist, params)
+    assert physics.physics_summary(held, params)["outcomes"] == {"held": 1, "dropped": 0, "unstable": 0}

@@ -6,7 +6,10 @@ physics validation of a sweep's grasps.
 from __future__ import annotations
 
 import json
+import pathlib
 import sys
+
+import numpy as np
 
 from graspjax.cli.grasp import UsageError
 from graspjax.io.checkpoint import ChunkStore, StopOnSignals
@@ -26,10 +29,11 @@ from graspjax.io.plots import render_scene_png
 from graspjax.io.results import load_sweep_outputs, sweep_summary, write_sweep_outputs
 from graspjax.model.hand import FINGER_NAMES
 from graspjax.model.objects import surface_coordinates
+from graspjax.optimize.checks import CHECK_TOL
 from graspjax.optimize.improvement import improve
 from graspjax.optimize.problem import COMPONENTS, build_problem
 from graspjax.optimize.sharding import initialize_distributed, request_cpu_devices
-from graspjax.optimize.sweep import sweep
+from graspjax.optimize.sweep import GraspStatus, sweep
 from graspjax.verify import mjx_check, physics
 from graspjax.verify.contact_check import apply_contact_check
 
@@ -52,16 +56,16 @@ class _Progress:
 
 
 def _print_sweep_table(result, paths) -> None:
-    import numpy as np
-
-
     cfg = result.config
     n = result.objective.shape[0]
     feas = result.feasible
     mode = "thesis constraints only (reproduction: links may enter the object)" if result.reproduction_only \
         else "non-penetration on"
     print(f"\ngraspjax sweep: {cfg.problem.label} ({cfg.problem.formulation} formulation, {cfg.object.type}, {mode})")
+    counts = {m: int(np.sum(result.grasp_status == m)) for m in GraspStatus}
     rows = [("restarts", f"{n}"), ("feasible", f"{int(feas.sum())} ({100.0 * feas.mean():.1f} %)")]
+    rows += [(f"  {m.name.lower()}", f"{c}") for m, c in counts.items()]
+    rows += [("  (sum)", f"{sum(counts.values())}"), ("KKT test", f"stationarity and complementarity <= {result.kkt_tol:g}")]
     if feas.any():
         zf = result.objective[feas]
         Ff = result.components[feas, 0]
@@ -89,9 +93,13 @@ def _print_sweep_table(result, paths) -> None:
         w = result.wrist[b]
         print(f"  wrist (x, y, z [m], α, β, γ [rad]): {' '.join(f'{v:.5f}' for v in w)}")
         chk = result.checks
-        print(f"  checks: joint limits {chk.joint_limits[b]:.1e} rad, on surface {chk.surface[b]:.1e} m, cones "
-              f"{chk.cone[b]:.1e} N, equilibrium {chk.equilibrium[b]:.1e}, finger order {chk.finger_order[b]:.1e} m"
-              + ("" if result.reproduction_only else f", min clearance {1e3 * chk.min_clearance[b]:.3f} mm"))
+        print(f"  checks (violations: <= 0 or = 0 is satisfied, tolerance {CHECK_TOL:g}): joint limits "
+              f"{chk.joint_limits[b]:.1e} rad, surface {chk.surface[b]:.1e} m, cones {chk.cone[b]:.1e} N, "
+              f"equilibrium {chk.equilibrium[b]:.1e} N/N m, finger order {chk.finger_order[b]:.1e} m"
+              + ("" if result.reproduction_only else f", clearance {chk.clearance[b]:.1e} m"))
+        print(f"  forces: {'exact-cone GFO optimum at the contacts' if result.forces_resolved else 'the solver (synergy force model)'}"
+              f"; the solver's own F {result.components_al[b, 0]:.6f} N; status {GraspStatus(int(result.grasp_status[b])).name.lower()}"
+              f" (KKT stationarity {result.kkt_stationarity[b]:.1e})")
     else:
         print("\nno feasible grasp: try more restarts or iterations (see summary.json for the statuses)")
     print("\nwrote " + ", ".join(str(p) for p in paths.values()))
@@ -101,9 +109,6 @@ def _print_sweep_table(result, paths) -> None:
 
 def _resume_settings(args):
     """(config, chunk, history, out) of ``graspjax sweep --resume DIR`` from DIR/checkpoint."""
-    import pathlib
-
-
     given = [flag for flag, v in (("CONFIG", args.config), ("--restarts", args.restarts), ("--seed", args.seed),
                                   ("--chunk", args.chunk), ("--lanes", args.lanes), ("--out", args.out)) if v is not None]
     given += [flag for flag, v in (("--thesis-constraints", args.thesis_constraints), ("--no-history", args.no_history)) if v]
@@ -146,9 +151,6 @@ def _setup_devices(args) -> None:
 
 
 def _cmd_sweep(args) -> int:
-    import pathlib
-
-
     if args.resume is not None:
         cfg, chunk, history, out = _resume_settings(args)
     else:
@@ -215,7 +217,8 @@ def _cmd_sweep(args) -> int:
     if result.contact_check is not None:
         cc = result.contact_check
         print(f"MJX contact check: {int(cc['collision'].sum())} of {len(cc['collision'])} restarts collide "
-              f"(status 'collision'); {int(result.feasible.sum())} of {int(cc['feasible_analytic'].sum())} analytically "
+              f"(of them, {int(np.sum(result.grasp_status == GraspStatus.COLLISION))} feasible ones get the status "
+              f"'collision'); {int(result.feasible.sum())} of {int(cc['feasible_analytic'].sum())} analytically "
               f"feasible pass" + (f"; pairs measured analytically (MJX lacks them): {cc['analytic_pairs']}"
                                   if cc["analytic_pairs"] else ""))
     if "best_scene" in paths and not args.no_plots:
@@ -225,11 +228,6 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_improve(args) -> int:
-    import pathlib
-
-    import numpy as np
-
-
     d = pathlib.Path(args.dir)
     summary, _ = load_sweep_outputs(d)
     if not summary.get("best"):
@@ -272,11 +270,6 @@ def _cmd_improve(args) -> int:
 
 def _cmd_evaluate(args) -> int:
     """``graspjax evaluate DIR``: physics validation of a sweep's grasps, into DIR/summary.json."""
-    import pathlib
-
-    import numpy as np
-
-
     d = pathlib.Path(args.dir)
     summary, grasps = load_sweep_outputs(d)
     missing = [k for k in ("feasible", "q", "wrist", "objective") if k not in grasps]
@@ -318,10 +311,11 @@ def _cmd_evaluate(args) -> int:
     savez_atomic(d / "physics.npz", restarts=selected, displacement=rep.displacement, rotation=rep.rotation,
                  direction_ok=rep.direction_ok, success=rep.success, squeeze_displacement=rep.squeeze_displacement,
                  initial_penetration=rep.initial_penetration, squeeze_penetration=rep.squeeze_penetration,
-                 directions=np.asarray(physics.DIRECTIONS))
+                 max_speed=rep.max_speed, unstable=rep.unstable, directions=np.asarray(physics.DIRECTIONS))
     path = write_json_atomic(d / "summary.json", summary)
     print(f"physics validation: {int(rep.success.sum())} of {selected.size} grasps hold in all six pushes "
-          f"({100.0 * rep.success.mean():.1f} %); failures per direction "
+          f"({100.0 * rep.success.mean():.1f} %), {block['outcomes']['dropped']} dropped, "
+          f"{block['outcomes']['unstable']} unstable simulations; failures per direction "
           + ", ".join(f"{k} {v}" for k, v in block["failures_per_direction"].items()))
     if "mjx_and_physics_pass" in block:
         bk = block["best_k"]

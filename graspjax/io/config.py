@@ -42,7 +42,9 @@ table                     keys
                           restoration steps onto the active constraints after the last outer
                           iteration; 0: none, which also compiles faster), ``handoff_violation``
                           (the outer loop also ends once an inner solve converged with the
-                          violation at most this, and the polish finishes; 0: only at tol)
+                          violation at most this, and the polish finishes; 0: only at tol),
+                          ``kkt_tol`` (the KKT test that "converged" means: relative
+                          stationarity and complementarity at most this; default 1e-6)
 ``[contact_check]``       the MJX contact check (:mod:`graspjax.verify.mjx_check`): ``enabled``,
                           ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
                           ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
@@ -154,6 +156,7 @@ class SolverConfig:
     stall_rtol: float = 1e-7
     polish_steps: int = 4
     handoff_violation: float = 0.0
+    kkt_tol: float = 1e-6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -474,6 +477,8 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
         fail("solver.stall_rtol", "must be a finite number >= 0")
     if not 0 <= s.polish_steps <= 100:
         fail("solver.polish_steps", "must be between 0 (no restoration steps) and 100")
+    if not (math.isfinite(s.kkt_tol) and s.kkt_tol > 0):
+        fail("solver.kkt_tol", "must be a finite number > 0")
     if not (math.isfinite(s.handoff_violation) and 0 <= s.handoff_violation <= 1.0):
         fail("solver.handoff_violation", "must be a number between 0 (off) and 1")
     if s.handoff_violation > 0 and s.polish_steps == 0:

@@ -22,7 +22,9 @@ from graspjax.io.files import (
     write_json_atomic,
 )
 from graspjax.io.plots import plot_convergence, plot_grasp_3d
+from graspjax.optimize.checks import CHECK_TOL, CHECK_UNITS
 from graspjax.optimize.problem import COMPONENTS, build_problem
+from graspjax.optimize.sweep import GraspStatus
 from graspjax.solvers.augmented_lagrangian import ALStatus
 from graspjax.verify.mjcf import write_scene_mjcf
 from graspjax.verify.mjx_check import ContactStatus
@@ -69,7 +71,9 @@ def sweep_summary(result) -> dict:
     n = int(result.objective.shape[0])
     feas = np.asarray(result.feasible)
     obj_feas = np.asarray(result.objective)[feas]
-    status_counts = {name: int(np.sum(result.status == code)) for code, name in enumerate(ALStatus.names())}
+    grasp_status = np.asarray(result.grasp_status)
+    status_counts = {name: int(np.sum(grasp_status == code)) for code, name in enumerate(GraspStatus.names())}
+    solver_status_counts = {name: int(np.sum(result.status == code)) for code, name in enumerate(ALStatus.names())}
     summary = {
         "constraints": ("thesis constraints only: a reproduction, finger links may pass through the object (docs/model.md §5)"
                         if result.reproduction_only else
@@ -84,6 +88,17 @@ def sweep_summary(result) -> dict:
         "feasible": int(feas.sum()),
         "feasible_fraction": float(feas.mean()) if n else 0.0,
         "status_counts": status_counts,
+        "status_meaning": {m.name.lower(): m.message for m in GraspStatus},
+        "solver_status_counts": solver_status_counts,
+        "kkt": {"tol": float(result.kkt_tol),
+                "test": "relative projected-gradient stationarity and complementarity of the solver's point <= tol",
+                "stationarity_median_feasible": (float(np.median(result.kkt_stationarity[feas])) if feas.any() else None)},
+        "forces": ("the exact-cone GFO optimum at each grasp's contacts (solve_gfo); the solver's own forces are "
+                   "f_al in grasps.npz" if result.forces_resolved else
+                   "the solver's forces within the synergy force model (eq. 5.5): F is an upper bound of that "
+                   "model's optimum at the contacts"),
+        "checks_convention": {k: f"violation [{u}], satisfied at <= 0 (margins) or = 0 (errors), within "
+                              f"{CHECK_TOL:g}" for k, u in CHECK_UNITS.items()},
         "iterations": {"outer_median": float(np.median(result.outer_iterations)),
                        "inner_median": float(np.median(result.inner_iterations)),
                        "inner_max": int(np.max(result.inner_iterations)),
@@ -97,7 +112,8 @@ def sweep_summary(result) -> dict:
     }
     b = result.best
     if b >= 0:
-        chk = {k: float(np.asarray(getattr(result.checks, k))[b]) for k in result.checks._fields if k != "feasible"}
+        chk = {f"{k}_{CHECK_UNITS[k].replace(', ', '_').replace(' ', '_')}": float(np.asarray(getattr(result.checks, k))[b])
+               for k in result.checks._fields if k != "feasible"}
         summary["best"] = {
             "restart": b,
             "objective": float(result.objective[b]),
@@ -106,12 +122,14 @@ def sweep_summary(result) -> dict:
             "p_world_contact_m": result.p_world_contact[b],
             "f_contact_frame_N": result.f[b], "f_world_N": result.f_world[b],
             "checks": chk,
-            "status": ALStatus.names()[int(result.status[b])],
+            "status": GraspStatus.names()[int(grasp_status[b])],
+            "solver_status": ALStatus.names()[int(result.status[b])],
+            "kkt_stationarity": float(result.kkt_stationarity[b]),
+            "F_al": float(result.components_al[b, 0]),
             "outer_iterations": int(result.outer_iterations[b]), "inner_iterations": int(result.inner_iterations[b]),
         }
     if getattr(result, "contact_check", None) is not None:
         summary["contact_check"] = contact_check_summary(result)
-        summary["status_counts"]["collision"] = summary["contact_check"]["collision"]
     return to_jsonable(summary)
 
 
@@ -162,7 +180,10 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
     paths = {}
     arrays = {k: np.asarray(getattr(result, k)) for k in (
         "x", "x0", "q", "wrist", "q0", "wrist0", "p_world_contact", "R_world_contact", "f", "f_world", "objective",
-        "components", "violation", "status", "outer_iterations", "inner_iterations", "feasible")}
+        "components", "violation", "status", "outer_iterations", "inner_iterations", "feasible", "grasp_status",
+        "f_al", "objective_al", "components_al", "gfo_status", "kkt_stationarity", "kkt_complementarity")}
+    arrays["kkt_tol"] = np.asarray(result.kkt_tol)
+    arrays["grasp_status_names"] = np.asarray(GraspStatus.names())
     arrays.update({f"check_{k}": np.asarray(getattr(result.checks, k)) for k in result.checks._fields})
     arrays["component_names"] = np.asarray(COMPONENTS)
     if getattr(result, "contact_check", None) is not None:

@@ -29,8 +29,10 @@ CHECK_TOL = 1e-6  # [m], [N], [rad]: tolerance of the independent checks
 class GraspChecks(NamedTuple):
     """Independent checks of returned grasps, in SI units (batched like the grasps).
 
-    Each field is the worst violation over the grasp (0 or negative = satisfied), except
-    ``min_clearance`` (>= 0 = satisfied; +inf when non-penetration is not checked).
+    Every field is a violation with one sign convention: the worst over the grasp, satisfied at
+    <= 0 (margins: joint limits, finger order, clearance) or = 0 (errors: surface, cone,
+    equilibrium), each within ``CHECK_TOL`` in its unit. ``clearance`` is minus the smallest
+    clearance of links, palm and fingers (-inf when non-penetration is not checked).
     """
 
     joint_limits: jax.Array  # [rad] max(q_min - q, q - q_max)
@@ -38,7 +40,7 @@ class GraspChecks(NamedTuple):
     cone: jax.Array  # [N] max(|f_t| - μ f_n)
     equilibrium: jax.Array  # [N, N m] max |Σ f_i + m g|, |Σ (c_i - c_m) × f_i|
     finger_order: jax.Array  # [m] max(gap - (c_i - c_j)·y_W), gap - |c_thumb - c_k|
-    min_clearance: jax.Array  # [m] min clearance of links, palm, fingers (non-penetration)
+    clearance: jax.Array  # [m] -(min clearance of links, palm, fingers): > 0 = a penetration
     feasible: jax.Array  # bool: all within CHECK_TOL
 
 
@@ -61,11 +63,11 @@ def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance
     order = jnp.stack([prob.finger_gap - (c[i] - c[j]) @ y_w for i, j in _NEIGHBOURS])
     order = jnp.maximum(jnp.max(order), jnp.max(prob.finger_gap - _safe_norm(c[1:] - c[0][None, :])))
     if check_clearance:
-        clear = jnp.min(clearance_vector(clearances(hand, obj, q, wrist)))
+        clear = -jnp.min(clearance_vector(clearances(hand, obj, q, wrist)))
     else:
-        clear = jnp.asarray(jnp.inf, q.dtype)
+        clear = jnp.asarray(-jnp.inf, q.dtype)
     feasible = (lim <= CHECK_TOL) & (surf <= CHECK_TOL) & (cone <= CHECK_TOL) & (eq <= CHECK_TOL) \
-        & (order <= CHECK_TOL) & (clear >= -CHECK_TOL)
+        & (order <= CHECK_TOL) & (clear <= CHECK_TOL)
     feasible &= jnp.all(jnp.isfinite(f)) & jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(wrist))
     return GraspChecks(lim, surf, cone, eq, order, clear, feasible)
 
@@ -80,3 +82,8 @@ def check_grasps(prob: GraspProblem, q, wrist, R_world_contact, f, *, check_clea
     """
     check_clearance = prob.non_penetration if check_clearance is None else check_clearance
     return jax.vmap(lambda a, b, c, d: _check_one(prob, a, b, c, d, check_clearance))(q, wrist, R_world_contact, f)
+
+
+# the units of the checks, for tables and summary.json (every check: a violation, <= 0 or = 0 satisfied)
+CHECK_UNITS = {"joint_limits": "rad", "surface": "m", "cone": "N", "equilibrium": "N, N m", "finger_order": "m",
+               "clearance": "m"}

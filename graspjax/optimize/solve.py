@@ -13,9 +13,13 @@ from __future__ import annotations
 
 import collections
 import functools
+from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 
+from graspjax.grasp.contacts import grasp_matrix
+from graspjax.grasp.forces import GFOStatus, solve_gfo
 from graspjax.io.config import SweepConfig, initial_penalty
 from graspjax.optimize.checks import GraspChecks, check_grasps
 from graspjax.optimize.formulations import al_objective, evaluate_grasp
@@ -27,7 +31,8 @@ from graspjax.optimize.problem import (
 from graspjax.solvers import linalg as _linalg
 from graspjax.solvers.augmented_lagrangian import ALResult, ALSettings, al_solve
 
-__all__ = ["settings_from_config", "solve_grasps", "compiled_solver", "solve_and_check", "float64"]
+__all__ = ["settings_from_config", "solve_grasps", "compiled_solver", "solve_and_check", "optimal_forces",
+           "kkt_residual", "GraspForces", "KKTResidual", "ChunkOutput", "float64"]
 
 COMPILED_CACHE_SIZE = 32  # compiled solver programs kept per process (least recently used dropped)
 _COMPILED: collections.OrderedDict = collections.OrderedDict()
@@ -56,11 +61,104 @@ def solve_grasps(prob: GraspProblem, x0, settings: ALSettings = ALSettings()) ->
     return res, ev
 
 
-def solve_and_check(prob: GraspProblem, x0, settings: ALSettings) -> tuple[ALResult, GraspEvaluation, GraspChecks]:
-    """One chunk's program: solve from every start, evaluate and check the grasps (jittable)."""
+class GraspForces(NamedTuple):
+    """The forces a grasp is reported with: the exact-cone GFO optimum at its contacts.
+
+    Attributes:
+      f: (..., nc, 3) contact-frame forces: the GFO optimum (:func:`graspjax.solve_gfo`) at the
+        returned contacts where ``resolved``, else the solver's own forces.
+      F: (...,) [N] F of ``f``; F_push: (...,) [N] the largest optimal F over the disturbance
+        wrenches (0 without disturbances).
+      status: (...,) :class:`graspjax.GFOStatus` of the weight's GFO (the worst over the pushes'
+        where they fail); CONVERGED where not re-solved.
+
+    The synergistic hand ("synergy") is not re-solved: its forces are confined to its synergy
+    force model (eq. 5.5), so the unrestricted GFO optimum is not something it can apply; its F is
+    the solver's, an upper bound of that model's optimum at the contacts.
+    """
+
+    f: jax.Array
+    F: jax.Array
+    F_push: jax.Array
+    status: jax.Array
+
+
+class KKTResidual(NamedTuple):
+    """The first-order optimality test of the solver's point (per lane).
+
+    Attributes:
+      stationarity: (...,) ‖u - Π(u - ∇_u L)‖∞ / max(1, ‖∇_u z‖∞), the projected gradient of the
+        Lagrangian L = z + λᵀh + νᵀg at the returned multipliers, in the solver's scaled variables
+        u = x / scale (bounds by projection), relative to the objective's gradient.
+      complementarity: (...,) max |ν_i g_i| and the largest negative multiplier (scaled units).
+    """
+
+    stationarity: jax.Array
+    complementarity: jax.Array
+
+
+class ChunkOutput(NamedTuple):
+    """What the compiled program of one chunk returns (:func:`solve_and_check`)."""
+
+    result: ALResult  # the solver's
+    grasps: GraspEvaluation  # the grasps at the solver's points, with the solver's forces
+    checks: GraspChecks  # the independent checks with the reported (GFO) forces
+    forces: GraspForces  # the reported forces
+    kkt: KKTResidual
+
+
+def optimal_forces(prob: GraspProblem, ev: GraspEvaluation) -> GraspForces:
+    """The exact-cone GFO at the contacts of batched grasps (:class:`GraspForces`)."""
+    nc = prob.hand.n_fingers
+    if prob.formulation == "synergy":
+        f = ev.f
+        F = jnp.sqrt(jnp.sum(f[..., 0] ** 2, axis=-1))
+        return GraspForces(f, F, ev.components[..., 3], jnp.zeros(F.shape, jnp.int32))
+
+    def one(p_c, R_c):
+        G = grasp_matrix(p_c, None, prob.obj.position, frames=R_c)
+        sol = solve_gfo(G, prob.w_ext, prob.mu)
+        status = sol.status
+        F_push = jnp.zeros((), sol.F.dtype)
+        if prob.n_disturbances:
+            push = jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(prob.disturbances)
+            F_push = jnp.max(push.F)
+            bad = ~GFOStatus.ok(push.status)
+            status = jnp.where(GFOStatus.ok(status) & jnp.any(bad), jnp.max(jnp.where(bad, push.status, 0)), status)
+        return sol.f.reshape(nc, 3), sol.F, F_push, status
+
+    f, F, F_push, status = jax.vmap(one)(ev.p_world_contact, ev.R_world_contact)
+    return GraspForces(f, F, F_push, status)
+
+
+def kkt_residual(prob: GraspProblem, x, eq_multipliers, ineq_multipliers) -> KKTResidual:
+    """The KKT test of one solver point x at its multipliers (:class:`KKTResidual`; no batch axes)."""
+    lower, upper, scale = variable_bounds_and_scale(prob)
+
+    def lagrangian(x_):
+        z, _, h, g = al_objective(x_, prob)
+        return z + jnp.sum(eq_multipliers * h) + jnp.sum(ineq_multipliers * g), (z, g)
+
+    (_, (z, g)), grad_x = jax.value_and_grad(lagrangian, has_aux=True)(x)
+    grad_z = jax.grad(lambda x_: al_objective(x_, prob)[0])(x)
+    u = x / scale
+    grad_u = grad_x * scale
+    r = u - jnp.clip(u - grad_u, lower / scale, upper / scale)
+    stationarity = jnp.max(jnp.abs(r)) / jnp.maximum(1.0, jnp.max(jnp.abs(grad_z * scale)))
+    complementarity = jnp.maximum(jnp.max(jnp.abs(ineq_multipliers * g), initial=0.0),
+                                  jnp.max(-ineq_multipliers, initial=0.0))
+    return KKTResidual(stationarity, complementarity)
+
+
+def solve_and_check(prob: GraspProblem, x0, settings: ALSettings) -> ChunkOutput:
+    """One chunk's program (jittable): solve from every start, evaluate the grasps, re-solve their
+    forces by the exact-cone GFO at their contacts, check them independently with those forces,
+    and measure the KKT residual of the solver's points."""
     res, ev = solve_grasps(prob, x0, settings)
-    checks = check_grasps(prob, ev.q, ev.wrist, ev.R_world_contact, ev.f)
-    return res, ev, checks
+    forces = optimal_forces(prob, ev)
+    checks = check_grasps(prob, ev.q, ev.wrist, ev.R_world_contact, forces.f)
+    kkt = jax.vmap(lambda x, lam, nu: kkt_residual(prob, x, lam, nu))(res.x, res.eq_multipliers, res.ineq_multipliers)
+    return ChunkOutput(res, ev, checks, forces, kkt)
 
 
 def _solve_packed(packed, x0, settings: ALSettings):
@@ -89,7 +187,7 @@ def packed_program(static: ALSettings):
 
 
 def compiled_solver(prob: GraspProblem, settings: ALSettings, x0):
-    """``run(prob, x0) -> (ALResult, GraspEvaluation, GraspChecks)``: the compiled solve-and-check
+    """``run(prob, x0) -> ChunkOutput``: the compiled solve-and-check
     program for this problem structure, settings and batch shape (cached: every sweep of the same
     formulation, switches and chunk size reuses one compilation, whatever its tolerances and
     penalties). ``x0`` fixes the batch shape, dtype and device.

@@ -6,6 +6,7 @@ gathered into one :class:`SweepResult`.
 
 from __future__ import annotations
 
+import enum
 import math
 import sys
 import time
@@ -15,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax.grasp.forces import GFOStatus
 from graspjax.io.checkpoint import ChunkStore, build_id
 from graspjax.io.config import SweepConfig, config_to_dict
 from graspjax.io.files import array_digest
@@ -28,9 +30,38 @@ from graspjax.optimize.solve import (
     settings_from_config,
 )
 from graspjax.optimize.starts import initial_guesses
-from graspjax.solvers.augmented_lagrangian import (
-    ALStatus,
-)
+from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.status import Status
+
+
+class GraspStatus(Status):
+    """One status per restart of a sweep; the classes partition the restarts.
+
+    ``GraspStatus.ok`` (CONVERGED or FEASIBLE_AT_BUDGET) is the sweep's ``feasible``. "Feasible"
+    means: the solver's violation within its ``tol``, every independent check
+    (:func:`graspjax.check_grasps`) within ``CHECK_TOL`` with the reported forces, and the GFO at
+    the contacts solved. "Converged" means feasible *and* the KKT test passed: the relative
+    projected-gradient stationarity and the complementarity of the solver's point at most
+    ``[solver] kkt_tol`` (:class:`graspjax.optimize.solve.KKTResidual`).
+    """
+
+    CONVERGED = 0, "feasible and the KKT test passed"
+    FEASIBLE_AT_BUDGET = 1, "feasible, but the KKT test failed: the iteration bound stopped it first"
+    INFEASIBLE = 2, "the solver's violation > tol, an independent check failed, or the GFO at its contacts"
+    COLLISION = 3, "feasible analytically, but the MJX contact check found a collision"
+    NAN = 4, "the objective or a constraint became non-finite"
+
+    OK = enum.nonmember((0, 1))
+
+
+def grasp_status(al_status, checks_feasible, gfo_status, kkt_stationarity, kkt_complementarity, kkt_tol: float):
+    """The :class:`GraspStatus` of each restart (NumPy) from the solver, the checks, the GFO and the KKT test."""
+    al_status = np.asarray(al_status)
+    feasible = ALStatus.ok(al_status) & np.asarray(checks_feasible) & GFOStatus.ok(np.asarray(gfo_status))
+    kkt_ok = (np.asarray(kkt_stationarity) <= kkt_tol) & (np.asarray(kkt_complementarity) <= kkt_tol)
+    out = np.where(feasible, np.where(kkt_ok, GraspStatus.CONVERGED, GraspStatus.FEASIBLE_AT_BUDGET),
+                   GraspStatus.INFEASIBLE)
+    return np.where(al_status == ALStatus.NAN, GraspStatus.NAN, out).astype(np.int32)
 
 
 class SweepResult(NamedTuple):
@@ -41,10 +72,16 @@ class SweepResult(NamedTuple):
       x, x0: (B, n_x) final and initial decision vectors.
       q, wrist, q0, wrist0: final and initial postures.
       p_world_contact (B, nc, 3), R_world_contact (B, nc, 3, 3), f (B, nc, 3) contact-frame
-        forces, f_world (B, nc, 3).
-      objective (B,), components (B, 4) (F, M_ref/M, C, F_push: see COMPONENTS), violation (B,) solver constraint
-        violation (scaled units), status (B,) :class:`ALStatus`, outer/inner iteration counts.
-      checks: :class:`GraspChecks`; feasible (B,) = solver finished feasibly and the checks pass.
+        forces: the exact-cone GFO optimum at the contacts (:func:`graspjax.optimize.solve.optimal_forces`;
+        the solver's own for the synergistic hand), f_world (B, nc, 3) the same in the world frame.
+      objective (B,), components (B, 4) (F, M_ref/M, C, F_push: see COMPONENTS) with F and F_push
+        from those forces; violation (B,) solver constraint violation (scaled units), status (B,)
+        the solver's own :class:`ALStatus`, outer/inner iteration counts.
+      f_al (B, nc, 3), objective_al (B,), components_al (B, 4): the solver's forces and objective.
+      gfo_status (B,) :class:`graspjax.GFOStatus` of the re-solve; forces_resolved: bool.
+      kkt_stationarity, kkt_complementarity (B,): the KKT test of the solver's point; kkt_tol.
+      grasp_status (B,) :class:`GraspStatus`, one class per restart (they partition the restarts).
+      checks: :class:`GraspChecks` (with the reported forces); feasible (B,) = ``GraspStatus.ok``.
       best: index of the feasible restart with the lowest objective (-1 if none).
       history: dict of (B, T) arrays (objective, violation, F, inv_M, C, F_push) or None.
       timings: dict of seconds: setup_s (the problem's arrays and the random starts, host side),
@@ -81,6 +118,15 @@ class SweepResult(NamedTuple):
     history: dict | None
     history_length: np.ndarray | None
     timings: dict
+    f_al: np.ndarray = None
+    objective_al: np.ndarray = None
+    components_al: np.ndarray = None
+    gfo_status: np.ndarray = None
+    forces_resolved: bool = True
+    kkt_stationarity: np.ndarray = None
+    kkt_complementarity: np.ndarray = None
+    kkt_tol: float = 0.0
+    grasp_status: np.ndarray = None
     contact_check: dict | None = None
     complete: bool = True
     devices: tuple = ()
@@ -98,11 +144,13 @@ def _print_progress(done: int, total: int, feasible: int, best: float) -> None:
 
 def _chunk_arrays(out) -> dict[str, np.ndarray]:
     """One chunk's solver, grasp and check outputs as flat NumPy arrays (the chunk-file format)."""
-    res, ev, chk = out
+    res, ev, chk, forces, kkt = out
     arrays = {k: np.asarray(getattr(res, k)) for k in (
         "x", "objective", "components", "violation", "status", "outer_iterations", "inner_iterations")}
     arrays.update({f"ev_{k}": np.asarray(getattr(ev, k)) for k in ("q", "wrist", "p_world_contact", "R_world_contact", "f")})
     arrays.update({f"check_{k}": np.asarray(v) for k, v in chk._asdict().items()})
+    arrays.update({f"gfo_{k}": np.asarray(getattr(forces, k)) for k in ("f", "F", "F_push", "status")})
+    arrays.update({f"kkt_{k}": np.asarray(v) for k, v in kkt._asdict().items()})
     if res.history is not None:
         arrays.update({f"history_{k}": np.asarray(v) for k, v in res.history._asdict().items()})
     return arrays
@@ -196,7 +244,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     def tally(k, arrays):
         nonlocal feasible_so_far, best_so_far
         valid = slice(0, chunk - (pad if k == n_chunks - 1 else 0))
-        ok = arrays["check_feasible"][valid] & ALStatus.ok(arrays["status"][valid])
+        ok = arrays["check_feasible"][valid] & ALStatus.ok(arrays["status"][valid]) \
+            & GFOStatus.ok(arrays["gfo_status"][valid])
         feasible_so_far += int(ok.sum())
         if ok.any():
             best_so_far = min(best_so_far, float(np.min(arrays["objective"][valid][ok])))
@@ -238,11 +287,19 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
 
     res_status = cat("status")
     checks = GraspChecks(*(cat(f"check_{k}") for k in GraspChecks._fields))
-    feasible = checks.feasible & ALStatus.ok(res_status)
-    objective = cat("objective")
+    kkt_s, kkt_c, gfo_status = cat("kkt_stationarity"), cat("kkt_complementarity"), cat("gfo_status")
+    status = grasp_status(res_status, checks.feasible, gfo_status, kkt_s, kkt_c, cfg.solver.kkt_tol)
+    feasible = GraspStatus.ok(status)
+    objective_al, components_al = cat("objective"), cat("components")
+    resolved = prob.formulation != "synergy"
+    components = components_al.copy()
+    if resolved:  # F and the worst push's F from the reported (GFO) forces; M and C depend on geometry only
+        components[:, 0] = cat("gfo_F")
+        components[:, 3] = np.where(prob.n_disturbances > 0, cat("gfo_F_push"), components_al[:, 3])
+    objective = components @ np.asarray(prob.weights, np.float64)
     best = int(np.argmin(np.where(feasible, objective, np.inf))) if feasible.any() else -1
     R_c = cat("ev_R_world_contact")
-    f = cat("ev_f")
+    f = cat("gfo_f")
     hist, hist_len = None, None
     if history:
         comps = cat("history_components")
@@ -252,10 +309,12 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     return SweepResult(
         config=cfg, x=cat("x"), x0=x0[:n_done], q=cat("ev_q"), wrist=cat("ev_wrist"), q0=q0[:n_done],
         wrist0=wrist0[:n_done], p_world_contact=cat("ev_p_world_contact"), R_world_contact=R_c, f=f,
-        f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=cat("components"),
+        f_world=np.einsum("bcij,bcj->bci", R_c, f), objective=objective, components=components,
         violation=cat("violation"), status=res_status, outer_iterations=cat("outer_iterations"),
         inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
-        history_length=hist_len,
+        history_length=hist_len, f_al=cat("ev_f"), objective_al=objective_al, components_al=components_al,
+        gfo_status=gfo_status, forces_resolved=resolved, kkt_stationarity=kkt_s, kkt_complementarity=kkt_c,
+        kkt_tol=float(cfg.solver.kkt_tol), grasp_status=status,
         timings={"setup_s": t_setup, "compile_s": t_compile, "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
         complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=sharding,
     )

@@ -5,12 +5,14 @@ through :func:`graspjax.check_contacts` in one jitted batch; lanes that fail get
 
 from __future__ import annotations
 
+import time
+
 import jax
 import numpy as np
 
 from graspjax.optimize.problem import build_problem
 from graspjax.optimize.solve import float64
-from graspjax.optimize.sweep import SweepResult
+from graspjax.optimize.sweep import GraspStatus, SweepResult
 from graspjax.verify import mjx_check
 
 
@@ -18,9 +20,10 @@ from graspjax.verify import mjx_check
 def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
     """Pass a sweep's grasps through the MJX contact check (:func:`graspjax.check_contacts`).
 
-    Every restart is checked (one jitted, vmapped call); lanes that fail get the status
-    "collision" (``contact_check["collision"]``), ``feasible`` becomes analytically feasible
-    *and* collision-free in MJX, and ``best`` is re-chosen among those. Parameters from
+    Every restart is checked (one jitted, vmapped call); feasible restarts that fail get the
+    status COLLISION (``grasp_status``; ``contact_check["collision"]`` marks every restart that
+    fails, feasible or not), ``feasible`` becomes analytically feasible *and* collision-free in
+    MJX, ``best`` is re-chosen among those, and ``timings`` gains ``check_s`` (in ``total_s``). Parameters from
     ``result.config.contact_check``.
 
     Args:
@@ -32,9 +35,6 @@ def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
       ValueError for a reproduction-mode sweep (point fingertips) or an unsupported pair
       (``contact_check.unsupported = "raise"``).
     """
-    import time
-
-
     cfg = result.config
     if result.contact_check is not None:
         raise ValueError("result: the contact check was already applied")
@@ -49,8 +49,14 @@ def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
     report = mjx_check.ContactReport(*(np.asarray(a) for a in report))
     collision = ~report.passed
     feasible = np.asarray(result.feasible) & report.passed
+    # the status partition: a feasible restart that collides becomes COLLISION (the others keep theirs)
+    status = np.where(np.asarray(result.feasible) & collision, GraspStatus.COLLISION, result.grasp_status)
     best = int(np.argmin(np.where(feasible, result.objective, np.inf))) if feasible.any() else -1
     info = {"report": report, "collision": collision, "feasible_analytic": np.asarray(result.feasible),
             "analytic_pairs": [list(p) for p in hand_mjx.analytic_pairs],
             "timings": {"check_s": time.perf_counter() - t0}}
-    return result._replace(feasible=feasible, best=best, contact_check=info)
+    timings = dict(result.timings)
+    timings["check_s"] = info["timings"]["check_s"]
+    timings["total_s"] = timings.get("total_s", 0.0) + timings["check_s"]  # the total includes the MJX check
+    return result._replace(feasible=feasible, best=best, contact_check=info, grasp_status=status.astype(np.int32),
+                           timings=timings)

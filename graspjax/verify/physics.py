@@ -47,7 +47,7 @@ from graspjax.model.objects import PUSH_DIRECTIONS, surface_normal
 from graspjax.verify.mjcf import finger_joint_names, hand_mjcf, object_geom_attributes
 
 __all__ = ["PhysicsParams", "PhysicsReport", "DIRECTIONS", "physics_model_xml", "squeeze_targets",
-           "validate_grasps", "physics_summary"]
+           "validate_grasps", "physics_summary", "speed_bound"]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 _DIRECTION_VECTORS = PUSH_DIRECTIONS  # the rows of graspjax.push_wrenches, in DIRECTIONS' order
@@ -70,6 +70,12 @@ class PhysicsReport(NamedTuple):
       initial_penetration: (B,) [m] deepest contact penetration in the initial posture (C
         MuJoCo ``mj_collision``, any pair, >= 0).
       squeeze_penetration: (B,) [m] deepest contact penetration at the end of the squeeze.
+      max_speed: (B, 6) [m/s] the object's largest speed over the squeeze and each push.
+      unstable: (B,) bool: the simulation diverged in the squeeze or a push -- a non-finite state,
+        a speed above :func:`speed_bound` (more than the push and the servos can give it) or a
+        jump of the object between two steps (MuJoCo's reset after a bad acceleration). Such a
+        grasp is neither held nor dropped: its ``success`` is False and the summary counts it
+        as "unstable".
       timings: dict of seconds.
     """
 
@@ -81,6 +87,14 @@ class PhysicsReport(NamedTuple):
     initial_penetration: np.ndarray
     squeeze_penetration: np.ndarray
     timings: dict
+    max_speed: np.ndarray = None
+    unstable: np.ndarray = None
+
+
+def speed_bound(params: PhysicsParams) -> float:
+    """[m/s] the largest object speed a stable simulation can show: twice what the push alone gives
+    a free object in a whole trial (force_accel x force_time), plus 1 m/s for the servos."""
+    return 2.0 * params.force_accel * (params.force_time + params.squeeze_time) + 1.0
 
 
 def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None) -> str:
@@ -222,7 +236,8 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
         per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
         return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
                              per_grasp.copy(), per_grasp.copy(),
-                             {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "threads": threads})
+                             {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "threads": threads},
+                             per_push.copy(), per_grasp.astype(bool))
     model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     data = datas[0]
@@ -262,22 +277,35 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
         c[:, 0, model.nu + 6 * body: model.nu + 6 * body + 3] = force_wrist
         return c
 
+    qvel_adr = 1 + model.nq + model.jnt_dofadr[model.joint("object_free").id]
+    v_bound = speed_bound(params)
+    jump_bound = 2.0 * v_bound * params.timestep  # [m] per step: more is a reset, not motion
+
     def simulate(state, ctrl, force_wrist, duration):
+        """(final state, max object speed, diverged) of rollouts from ``state``."""
         steps = int(round(duration / params.timestep))
         c = control(ctrl, force_wrist)
+        vmax = np.zeros(state.shape[0])
+        diverged = ~np.all(np.isfinite(state), axis=1)
         while steps > 0:
             k = min(steps, _SEGMENT_STEPS)
             out, _ = rollout.rollout(model, datas, state, c, control_spec=spec, nstep=k)
+            finite = np.all(np.isfinite(out), axis=(1, 2))
+            speed = np.linalg.norm(out[:, :, qvel_adr:qvel_adr + 3], axis=-1)
+            pos = np.concatenate([state[:, None, 1 + free_adr:1 + free_adr + 3], out[:, :, 1 + free_adr:1 + free_adr + 3]], 1)
+            jump = np.max(np.linalg.norm(np.diff(pos, axis=1), axis=-1), axis=1)
+            vmax = np.fmax(vmax, np.max(np.where(np.isfinite(speed), speed, np.inf), axis=1))
+            diverged |= ~finite | (vmax > v_bound) | ~(jump <= jump_bound)
             state = out[:, -1, :].copy()
             steps -= k
-        return state
+        return state, vmax, diverged
 
     def object_pose(state):
         qpos = state[:, 1:1 + model.nq]
         return qpos[:, free_adr:free_adr + 3], qpos[:, free_adr + 3:free_adr + 7]
 
     t_setup = time.perf_counter() - t0
-    squeezed = simulate(init, targets, np.zeros((n, 3)), params.squeeze_time)
+    squeezed, v_squeeze, unstable_squeeze = simulate(init, targets, np.zeros((n, 3)), params.squeeze_time)
     p0, quat0 = object_pose(init)
     p_sq, _ = object_pose(squeezed)
     squeeze_penetration = np.zeros(n)
@@ -288,18 +316,21 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     # the six pushes of every grasp in one batch: force m a u, u in {N}, as seen in {W}
     force_world = float(mass) * params.force_accel * _DIRECTION_VECTORS  # (6, 3)
     force_wrist = np.einsum("bji,dj->bdi", R_world_wrist, force_world).reshape(-1, 3)
-    final = simulate(np.repeat(squeezed, 6, axis=0), np.repeat(targets, 6, axis=0), force_wrist, params.force_time)
+    final, v_push, unstable_push = simulate(np.repeat(squeezed, 6, axis=0), np.repeat(targets, 6, axis=0), force_wrist,
+                                            params.force_time)
+    max_speed = np.maximum(v_push.reshape(n, 6), v_squeeze[:, None])
+    unstable = unstable_squeeze | unstable_push.reshape(n, 6).any(axis=1)
     p1, quat1 = object_pose(final)
     displacement = np.linalg.norm(p1 - np.repeat(p0, 6, axis=0), axis=-1).reshape(n, 6)
     rotation = _rotation_angle(quat1, np.repeat(quat0, 6, axis=0)).reshape(n, 6)
     finite = np.isfinite(displacement) & np.isfinite(rotation)
-    ok = finite & (displacement < params.max_displacement) & (rotation < params.max_rotation)
+    ok = finite & (displacement < params.max_displacement) & (rotation < params.max_rotation) & ~unstable[:, None]
     t_total = time.perf_counter() - t0
     sim_steps = int(n * round(params.squeeze_time / params.timestep) + 6 * n * round(params.force_time / params.timestep))
     return PhysicsReport(displacement, rotation, ok, ok.all(axis=1), np.linalg.norm(p_sq - p0, axis=-1),
                          initial_penetration, squeeze_penetration,
                          {"setup_s": t_setup, "simulate_s": t_total - t_setup, "total_s": t_total,
-                          "steps": sim_steps, "threads": threads})
+                          "steps": sim_steps, "threads": threads}, max_speed, unstable)
 
 
 def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) -> dict:
@@ -318,6 +349,12 @@ def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) ->
         "simulator": f"C MuJoCo {mujoco.__version__}, mujoco.rollout ({report.timings['threads']} threads)",
         "grasps": n,
         "success": int(report.success.sum()),
+        # each grasp in exactly one: held (all six pushes), dropped (a push moved or turned it too
+        # far in a stable simulation) or unstable (the simulation diverged: neither held nor dropped)
+        "outcomes": {"held": int(report.success.sum()), "dropped": int((~report.success & ~report.unstable).sum()),
+                     "unstable": int(report.unstable.sum())},
+        "speed_bound_m_per_s": speed_bound(params),
+        "max_speed_m_per_s": float(np.max(report.max_speed)) if n else None,
         "success_rate": float(report.success.mean()) if n else None,
         "failures_per_direction": {d: int((~report.direction_ok[:, k]).sum()) for k, d in enumerate(DIRECTIONS)},
         "displacement_m": {"median": float(np.median(report.displacement)) if n else None,
