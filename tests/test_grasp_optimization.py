@@ -405,9 +405,10 @@ def test_statuses_partition_the_restarts(default_sweep_dir, capsys):
     assert float(g["kkt_tol"]) == summary["kkt"]["tol"] == 1e-6
     # every check is a violation: satisfied at <= tolerance, named with its unit
     for name, value in summary["best"]["checks"].items():
-        assert value <= 1e-6, name
+        assert value is None or value <= 1e-6, name  # None: -inf in strict JSON, a check that does not apply
+    assert summary["best"]["checks"]["face_m"] is None  # a cylinder: no face rows
     assert set(summary["best"]["checks"]) == {"joint_limits_rad", "surface_m", "cone_N", "equilibrium_N_N_m",
-                                              "finger_order_m", "clearance_m"}
+                                              "finger_order_m", "clearance_m", "face_m"}
 
 
 def test_grasp_status_classes():
@@ -423,3 +424,47 @@ def test_grasp_status_classes():
     assert [GraspStatus(int(c)).name for c in got] == ["CONVERGED", "CONVERGED", "FEASIBLE_AT_BUDGET", "INFEASIBLE",
                                                        "NAN", "INFEASIBLE", "INFEASIBLE"]
     assert GraspStatus.ok(got).tolist() == [True, True, True, False, False, False, False]
+
+
+def test_face_excess_is_the_projects_into_a_face_predicate():
+    """face_excess <= 0 exactly where a point projects into a face of the box at least ``margin``
+    from its edges (brute force: at most one coordinate beyond its half extent less the margin)."""
+    from graspjax.optimize.formulations import face_excess
+
+    rng = np.random.default_rng(0)
+    box = graspjax.box([0.02, 0.03, 0.04], position=[0.01, -0.02, 0.03], orientation=[0.3, -0.2, 0.5])
+    R, c, h = np.asarray(box.rotation), np.asarray(box.position), np.asarray(box.half_extents)
+    margin = 0.002
+    pts = c + rng.uniform(-0.06, 0.06, size=(4000, 3))
+    got = np.asarray(face_excess(box, jnp.asarray(pts), margin))
+    u = (pts - c) @ R
+    beyond = np.abs(u) > h - margin
+    expected_inside = beyond.sum(axis=1) <= 1
+    assert np.array_equal(got <= 0, expected_inside)
+    # its value is the second largest excess
+    e = np.sort(np.abs(u) - h + margin, axis=1)
+    np.testing.assert_allclose(got, e[:, 1], rtol=0, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_box_grasps_touch_faces_not_edges(tmp_path):
+    """A box sweep's feasible grasps (face contacts by default) have every contact point on a face
+    at least face_margin from its edges, checked in NumPy from the contact points alone; with
+    edge_contacts = true the face rows are gone (the problem is the unconstrained one)."""
+    cfg = load_config(CONFIGS / "box_4x6x8cm.toml").replace(sweep={"restarts": 8, "seed": 0})
+    res = sweep(cfg, history=False)
+    assert res.feasible.any()
+    box = build_problem(cfg).obj
+    R, c, h = np.asarray(box.rotation), np.asarray(box.position), np.asarray(box.half_extents)
+    margin = cfg.constraints.face_margin
+    for b in np.flatnonzero(res.feasible):
+        u = (res.p_world_contact[b] - c) @ R  # (nc, 3) contact points in the box frame
+        on_face = np.isclose(np.abs(u), h, rtol=0, atol=1e-6)
+        assert np.all(on_face.sum(axis=1) == 1), u
+        inner = np.where(on_face, -np.inf, np.abs(u) - h)
+        assert np.all(inner.max(axis=1) <= -margin + 1e-6), inner
+    assert np.all(res.checks.face[res.feasible] <= 1e-6)
+    edges = build_problem(cfg.replace(constraints={"edge_contacts": True}))
+    assert not edges.face_contacts
+    assert np.isneginf(np.asarray(graspjax.check_grasps(edges, res.q[:1], res.wrist[:1], res.R_world_contact[:1],
+                                                         res.f[:1]).face)).all()

@@ -31,7 +31,10 @@ table                     keys
 ``[contact]``             ``mu``, ``gravity`` [m/s²]
 ``[constraints]``         ``finger_gap`` [m] (the thesis' finger succession: neighbouring contacts
                           at least this far apart, in the order index-middle-ring-pinky along the
-                          hand's spread axis)
+                          hand's spread axis), ``face_margin`` [m] and ``edge_contacts`` (on a
+                          box every fingertip touches a face at least face_margin from its edges,
+                          so the contact normal is the face normal; ``edge_contacts = true``
+                          allows edge and corner contacts, and the summary says so)
 ``[solver]``              ``outer_iterations``, ``inner_iterations``, ``tol``, ``penalty`` (the
                           initial AL penalty ρ₀, or "auto": :func:`initial_penalty`),
                           ``growth``, ``lanes`` (0: one solver lane per restart of a chunk; N: the
@@ -142,6 +145,8 @@ class ContactConfig:
 @dataclasses.dataclass(frozen=True)
 class ConstraintConfig:
     finger_gap: float = 0.016
+    edge_contacts: bool = False
+    face_margin: float = 0.001
 
 
 @dataclasses.dataclass(frozen=True)
@@ -204,7 +209,15 @@ class PhysicsConfig:
     """Parameters of the protocol (the ``[physics]`` table of a sweep configuration).
 
     Attributes:
-      squeeze: [m] how far inside the surface the fingertip targets are commanded.
+      squeeze_mode: how the grip is commanded before the pushes (graspjax.verify.physics):
+        "internal" (default) -- servo targets q + Jᵀ f_int / kp, f_int a balanced internal force
+        (G f_int = 0, inside the friction cones) from the exact-cone GFO of the six pushes, scaled
+        by ``squeeze_factor``; "normal" -- every fingertip target ``squeeze`` further along its
+        inward normal (the protocol before issue 33).
+      squeeze_factor: ["internal"] f_int = squeeze_factor × ½ Σ_k f_k*, f_k* the GFO optimum of
+        push k; 1 is the least grip of that form that leaves every push a force in the cones, the
+        default 2 (f_int = Σ_k f_k*) leaves the hand's own compliance a margin of 2.
+      squeeze: ["normal"] [m] how far inside the surface the fingertip targets are commanded.
       kp: [N m/rad] gain of the 15 finger position servos in the simulation (the MJCF's own
         2 N m/rad lets every grasp slip; 20 N m/rad with a 2 mm squeeze presses a fingertip
         with a few N, within the DLR/HIT II's ~10 N).
@@ -218,6 +231,8 @@ class PhysicsConfig:
       best_k: also report the pass rates of the k best grasps (by objective).
     """
 
+    squeeze_mode: str = "internal"
+    squeeze_factor: float = 2.0
     squeeze: float = 0.002
     kp: float = 20.0
     squeeze_time: float = 0.3
@@ -231,6 +246,13 @@ class PhysicsConfig:
 
     def validate(self, where: str = "physics") -> None:
         """Raise :class:`ConfigError` naming ``where.key`` for an impossible value."""
+        if self.squeeze_mode not in ("internal", "normal"):
+            raise ConfigError(f"{where}.squeeze_mode: must be 'internal' or 'normal' "
+                              f"(internal: balanced internal forces of the grasp; normal: fingertips "
+                              f"`squeeze` m along the inward normal), got {self.squeeze_mode!r}")
+        if not (isinstance(self.squeeze_factor, (int, float)) and math.isfinite(self.squeeze_factor)
+                and self.squeeze_factor > 0):
+            raise ConfigError(f"{where}.squeeze_factor: must be finite and > 0, got {self.squeeze_factor!r}")
         if not (math.isfinite(self.squeeze) and self.squeeze >= 0):
             raise ConfigError(f"{where}.squeeze: must be finite and >= 0, got {self.squeeze!r}")
         for name in ("kp", "squeeze_time", "force_time", "force_accel", "max_displacement", "max_rotation", "timestep"):
@@ -459,6 +481,12 @@ def _check_values(cfg: SweepConfig, source: str) -> None:
         fail("object.mass", "the weight (mass × |gravity|) must be below 1e6 N")
     if cfg.constraints.finger_gap < 0:
         fail("constraints.finger_gap", "must be >= 0")
+    fm = cfg.constraints.face_margin
+    if not (math.isfinite(fm) and fm >= 0):
+        fail("constraints.face_margin", "must be a finite number >= 0 [m]")
+    if o.type == "box" and not cfg.constraints.edge_contacts and fm >= min(sorted(o.half_extents)[1:]):
+        fail("constraints.face_margin", f"{fm} m leaves no face of the box to touch (its half extents are "
+             f"{list(o.half_extents)} m)")
     s = cfg.solver
     if s.outer_iterations < 1 or s.inner_iterations < 1:
         fail("solver.outer_iterations" if s.outer_iterations < 1 else "solver.inner_iterations", "must be >= 1")

@@ -77,7 +77,10 @@ def sweep_summary(result) -> dict:
     summary = {
         "constraints": ("thesis constraints only: a reproduction, finger links may pass through the object (docs/model.md §5)"
                         if result.reproduction_only else
-                        "thesis constraints + non-penetration (links, palm and fingers clear, with their thickness)"),
+                        "thesis constraints + non-penetration (links, palm and fingers clear, with their thickness)")
+                       + ("; edge and corner contacts allowed on the box (the contact normal tilts there: its F "
+                          "is what the model's tilted normal allows, not a face contact's)"
+                          if cfg.object.type == "box" and cfg.constraints.edge_contacts else ""),
         "config": config_to_dict(cfg),
         **environment_info(),
         "timings_s": result.timings,

@@ -16,6 +16,7 @@ from graspjax.model.kinematics import (
     rotation_xyz_fixed,
 )
 from graspjax.model.objects import (
+    Box,
     signed_distance,
     surface_normal,
 )
@@ -41,6 +42,7 @@ class GraspChecks(NamedTuple):
     equilibrium: jax.Array  # [N, N m] max |Σ f_i + m g|, |Σ (c_i - c_m) × f_i|
     finger_order: jax.Array  # [m] max(gap - (c_i - c_j)·y_W), gap - |c_thumb - c_k|
     clearance: jax.Array  # [m] -(min clearance of links, palm, fingers): > 0 = a penetration
+    face: jax.Array  # [m] box contacts inside a face: max_i (2nd largest of |u_j| - h_j) + margin (-inf: no box)
     feasible: jax.Array  # bool: all within CHECK_TOL
 
 
@@ -66,10 +68,16 @@ def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance
         clear = -jnp.min(clearance_vector(clearances(hand, obj, q, wrist)))
     else:
         clear = jnp.asarray(-jnp.inf, q.dtype)
+    if isinstance(obj, Box) and prob.face_contacts:
+        u = (tips - obj.position[None, :]) @ obj.rotation
+        e = jnp.abs(u) - obj.half_extents[None, :]
+        face = jnp.max(jnp.sum(e, axis=-1) - jnp.max(e, axis=-1) - jnp.min(e, axis=-1)) + prob.face_margin
+    else:
+        face = jnp.asarray(-jnp.inf, q.dtype)
     feasible = (lim <= CHECK_TOL) & (surf <= CHECK_TOL) & (cone <= CHECK_TOL) & (eq <= CHECK_TOL) \
-        & (order <= CHECK_TOL) & (clear <= CHECK_TOL)
+        & (order <= CHECK_TOL) & (clear <= CHECK_TOL) & (face <= CHECK_TOL)
     feasible &= jnp.all(jnp.isfinite(f)) & jnp.all(jnp.isfinite(q)) & jnp.all(jnp.isfinite(wrist))
-    return GraspChecks(lim, surf, cone, eq, order, clear, feasible)
+    return GraspChecks(lim, surf, cone, eq, order, clear, face, feasible)
 
 
 @full_precision
@@ -86,4 +94,4 @@ def check_grasps(prob: GraspProblem, q, wrist, R_world_contact, f, *, check_clea
 
 # the units of the checks, for tables and summary.json (every check: a violation, <= 0 or = 0 satisfied)
 CHECK_UNITS = {"joint_limits": "rad", "surface": "m", "cone": "N", "equilibrium": "N, N m", "finger_order": "m",
-               "clearance": "m"}
+               "clearance": "m", "face": "m"}

@@ -64,6 +64,7 @@ from graspjax.model.kinematics import (
     rotation_xyz_fixed,
 )
 from graspjax.model.objects import (
+    Box,
     Cylinder,
     signed_distance,
     surface_frame,
@@ -242,6 +243,11 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
         h_axis = (p_c - obj.position[None, :]) @ obj.rotation[:, 1]
         half = 0.5 * obj.height - r - RIM_MARGIN
         g_parts += [(h_axis - half) / LENGTH_SCALE, (-half - h_axis) / LENGTH_SCALE]
+    if isinstance(obj, Box) and prob.face_contacts:
+        # every fingertip centre projects into a face, face_margin from its edges: the sphere then
+        # touches the face's interior and the contact normal is the face normal (at an edge or a
+        # corner it tilts by up to atan μ and puts the force on its cone's edge; docs/model.md §8)
+        g_parts.append(face_excess(obj, tips, prob.face_margin) / LENGTH_SCALE)
     G = grasp_matrix(p_c, None, obj.position, frames=R_c)
     J = None
     if prob.use_jacobian or form.needs_jacobian:
@@ -296,6 +302,16 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     h = jnp.concatenate(h_parts) if h_parts else jnp.zeros((0,), dtype)
     g = jnp.concatenate([jnp.reshape(v, (-1,)) for v in g_parts])
     return GraspEvaluation(q, wrist, tips, p_c, R_c, f, comps, z, h, g)
+
+
+def face_excess(obj: Box, tips, margin):
+    """(nc,) [m] per fingertip centre E_i: the second largest of |u_j| - h_j + margin over the box's
+    axes j, u = R_Oᵀ(E_i - p_O) in the box frame. <= 0 exactly when at most one coordinate is beyond
+    its half extent less the margin, i.e. E_i projects into a face at least ``margin`` from its
+    edges (the touched face's own axis is the largest term)."""
+    u = (tips - obj.position[None, :]) @ obj.rotation
+    e = jnp.abs(u) - obj.half_extents[None, :] + margin
+    return jnp.sum(e, axis=-1) - jnp.max(e, axis=-1) - jnp.min(e, axis=-1)
 
 
 def _cone_rows(f, mu):

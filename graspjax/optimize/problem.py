@@ -66,7 +66,11 @@ class GraspProblem:
     stiffness: jax.Array  # () k [N/m]
     # (K, 6) disturbance wrenches the grasp must also resist, each with its own forces (K = 0: none)
     disturbances: jax.Array = None
+    face_margin: jax.Array = None  # () [m] box contacts stay this far inside a face (see face_contacts)
     formulation: str = dataclasses.field(metadata=dict(static=True), default="joint")
+    # on a box: every fingertip's contact inside a face, face_margin from its edges (False: edge and
+    # corner contacts allowed, [constraints] edge_contacts = true)
+    face_contacts: bool = dataclasses.field(metadata=dict(static=True), default=True)
     non_penetration: bool = dataclasses.field(metadata=dict(static=True), default=True)
     use_jacobian: bool = dataclasses.field(metadata=dict(static=True), default=False)
     use_task: bool = dataclasses.field(metadata=dict(static=True), default=False)
@@ -170,6 +174,8 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
                              cfg.objective.disturbance], dtype),
         log_m_ref=reference_log_manipulability(hand),
         finger_gap=jnp.asarray(cfg.constraints.finger_gap, dtype),
+        face_margin=jnp.asarray(cfg.constraints.face_margin, dtype),
+        face_contacts=not cfg.constraints.edge_contacts,
         task=task,
         W=W,
         q_mean=q_mean,

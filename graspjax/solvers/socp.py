@@ -115,24 +115,6 @@ def _max_step(x, dx):
     return jnp.where(denom > 0, 1.0 / jnp.where(denom > 0, denom, 1.0), jnp.inf)
 
 
-def dense_scaling(cones: "Cones", s, z):
-    """Dense block-diagonal NT scaling W, W⁻¹ (m, m) of the whole cone K at (s, z)."""
-    m, nc = cones.m, cones.nc
-    s_a, s_b = cones.split(s)
-    z_a, z_b = cones.split(z)
-    W_a, Wi_a, _ = nt_scaling(s_a, z_a)
-    W_b, Wi_b, _ = nt_scaling(s_b, z_b)
-
-    def blocks(Xa, Xb):
-        out = jnp.zeros((m, m), s.dtype).at[: nc + 1, : nc + 1].set(Xa[0])
-        for i in range(nc):  # nc is static and small
-            j = nc + 1 + 3 * i
-            out = out.at[j : j + 3, j : j + 3].set(Xb[i])
-        return out
-
-    return blocks(W_a, W_b), blocks(Wi_a, Wi_b)
-
-
 # --- the conic program --------------------------------------------------------------------------
 
 
