@@ -97,3 +97,101 @@ def test_a_diverging_simulation_is_unstable_not_a_drop(grasp):
     assert physics.physics_summary(drop, params)["outcomes"] == {"held": 0, "dropped": 1, "unstable": 0}
     held = physics.validate_grasps(hand, obj, o["mass"], q, wrist, params)
     assert physics.physics_summary(held, params)["outcomes"] == {"held": 1, "dropped": 0, "unstable": 0}
+
+
+# --- the internal squeeze (issue 33): balanced internal forces, commanded as joint torques ---------
+
+
+def _contacts(hand, obj, q, wrist):
+    """Contacts of the fingertip spheres, computed here without graspjax.verify: c_i = E_i + r n̂_i."""
+    from graspjax.model.objects import surface_normal
+
+    tips = np.asarray(gj.fingertip_positions(hand, q, wrist))
+    n = np.asarray(surface_normal(obj, tips))
+    p = tips + float(hand.fingertip_radius) * n
+    R = np.asarray(gj.contact_frames(n))
+    return p, R
+
+
+def test_internal_squeeze_is_balanced_inside_the_cones_and_commanded_exactly(grasp):
+    """f_int = c ½ Σ_k f_k*: no net force or moment on the object (summed directly, no grasp
+    matrix), inside every friction cone, every f_k* resisting its push, and the commanded joint
+    torques kp (q_target - q) = Jᵀ f_int give back f_int at the contacts (J⁻ᵀ τ)."""
+    hand, o, q, wrist = grasp
+    obj = gj.cylinder(o["radius"], o["height"], mass=o["mass"])
+    mu, kp = 0.8, 20.0
+    sq = physics.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, force_accel=10.0, factor=2.0)
+    p, R = _contacts(hand, obj, q, wrist)
+    assert np.allclose(sq.p_world_contact[0], p, atol=1e-12) and np.allclose(sq.R_world_contact[0], R, atol=1e-12)
+    f = sq.f_int[0].reshape(-1, 3)
+    f_world = np.einsum("cij,cj->ci", R, f)
+    com = np.asarray(obj.position)
+    assert np.abs(f_world.sum(0)).max() < 1e-9  # net force [N]
+    assert np.abs(np.cross(p - com, f_world).sum(0)).max() < 1e-10  # net moment [N m]
+    assert sq.wrench_residual[0] < 1e-9
+    # inside the cones, with margin, and a real grip (every finger presses)
+    assert np.all(mu * f[:, 0] - np.linalg.norm(f[:, 1:], axis=1) > 0.05)
+    assert sq.cone_margin[0] > 0.05 and np.all(f[:, 0] > 0.5) and not sq.unresisted.any()
+    # each f_k* resists push k: G f_k* = -w_k, and it is in the cones
+    G = np.asarray(gj.grasp_matrix(p, None, com, frames=R))
+    from graspjax.model.objects import push_wrenches
+
+    W = np.asarray(push_wrenches(obj, 10.0))
+    assert np.abs(np.einsum("ij,kj->ki", G, sq.push_forces[0]) + W).max() < 1e-8
+    fk = sq.push_forces[0].reshape(6, -1, 3)
+    assert np.all(mu * fk[..., 0] - np.linalg.norm(fk[..., 1:], axis=-1) > -1e-8)
+    # c = 1 is the least grip of this form: f_int/2 + (f_k* - f_kbar*)/2 resists push k inside the cones
+    for k in range(6):
+        kbar = k + 1 if k % 2 == 0 else k - 1
+        g = 0.5 * sq.f_int[0] + 0.5 * (sq.push_forces[0, k] - sq.push_forces[0, kbar])
+        assert np.abs(G @ g + W[k]).max() < 1e-8
+        gc = g.reshape(-1, 3)
+        assert np.all(mu * gc[:, 0] - np.linalg.norm(gc[:, 1:], axis=1) > -1e-8)
+    # the servo targets command exactly these torques, and the torques exactly these forces
+    J = np.asarray(gj.hand_jacobian(hand, q, wrist, R, p))
+    assert np.allclose(sq.torque[0], J.T @ sq.f_int[0], atol=1e-12)
+    assert not sq.clipped[0]
+    assert np.allclose(kp * (sq.targets[0] - q), sq.torque[0], atol=1e-9)
+    assert np.allclose(np.linalg.solve(J.T, sq.torque[0]), sq.f_int[0], atol=1e-8)
+    # the factor scales the grip linearly; given contacts are used as given
+    sq1 = physics.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, factor=1.0,
+                                   p_world_contact=p[None], R_world_contact=R[None])
+    assert np.allclose(2.0 * sq1.f_int, sq.f_int, atol=1e-8)
+    with pytest.raises(ValueError, match="R_world_contact"):
+        physics.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, R_world_contact=R)
+
+
+def test_internal_squeeze_barely_moves_the_object(grasp):
+    """The optimizer's grasp of tests/data squeezed by its internal forces: the object moves well
+    under a millimetre in the squeeze (the old normal squeeze shoves it ~2 mm), the fingertips press
+    with about the commanded forces, and it holds all six pushes."""
+    import dataclasses
+
+    hand, o, q, wrist = grasp
+    obj = gj.cylinder(o["radius"], o["height"])
+    params = physics.PhysicsParams()
+    assert params.squeeze_mode == "internal"
+    rep = physics.validate_grasps(hand, obj, o["mass"], q, wrist, params)
+    assert rep.success.tolist() == [True] and rep.unstable.tolist() == [False]
+    assert rep.squeeze_displacement[0] < 0.5e-3, rep.squeeze_displacement
+    commanded = rep.internal_force[0, 0::3]  # [N] 2.2, 1.1, 1.3, 2.6, 2.1 here; MuJoCo: 2.2, 1.0, 1.1, 1.6, 2.1
+    assert np.all(rep.squeeze_force[0] > 0.5) and np.all(commanded > 0.5)  # every finger presses
+    assert abs(rep.squeeze_force[0].sum() / commanded.sum() - 1.0) < 0.2, (rep.squeeze_force, commanded)
+    assert rep.squeeze_friction_use[0] < 1.0 and not rep.unresisted.any() and not rep.squeeze_clipped.any()
+    summary = physics.physics_summary(rep, params)
+    assert summary["squeeze"]["mode"] == "internal" and "internal" in summary["protocol"]
+    normal = physics.validate_grasps(hand, obj, o["mass"], q, wrist, dataclasses.replace(params, squeeze_mode="normal"))
+    assert normal.internal_force is None and normal.squeeze_clipped is None
+    assert normal.squeeze_displacement[0] > 3 * rep.squeeze_displacement[0], (normal.squeeze_displacement,
+                                                                              rep.squeeze_displacement)
+
+
+def test_squeeze_and_solver_options_validated():
+    for key, value in (("squeeze_mode", "hard"), ("squeeze_factor", 0.0), ("squeeze_factor", float("inf")),
+                       ("impratio", 0.5), ("noslip_iterations", -1), ("noslip_iterations", 10**6)):
+        with pytest.raises(ConfigError, match=f"physics.{key}"):
+            config_from_dict({"physics": {key: value}})
+    cfg = config_from_dict({"physics": {"squeeze_mode": "normal", "squeeze_factor": 1.5, "impratio": 1.0,
+                                        "noslip_iterations": 0}})
+    assert (cfg.physics.squeeze_mode, cfg.physics.squeeze_factor, cfg.physics.impratio,
+            cfg.physics.noslip_iterations) == ("normal", 1.5, 1.0, 0)

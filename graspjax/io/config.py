@@ -54,7 +54,10 @@ table                     keys
 ``[physics]``             physics validation (:mod:`graspjax.verify.physics`, ``graspjax evaluate``):
                           ``squeeze`` [m], ``kp`` [N m/rad], ``squeeze_time``, ``force_time`` [s],
                           ``force_accel`` [m/s²], ``max_displacement`` [m], ``max_rotation``
-                          [rad], ``timestep`` [s], ``threads``, ``best_k``
+                          [rad], ``timestep`` [s], ``threads``, ``best_k``, ``squeeze_mode``
+                          ("internal": servo targets q + Jᵀ f_int / kp with a balanced internal
+                          force; "normal": ``squeeze`` along the normals), ``squeeze_factor``,
+                          ``impratio`` and ``noslip_iterations`` (MuJoCo's friction settings)
 ``[sweep]``               ``restarts``, ``seed``, ``standoff`` [m] (gap between palm and object at
                           the start, [min, max]), ``reach`` [m] (object centre along the fingers,
                           [min, max]), ``tilt`` [rad] (random tilt of the hand's spread axis
@@ -214,9 +217,8 @@ class PhysicsConfig:
         (G f_int = 0, inside the friction cones) from the exact-cone GFO of the six pushes, scaled
         by ``squeeze_factor``; "normal" -- every fingertip target ``squeeze`` further along its
         inward normal (the protocol before issue 33).
-      squeeze_factor: ["internal"] f_int = squeeze_factor × ½ Σ_k f_k*, f_k* the GFO optimum of
-        push k; 1 is the least grip of that form that leaves every push a force in the cones, the
-        default 2 (f_int = Σ_k f_k*) leaves the hand's own compliance a margin of 2.
+      squeeze_factor: ["internal"] c of f_int = c × ½ Σ_k f_k*, f_k* the GFO optimum of push k;
+        the default 1 is the least grip of that form that leaves every push a force in the cones.
       squeeze: ["normal"] [m] how far inside the surface the fingertip targets are commanded.
       kp: [N m/rad] gain of the 15 finger position servos in the simulation (the MJCF's own
         2 N m/rad lets every grasp slip; 20 N m/rad with a 2 mm squeeze presses a fingertip
@@ -227,12 +229,17 @@ class PhysicsConfig:
       max_displacement: [m] largest allowed movement of the object's centre (5 cm).
       max_rotation: [rad] largest allowed rotation of the object (15°).
       timestep: [s] MuJoCo time step.
+      impratio: MuJoCo's ratio of frictional to normal constraint impedance (elliptic cones); > 1
+        makes friction stiffer, so that a held object does not creep (MuJoCo's soft friction lets
+        a tangential load slide it slowly); DexGraspBench uses 10.
+      noslip_iterations: iterations of MuJoCo's no-slip solver after the main one (0: off);
+        DexGraspBench uses 2.
       threads: rollout threads (0: the machine's CPU count).
       best_k: also report the pass rates of the k best grasps (by objective).
     """
 
     squeeze_mode: str = "internal"
-    squeeze_factor: float = 2.0
+    squeeze_factor: float = 1.0
     squeeze: float = 0.002
     kp: float = 20.0
     squeeze_time: float = 0.3
@@ -241,6 +248,8 @@ class PhysicsConfig:
     max_displacement: float = 0.05
     max_rotation: float = math.radians(15.0)
     timestep: float = 0.002
+    impratio: float = 10.0
+    noslip_iterations: int = 2
     threads: int = 0
     best_k: int = 10
 
@@ -263,6 +272,11 @@ class PhysicsConfig:
             raise ConfigError(f"{where}.max_rotation: must be < π, got {self.max_rotation!r}")
         if self.timestep > min(self.squeeze_time, self.force_time):
             raise ConfigError(f"{where}.timestep: must not exceed squeeze_time and force_time")
+        if not (math.isfinite(self.impratio) and self.impratio >= 1):
+            raise ConfigError(f"{where}.impratio: must be finite and >= 1 (MuJoCo's frictional-to-normal impedance "
+                              f"ratio), got {self.impratio!r}")
+        if not 0 <= self.noslip_iterations <= 1000:
+            raise ConfigError(f"{where}.noslip_iterations: must be >= 0 and <= 1000, got {self.noslip_iterations!r}")
         if self.threads < 0:
             raise ConfigError(f"{where}.threads: must be >= 0, got {self.threads!r}")
         if self.best_k < 1:

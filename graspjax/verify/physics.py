@@ -16,10 +16,54 @@ with the configured mass, placed at T_W_O = (T_N_W)⁻¹ T_N_O; the fingers' 15 
 (gain ``kp`` of the parameters, the coupling q3 = q2 as a joint equality). The disturbance directions of {N}
 are rotated into {W}. No geom margins (contacts act only on touch).
 
-Squeeze: the servo targets are the grasp posture moved so that every fingertip centre E goes
-``squeeze`` (m) further along the inward surface normal n̂ (one damped least-squares step
-with the fingertip Jacobian of :func:`graspjax.fingertip_positions`, clipped to the joint
-limits) -- "commanded slightly inside the object", so that the servos press.
+Squeeze (``squeeze_mode``): how the servos are made to press before the pushes.
+
+* ``"internal"`` (the default, :func:`internal_squeeze`): the servos are commanded the joint
+  torques of a *balanced internal force* of the grasp. At the contacts c_i (fingertip centre E_i
+  plus r n̂_i, n̂_i the inward surface normal at E_i; or the sweep's contacts) with frames
+  R_i = [n̂ t̂ ô], grasp matrix G (6 × 3nf, :func:`graspjax.grasp_matrix`, moments about the
+  centre of mass) and hand Jacobian J (3nf × nq, contact-frame rows, coupling folded in,
+  :func:`graspjax.hand_jacobian`), let w_k = (m a u_k, 0), k = 1..6, be the six push wrenches
+  (a = ``force_accel``, u_k = ±x, ±y, ±z of {N}: :func:`graspjax.model.objects.push_wrenches`) and
+
+      f_k* = argmin_f ‖(f_n,1 … f_n,nf)‖  s.t.  G f = -w_k,  ‖f_t,i‖ <= μ f_n,i     (:func:`graspjax.solve_gfo`)
+
+  the least forces in the exact Coulomb cones that resist push k (μ: the simulation's friction
+  coefficient, :func:`simulation_friction`). The squeeze force and the servo targets are
+
+      f_int = c · ½ Σ_{k=1}^{6} f_k*,         c = ``squeeze_factor`` (default 1),
+      q_target = q + Jᵀ f_int / kp            (clipped to the joint limits),
+
+  so that the position servos exert kp (q_target - q) = Jᵀ f_int: the torques that, with one
+  invertible 3 × 3 block of J per finger, press every contact with exactly f_int. The rule:
+
+  - f_int is *internal*, G f_int = 0: the pushes come in opposite pairs (w_{+x} = -w_{-x}, …),
+    so G f_int = -c/2 Σ_k w_k = 0. The squeeze puts no net force or moment on the object, which
+    therefore stays where the optimizer put it (the normal squeeze below does not: it shoves the
+    synergistic hand's thumb-against-four-fingers grasps 4-9 mm);
+  - f_int is *inside the friction cones*: each f_k* is, and a sum of members of a convex cone is
+    one;
+  - f_int is a *grip that resists every push*, and c = 1 is the least of this form: for push k
+    and its opposite k̄, the forces f_int + ½ (f_k* - f_k̄*) satisfy
+    G(·) = 0 - ½ w_k + ½ w_k̄ = -w_k, and at c = 1 they equal f_k* + ½ Σ_{j ∉ {k, k̄}} f_j*, in
+    the cones. It needs the grasp's contacts only, not the optimizer's force model, so the same
+    rule serves the fully actuated and the synergistic hand.
+
+  A push whose GFO has no solution (no forces in the cones resist it) is left out together with
+  its opposite, so that the sum stays internal; the report counts such pushes (``unresisted``),
+  and targets clipped at a joint limit (``squeeze_clipped``, where the torques are not Jᵀ f_int).
+* ``"normal"`` (the protocol before issue 33, :func:`squeeze_targets`): the servo targets are the
+  grasp posture moved so that every fingertip centre E goes ``squeeze`` (m) further along the
+  inward surface normal n̂ (one damped least-squares step with the fingertip Jacobian of
+  :func:`graspjax.fingertip_positions`, clipped to the joint limits) -- "commanded slightly
+  inside the object", so that the servos press. Its net wrench on the object is not zero.
+
+Friction (``impratio``, ``noslip_iterations``): MuJoCo's friction is a soft constraint, and
+under a steady tangential load a "sticking" contact slides slowly; with its defaults (impratio 1,
+no no-slip iterations) a held grasp creeps -- a synergistic grasp of the ⌀4 cm cylinder turns
+3-5°/s under the internal squeeze alone -- until it lets go. The protocol uses DexGraspBench's
+settings, impratio = 10 (friction ten times stiffer than the normal force) and 2 no-slip
+iterations.
 
 Simulation: ``mujoco.rollout`` (available in MuJoCo 3.17) runs all trials of all grasps
 multi-threaded in C, one ``MjData`` per thread; the controls (servo targets and the
@@ -28,6 +72,10 @@ over short segments of steps (memory stays bounded). The squeeze phase is simula
 grasp and its final state starts the six force trials.
 
 SI units, radians; frames in names (``T_world_wrist``, ``p_wrist_object``).
+
+Longer than 500 lines: the protocol is one pipeline over one simulation model -- the model,
+the squeeze (internal forces from the pushes' GFO optima), the rollouts with their divergence
+test and the summary -- and its steps share the model's addresses and the report's fields.
 """
 
 from __future__ import annotations
@@ -46,8 +94,8 @@ from graspjax.model.kinematics import fingertip_positions, rotation_xyz_fixed
 from graspjax.model.objects import PUSH_DIRECTIONS, surface_normal
 from graspjax.verify.mjcf import finger_joint_names, hand_mjcf, object_geom_attributes
 
-__all__ = ["PhysicsParams", "PhysicsReport", "DIRECTIONS", "physics_model_xml", "squeeze_targets",
-           "validate_grasps", "physics_summary", "speed_bound"]
+__all__ = ["PhysicsParams", "PhysicsReport", "InternalSqueeze", "DIRECTIONS", "physics_model_xml", "squeeze_targets",
+           "internal_squeeze", "simulation_friction", "validate_grasps", "physics_summary", "speed_bound"]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 _DIRECTION_VECTORS = PUSH_DIRECTIONS  # the rows of graspjax.push_wrenches, in DIRECTIONS' order
@@ -77,6 +125,17 @@ class PhysicsReport(NamedTuple):
         grasp is neither held nor dropped: its ``success`` is False and the summary counts it
         as "unstable".
       timings: dict of seconds.
+      squeeze_force: (B, nf) [N] normal force of each fingertip on the object at the end of the
+        squeeze, read from C MuJoCo (``mj_contactForce``; 0 for a fingertip not touching, and
+        everywhere for a hand without fingertip spheres).
+      squeeze_friction_use: (B,) max over the touching fingertips of |f_t| / (μ f_n) at the end of
+        the squeeze (1: on the cone's edge, slipping).
+      internal_force: (B, 3 nf) [N] the commanded f_int of the internal squeeze, contact frames
+        (n, t, o) per finger; None for the normal squeeze.
+      unresisted: (B, 6) bool: pushes for which the GFO finds no forces in the cones (internal
+        squeeze; None for the normal one).
+      squeeze_clipped: (B,) bool: a servo target of the internal squeeze was clipped at a joint
+        limit (None for the normal squeeze).
     """
 
     displacement: np.ndarray
@@ -89,6 +148,40 @@ class PhysicsReport(NamedTuple):
     timings: dict
     max_speed: np.ndarray = None
     unstable: np.ndarray = None
+    squeeze_force: np.ndarray = None
+    squeeze_friction_use: np.ndarray = None
+    internal_force: np.ndarray = None
+    unresisted: np.ndarray = None
+    squeeze_clipped: np.ndarray = None
+
+
+class InternalSqueeze(NamedTuple):
+    """Outcome of :func:`internal_squeeze` (NumPy arrays, leading axis = grasp; B grasps, nf fingers).
+
+    Attributes:
+      targets: (B, nq) [rad] servo targets q + Jᵀ f_int / kp, clipped to the joint limits.
+      f_int: (B, 3 nf) [N] the internal force c ½ Σ_k f_k*, contact frames (n, t, o) per finger.
+      torque: (B, nq) [N m] Jᵀ f_int, the joint torques the servos are commanded.
+      push_forces: (B, 6, 3 nf) [N] f_k*, the exact-cone GFO forces of the six pushes (NaN where
+        the GFO has no solution).
+      unresisted: (B, 6) bool: the GFO of that push has no solution (it and its opposite push are
+        left out of f_int).
+      wrench_residual: (B,) max |G f_int| [N, N m] (0 to rounding: internal).
+      cone_margin: (B,) min_i (μ f_n,i - |f_t,i|) of f_int [N] (>= 0: inside the cones).
+      clipped: (B,) bool: a target was clipped at a joint limit (the torque is then not Jᵀ f_int).
+      p_world_contact: (B, nf, 3) [m]; R_world_contact: (B, nf, 3, 3): the contacts used.
+    """
+
+    targets: np.ndarray
+    f_int: np.ndarray
+    torque: np.ndarray
+    push_forces: np.ndarray
+    unresisted: np.ndarray
+    wrench_residual: np.ndarray
+    cone_margin: np.ndarray
+    clipped: np.ndarray
+    p_world_contact: np.ndarray
+    R_world_contact: np.ndarray
 
 
 def speed_bound(params: PhysicsParams) -> float:
@@ -97,12 +190,14 @@ def speed_bound(params: PhysicsParams) -> float:
     return 2.0 * params.force_accel * (params.force_time + params.squeeze_time) + 1.0
 
 
-def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None) -> str:
+def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None,
+                      impratio: float = 1.0, noslip_iterations: int = 0) -> str:
     """MJCF of the validation scene (module docstring): the hand welded at the origin of the
     wrist frame, gravity off, elliptic friction cones (the optimizer's Coulomb cones, docs/model.md §4;
     MuJoCo's default pyramidal approximation lets grasps slip that the exact cone holds), the
-    servo gain ``kp`` (default: the MJCF's), and a free body ``object`` with a geom ``object``
-    of the given mass.
+    servo gain ``kp`` (default: the MJCF's), MuJoCo's ``impratio`` and ``noslip_iterations``
+    (defaults: MuJoCo's, 1 and 0; :func:`validate_grasps` passes the ``[physics]`` table's), and a
+    free body ``object`` with a geom ``object`` of the given mass.
 
     The object's pose is set per grasp through its free joint ``object_free`` (qpos).
     """
@@ -113,6 +208,8 @@ def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.
     option.set("gravity", "0 0 0")
     option.set("timestep", repr(float(timestep)))
     option.set("cone", "elliptic")
+    option.set("impratio", repr(float(impratio)))
+    option.set("noslip_iterations", str(int(noslip_iterations)))
     if kp is not None:
         for servo in root.iter("position"):
             servo.set("kp", repr(float(kp)))
@@ -130,7 +227,10 @@ def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.
 
 
 def _R_world_wrist(wrist: np.ndarray) -> np.ndarray:
-    return np.asarray(rotation_xyz_fixed(np.asarray(wrist, np.float64)[..., 3:]), np.float64)
+    import jax
+
+    with jax.enable_x64(True):  # float64 whatever the caller's jax_enable_x64
+        return np.asarray(rotation_xyz_fixed(np.asarray(wrist, np.float64)[..., 3:]), np.float64)
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -159,12 +259,24 @@ def squeeze_targets(hand: HandModel, obj, q, wrist, squeeze: float) -> np.ndarra
     Returns:
       (B, 15) [rad].
     """
+    import jax
     import jax.numpy as jnp
 
     q = np.asarray(q, np.float64).reshape(-1, hand.n_q)
     wrist = np.asarray(wrist, np.float64).reshape(-1, 6)
-    out = _squeeze_targets_jit()(hand, obj, jnp.asarray(q), jnp.asarray(wrist), jnp.asarray(float(squeeze)))
-    return np.asarray(out, np.float64)
+    with jax.enable_x64(True):  # float64 whatever the caller's jax_enable_x64 (the command line's precision)
+        hand64, obj64 = _float64_tree(hand), _float64_tree(obj)
+        out = _squeeze_targets_jit()(hand64, obj64, jnp.asarray(q), jnp.asarray(wrist), jnp.asarray(float(squeeze)))
+        return np.asarray(out, np.float64)
+
+
+def _float64_tree(tree):
+    """``tree`` with its floating-point leaves in float64 (inside ``jax.enable_x64``)."""
+    import jax
+    import jax.numpy as jnp
+
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64) if jnp.issubdtype(jnp.result_type(x), jnp.floating) else x,
+                        tree)
 
 
 @functools.cache
@@ -188,6 +300,115 @@ def _squeeze_targets_jit():
     return jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None)))
 
 
+def simulation_friction(model) -> float:
+    """The sliding friction coefficient μ between the hand and the object in a model of
+    :func:`physics_model_xml`: MuJoCo takes the larger of the two geoms' coefficients; the least
+    of these over the hand's geoms (0.8 for the DLR/HIT II's MJCF)."""
+    obj_geom = model.geom("object").id
+    hand = [g for g in range(model.ngeom) if g != obj_geom]
+    return float(np.min(np.maximum(model.geom_friction[hand, 0], model.geom_friction[obj_geom, 0])))
+
+
+def internal_squeeze(hand: HandModel, obj, mass: float, q, wrist, *, mu: float, kp: float, force_accel: float = 10.0,
+                     factor: float = 1.0, p_world_contact=None, R_world_contact=None) -> InternalSqueeze:
+    """The balanced internal squeeze of each grasp (module docstring): f_int = factor ½ Σ_k f_k*
+    and the servo targets q + Jᵀ f_int / kp.
+
+    Args:
+      hand, obj: the hand and the object (its pose); mass: [kg] (the pushes are mass × force_accel).
+      q: (B, nq) [rad]; wrist: (B, 6).
+      mu: friction coefficient of the cones (the simulation's: :func:`simulation_friction`).
+      kp: [N m/rad] the servo gain; force_accel: [m/s²]; factor: c of f_int (> 0).
+      p_world_contact: optional (B, nf, 3) [m] contact points; R_world_contact: optional
+        (B, nf, 3, 3) contact frames [n̂ t̂ ô] (e.g. a sweep's ``grasps.npz``). Missing ones come
+        from the fingertips: c_i = E_i + r n̂_i, n̂_i the inward normal of the object at E_i, and
+        R_i = :func:`graspjax.contact_frames` (n̂_i).
+    Returns:
+      :class:`InternalSqueeze`, computed in float64 whatever the caller's ``jax_enable_x64``.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    q = np.asarray(q, np.float64).reshape(-1, hand.n_q)
+    wrist = np.asarray(wrist, np.float64).reshape(-1, 6)
+    n = q.shape[0]
+    nf = hand.n_fingers
+    for name, x, shape in (("p_world_contact", p_world_contact, (n, nf, 3)),
+                           ("R_world_contact", R_world_contact, (n, nf, 3, 3))):
+        if x is not None and (np.shape(x) != shape or not np.all(np.isfinite(x))):
+            raise ValueError(f"{name}: expected finite values of shape {shape}, got {np.shape(x)}")
+    for name, v in (("mu", mu), ("kp", kp), ("force_accel", force_accel), ("factor", factor), ("mass", mass)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name}: must be finite and > 0, got {v!r}")
+    has_p, has_R = p_world_contact is not None, R_world_contact is not None
+    with jax.enable_x64(True):
+        p_in = jnp.asarray(p_world_contact if has_p else np.zeros((n, nf, 3)), jnp.float64)
+        R_in = jnp.asarray(R_world_contact if has_R else np.zeros((n, nf, 3, 3)), jnp.float64)
+        scalars = [jnp.asarray(float(v), jnp.float64) for v in (mass, force_accel, mu, kp, factor)]
+        out = _internal_squeeze_jit(has_p, has_R)(_float64_tree(hand), _float64_tree(obj), jnp.asarray(q),
+                                                  jnp.asarray(wrist), p_in, R_in, *scalars)
+        return InternalSqueeze(*[np.asarray(x) for x in out])
+
+
+@functools.cache
+def _internal_squeeze_jit(has_p: bool, has_R: bool):
+    """The jitted core of :func:`internal_squeeze` (hand and object are pytree arguments)."""
+    import jax
+    import jax.numpy as jnp
+
+    from graspjax.grasp.contacts import contact_frames, grasp_matrix
+    from graspjax.grasp.forces import GFOStatus, solve_gfo
+    from graspjax.model.kinematics import hand_jacobian
+
+    def one(hand, obj, q_, w_, p_in, R_in, mass, accel, mu, kp, factor):
+        tips = fingertip_positions(hand, q_, w_)
+        n_in = surface_normal(obj, tips)
+        p = p_in if has_p else tips + hand.fingertip_radius * n_in
+        R = R_in if has_R else contact_frames(n_in)
+        G = grasp_matrix(p, None, obj.position, frames=R)  # (6, 3 nf)
+        u = jnp.asarray(_DIRECTION_VECTORS, G.dtype)
+        W = jnp.concatenate([mass * accel * u, jnp.zeros_like(u)], axis=1)  # (6, 6), rows in DIRECTIONS' order
+        gfo = solve_gfo(jnp.broadcast_to(G, (6,) + G.shape), W, mu)
+        ok = GFOStatus.ok(gfo.status) & jnp.all(jnp.isfinite(gfo.f), axis=-1)
+        pair_ok = ok[0::2] & ok[1::2]  # (+x, -x), (+y, -y), (+z, -z)
+        f_k = jnp.where(ok[:, None], gfo.f, 0.0)
+        f_int = 0.5 * factor * jnp.sum(jnp.where(pair_ok[:, None], f_k[0::2] + f_k[1::2], 0.0), axis=0)
+        J = hand_jacobian(hand, q_, w_, R, p)  # (3 nf, nq), contact-frame rows
+        tau = J.T @ f_int
+        raw = q_ + tau / kp
+        target = jnp.clip(raw, hand.q_min, hand.q_max)
+        fc = f_int.reshape(-1, 3)
+        margin = jnp.min(mu * fc[:, 0] - jnp.linalg.norm(fc[:, 1:], axis=-1))
+        push = jnp.where(ok[:, None], gfo.f, jnp.nan)
+        unresisted = ~ok
+        residual = jnp.max(jnp.abs(G @ f_int))
+        clipped = jnp.any(raw != target)
+        return target, f_int, tau, push, unresisted, residual, margin, clipped, p, R
+
+    return jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, 0, 0, None, None, None, None, None)))
+
+
+def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geom: int, mu: float):
+    """(normal force per fingertip (nf,), max |f_t| / (μ f_n)) of the contacts in ``data`` (after
+    mj_forward)."""
+    fn = np.zeros(len(tip_geoms))
+    use = 0.0
+    force = np.zeros(6)
+    for i, c in enumerate(data.contact[: data.ncon]):
+        pair = {int(c.geom1), int(c.geom2)}
+        if obj_geom not in pair:
+            continue
+        other = (pair - {obj_geom}).pop() if len(pair) == 2 else obj_geom
+        hit = np.flatnonzero(tip_geoms == other)
+        if hit.size == 0:
+            continue
+        mujoco.mj_contactForce(model, data, i, force)
+        fn[hit[0]] += force[0]
+        if force[0] > 1e-9:
+            use = max(use, float(np.linalg.norm(force[1:3]) / (mu * force[0])))
+    return fn, use
+
+
 def _rotation_angle(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
     """Angle [rad] of the rotation between unit quaternions (..., 4)."""
     dot = np.abs(np.sum(quat_a * quat_b, axis=-1))
@@ -200,7 +421,8 @@ def _deepest_penetration(model, data) -> float:
     return float(max([0.0] + depths))
 
 
-def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsParams = PhysicsParams()) -> PhysicsReport:
+def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsParams = PhysicsParams(), *,
+                    p_world_contact=None, R_world_contact=None) -> PhysicsReport:
     """Simulate every grasp in C MuJoCo with the six-push protocol (module docstring).
 
     Args:
@@ -208,6 +430,9 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
       obj: the object (its pose p_world_object, R_world_object and size); mass: [kg].
       q: (B, 15) grasp joint angles [rad]; wrist: (B, 6) wrist poses (x, y, z, α, β, γ).
       params: :class:`PhysicsParams`.
+      p_world_contact, R_world_contact: optional (B, nf, 3) contact points [m] and (B, nf, 3, 3)
+        contact frames of the grasps (a sweep's ``grasps.npz``) for the internal squeeze; by
+        default they come from the fingertips and the surface normals (:func:`internal_squeeze`).
     Returns:
       :class:`PhysicsReport`; with B = 0 grasps, one of empty arrays (nothing is simulated).
     Raises:
@@ -234,11 +459,16 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     threads = params.threads or os.cpu_count() or 1
     if n == 0:  # e.g. res.q[res.feasible] of a sweep with none feasible: mujoco.rollout segfaults on 0 rollouts
         per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
+        internal = params.squeeze_mode == "internal"
         return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
                              per_grasp.copy(), per_grasp.copy(),
                              {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "threads": threads},
-                             per_push.copy(), per_grasp.astype(bool))
-    model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp))
+                             per_push.copy(), per_grasp.astype(bool), np.zeros((0, hand.n_fingers)), per_grasp.copy(),
+                             np.zeros((0, 3 * hand.n_fingers)) if internal else None,
+                             per_push.astype(bool) if internal else None, per_grasp.astype(bool) if internal else None)
+    model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp,
+                                                             impratio=params.impratio,
+                                                             noslip_iterations=params.noslip_iterations))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     data = datas[0]
     body = model.body("object").id
@@ -265,7 +495,18 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
         data.qpos[free_adr + 3:free_adr + 7] = _quat(R_wrist_geom[b])
         initial_penetration[b] = _deepest_penetration(model, data)
         mujoco.mj_getState(model, data, init[b], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-    targets = squeeze_targets(hand, obj, q, wrist, params.squeeze)[:, actuator_src]
+    mu = simulation_friction(model)
+    if params.squeeze_mode == "internal":
+        sq = internal_squeeze(hand, obj, mass, q, wrist, mu=mu, kp=params.kp, force_accel=params.force_accel,
+                              factor=params.squeeze_factor, p_world_contact=p_world_contact,
+                              R_world_contact=R_world_contact)
+        q_squeeze, internal_force, unresisted, clipped = sq.targets, sq.f_int, sq.unresisted, sq.clipped
+    else:
+        q_squeeze = squeeze_targets(hand, obj, q, wrist, params.squeeze)
+        internal_force = unresisted = clipped = None
+    targets = q_squeeze[:, actuator_src]
+    obj_geom = model.geom("object").id
+    tip_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{f}_tip") for f in hand.finger_names])
 
     spec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     nctrl = model.nu + 6 * model.nbody
@@ -309,9 +550,14 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     p0, quat0 = object_pose(init)
     p_sq, _ = object_pose(squeezed)
     squeeze_penetration = np.zeros(n)
+    squeeze_force = np.zeros((n, hand.n_fingers))
+    squeeze_use = np.zeros(n)
     for b in range(n):
         mujoco.mj_setState(model, data, squeezed[b], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        data.ctrl[:] = targets[b]  # the squeeze's controls (rollout leaves another grasp's in data)
+        data.xfrc_applied[:] = 0.0
         squeeze_penetration[b] = _deepest_penetration(model, data)
+        squeeze_force[b], squeeze_use[b] = _fingertip_forces(model, data, tip_geoms, obj_geom, mu)
 
     # the six pushes of every grasp in one batch: force m a u, u in {N}, as seen in {W}
     force_world = float(mass) * params.force_accel * _DIRECTION_VECTORS  # (6, 3)
@@ -330,7 +576,8 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     return PhysicsReport(displacement, rotation, ok, ok.all(axis=1), np.linalg.norm(p_sq - p0, axis=-1),
                          initial_penetration, squeeze_penetration,
                          {"setup_s": t_setup, "simulate_s": t_total - t_setup, "total_s": t_total,
-                          "steps": sim_steps, "threads": threads}, max_speed, unstable)
+                          "steps": sim_steps, "threads": threads}, max_speed, unstable,
+                         squeeze_force, squeeze_use, internal_force, unresisted, clipped)
 
 
 def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) -> dict:
@@ -340,10 +587,16 @@ def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) ->
       order: optional indices of the grasps by rank (best first) for the best-k pass rate.
     """
     n = int(report.success.shape[0])
+    if params.squeeze_mode == "internal":
+        squeeze = (f"internal: servo torques Jᵀ f_int, f_int = {params.squeeze_factor:g} x ½ Σ_k f_k* of the six "
+                   "pushes' exact-cone GFO, G f_int = 0")
+    else:
+        squeeze = f"normal: fingertips {params.squeeze} m along the inward normal"
     out = {
         "protocol": (f"gravity off; force m x {params.force_accel} m/s² along ±x, ±y, ±z of the world frame, "
-                     f"{params.force_time} s each after a {params.squeeze_time} s squeeze ({params.squeeze} m, servo kp "
-                     f"{params.kp} N m/rad, elliptic cones); success: "
+                     f"{params.force_time} s each after a {params.squeeze_time} s squeeze ({squeeze}; servo kp "
+                     f"{params.kp} N m/rad, elliptic cones, impratio {params.impratio:g}, {params.noslip_iterations} no-slip "
+                     "iterations); success: "
                      f"object moves < {params.max_displacement} m and turns < {np.rad2deg(params.max_rotation):.1f}° "
                      "in all six (DexGraspBench/BODex)"),
         "simulator": f"C MuJoCo {mujoco.__version__}, mujoco.rollout ({report.timings['threads']} threads)",
@@ -362,6 +615,7 @@ def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) ->
         "rotation_rad": {"median": float(np.median(report.rotation)) if n else None,
                          "max": float(np.max(report.rotation)) if n else None},
         "squeeze_displacement_m_max": float(np.max(report.squeeze_displacement)) if n else None,
+        "squeeze": _squeeze_summary(report, params),
         "penetration_m": {
             "initial_max": float(np.max(report.initial_penetration)) if n else None,
             "initial_median": float(np.median(report.initial_penetration)) if n else None,
@@ -375,4 +629,31 @@ def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) ->
         top = np.asarray(order[:k], dtype=int)
         out["best_k"] = {"k": k, "success": int(report.success[top].sum()),
                          "success_rate": float(report.success[top].mean()) if k else None}
+    return out
+
+
+def _squeeze_summary(report: PhysicsReport, params: PhysicsParams) -> dict:
+    """The squeeze block of :func:`physics_summary`: mode, the object's movement in the squeeze,
+    the fingertip forces it produced in MuJoCo and, for the internal squeeze, the commanded ones."""
+    n = int(report.success.shape[0])
+
+    def stats(x):
+        x = np.asarray(x, np.float64)
+        return {"median": float(np.median(x)), "max": float(np.max(x))} if x.size else {"median": None, "max": None}
+
+    out = {"mode": params.squeeze_mode,
+           "factor": params.squeeze_factor if params.squeeze_mode == "internal" else None,
+           "depth_m": params.squeeze if params.squeeze_mode == "normal" else None,
+           "displacement_m": stats(report.squeeze_displacement)}
+    if report.squeeze_force is not None:
+        out["fingertip_normal_force_N"] = stats(report.squeeze_force)
+        out["grasp_total_normal_force_N"] = stats(np.sum(report.squeeze_force, axis=1)) if n else stats([])
+        out["friction_use_max"] = float(np.max(report.squeeze_friction_use)) if n else None
+    if report.internal_force is not None:
+        fn = np.asarray(report.internal_force)[:, 0::3]
+        out["commanded_normal_force_N"] = stats(fn)
+        out["grasps_with_unresisted_push"] = int(np.any(report.unresisted, axis=1).sum())
+        out["unresisted_per_direction"] = {d: int(report.unresisted[:, k].sum()) for k, d in enumerate(DIRECTIONS)}
+    if report.squeeze_clipped is not None:
+        out["clipped_at_joint_limit"] = int(np.sum(report.squeeze_clipped))
     return out
