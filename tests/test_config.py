@@ -111,3 +111,33 @@ def test_cli_config_error_exits_2_with_one_line(tmp_path):
 
     assert cli.main(["sweep", "--lanes", "-1", "--out", str(tmp_path / "o")]) == 2
     assert not (tmp_path / "o").exists()
+
+
+def test_a_binary_or_unreadable_file_is_a_config_error_naming_it(tmp_path):
+    """Issue 40: a non-UTF-8 file raised UnicodeDecodeError ("'utf-8' codec can't decode byte ...")
+    with no file name; /proc/self/mem is a file whose read fails (EIO)."""
+    path = tmp_path / "binary.toml"
+    path.write_bytes(b"\xff\xfe\x00\x81[problem]\n")
+    with pytest.raises(ConfigError, match=r"binary\.toml: not a text file \(byte 0 is not UTF-8"):
+        load_config(path)
+    with pytest.raises(ConfigError, match=r"^/proc/self/mem: unreadable"):
+        load_config("/proc/self/mem")
+
+
+@pytest.mark.parametrize("position", [[5.0, 0.0, 0.0], [0.0, 0.0, 150.0], [-1.5, 1.5, 0.5]])
+def test_an_object_far_from_the_hand_is_rejected_by_the_sweep_as_by_grasp(tmp_path, capsys, position):
+    """Issue 40: `graspjax grasp` rejected an object 5 m away, `graspjax sweep` ran it (its free
+    wrist follows the object); both name object.position now."""
+    path = tmp_path / "far.toml"
+    path.write_text(f"[object]\nposition = {position}\n")
+    with pytest.raises(ConfigError, match=r"far\.toml: object\.position: out of the hand's reach: the object is .* m "
+                                          r"from the world origin"):
+        load_config(path)
+    from graspjax import cli
+
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "object.position: out of the hand's reach" in err and not (tmp_path / "o").exists()
+    near = tmp_path / "near.toml"
+    near.write_text("[object]\nposition = [0.3, -0.2, 0.5]\n")  # anywhere near the origin is fine
+    assert load_config(near).object.position == (0.3, -0.2, 0.5)

@@ -1,11 +1,15 @@
-"""Fuzzing the config loader and the command line (issue 7): every malformed input ends with
-exit 0 or 2 and a one-line message -- never a traceback, another exit code or a hang.
+"""Fuzzing the config loader and the command line (issues 7 and 40): every malformed input ends
+with exit 0 or 2 and a one-line message -- never a traceback, another exit code or a hang.
 
 In-process (``cli.main`` with stderr captured), from a fixed seed: mutated copies of the shipped
-configurations, every key given values of the wrong type or impossible values, structural TOML
-oddities, random command lines of every subcommand and random sweep directories for
-``--resume``, ``improve`` and ``evaluate``. Sweeps are only validated (``--print-config``), never
-run. The number of inputs tried is printed (``pytest -s``) and checked against a floor.
+configurations (some no longer UTF-8), every key given values of the wrong type or impossible
+values, structural TOML oddities, random command lines of every subcommand and flag (``grasp
+--reproduction``, ``sweep --devices/--sharding/--lanes``, ``improve --method``, ``evaluate --all``,
+abbreviated and unknown flags, commands that do not exist), binary, empty and directory
+"configurations", impossible output paths, random sweep directories for ``--resume``,
+``improve`` and ``evaluate``, and a valid sweep directory another process holds locked. Sweeps
+are only validated (``--print-config``) or refused, never run. The number of inputs tried is
+printed (``pytest -s``) and checked against a floor.
 """
 import contextlib
 import io
@@ -37,8 +41,11 @@ STRUCTURAL = ["", "\n\n", "# only a comment\n", "x = 1\n", "[problem]\n[problem]
               "[problem]\nformulation = 'joint' 'x'\n", "[sweep]\nrestarts = 10000000000\n", "[solver]\ninner_iterations = 10000000\n",
               "[hand]\nsynergies = '/nonexistent.csv'\n[problem]\nformulation = 'synergy'\n", "\x00\x01\x02",
               "[object]\nradius = 5.0\n", "[object]\nradius = 0.02\ntype = 'sphere'\nsemi_axes = [0, 0, 0]\n",
-              "[sweep]\nstandoff = [0.5, 0.6]\n", "[contact]\ngravity = [0, 0, 0]\n", "[task]\nforce_directions = [[0,0,0,0,0,0]]\n"]
-MUTATION_ALPHABET = list("[]{}=\"',.#-+_ \n\t0123456789eEnaitfruxyz") + ["\\", "\u00e9", "\x00", "inf", "nan", "1e999"]
+              "[sweep]\nstandoff = [0.5, 0.6]\n", "[contact]\ngravity = [0, 0, 0]\n", "[task]\nforce_directions = [[0,0,0,0,0,0]]\n",
+              "\udcff\udcfe[problem]\n", "[problem]\nlabel = '\udc81'\n",  # not UTF-8 (written with surrogatepass)
+              "[object]\nposition = [5.0, 0.0, 0.0]\n", "[object]\nposition = [0.0, 0.0, 150.0]\n"]
+MUTATION_ALPHABET = list("[]{}=\"',.#-+_ \n\t0123456789eEnaitfruxyz") + ["\\", "\u00e9", "\x00", "inf", "nan", "1e999",
+                                                                        "\udcff"]
 
 
 class Hang(Exception):
@@ -156,37 +163,45 @@ def random_argv(rng, tmp_path, dirs):
     def pick(seq):
         return seq[int(rng.integers(len(seq)))]
 
-    cmd = pick(["sweep", "sweep", "grasp", "grasp", "mjcf", "improve", "evaluate", "", "swep", "--help", "-x"])
+    odd_files = [str(tmp_path / "binary.toml"), str(tmp_path / "empty.toml"), str(tmp_path), "/proc/self/mem"]
+    cmd = pick(["sweep", "sweep", "grasp", "grasp", "mjcf", "improve", "evaluate", "", "swep", "--help", "-x",
+                "report", "--reproduction"])
     if cmd == "sweep":
         argv = ["sweep"]
-        if rng.random() < 0.3:
-            argv.append(pick([str(CONFIGS / "default.toml"), str(tmp_path / "nope.toml"), str(tmp_path), ""]))
-        for flag, values in (("--restarts", INTS), ("--seed", INTS), ("--chunk", INTS)):
-            if rng.random() < 0.5:
+        if rng.random() < 0.4:
+            argv.append(pick([str(CONFIGS / "default.toml"), str(tmp_path / "nope.toml"), "", *odd_files]))
+        for flag, values in (("--restarts", INTS), ("--seed", INTS), ("--chunk", INTS), ("--lanes", INTS),
+                             ("--devices", ["all", "0", "-1", "1", "2", "99", "x", "", "1.5"]),
+                             ("--sharding", ["replicas", "spmd", "mesh", ""])):
+            if rng.random() < (0.5 if flag in ("--restarts", "--seed", "--chunk") else 0.2):
                 argv += [flag, pick(values)]
         if rng.random() < 0.2:
             argv += ["--resume", pick(dirs)]
-        for flag in ("--thesis-constraints", "--no-history", "--no-plots", "--no-contact-check", "--bogus"):
-            if rng.random() < 0.15:
+        for flag in ("--thesis-constraints", "--no-history", "--no-plots", "--no-contact-check", "--bogus",
+                     "--restart", "--print-conf", "--no-compile-cache"):
+            if rng.random() < 0.1:
                 argv.append(flag)
         if rng.random() < 0.3:
-            argv += ["--out", pick([str(tmp_path / "o"), str(tmp_path / "file.txt"), ""])]
+            argv += ["--out", pick([str(tmp_path / "o"), str(tmp_path / "file.txt"), str(tmp_path / "file.txt" / "sub"),
+                                    "/proc/graspjax_fuzz", ""])]
         return argv + ["--print-config"] if "--resume" not in argv or rng.random() < 0.5 else argv
     if cmd == "grasp":
         argv = ["grasp"]
-        if rng.random() < 0.2:
+        if rng.random() < 0.3:
             argv.append(pick([str(CONFIGS / "grasps" / "grasp_sphere_4cm.toml"), str(tmp_path / "nope.toml"),
-                              str(CONFIGS / "default.toml")]))
+                              str(CONFIGS / "default.toml"), *odd_files]))
         for flag in ("--mu", "--fingertip-radius"):
             if rng.random() < 0.6:
                 argv += [flag, pick(FLOATS)]
-        if rng.random() < 0.3:
-            argv.append("--json")
+        for flag in ("--json", "--reproduction", "--repro"):
+            if rng.random() < 0.3:
+                argv.append(flag)
         return argv
     if cmd == "mjcf":
         argv = ["mjcf"]
         if rng.random() < 0.9:
-            argv += ["--out", pick([str(tmp_path / "h.xml"), str(tmp_path / "no" / "dir" / "h.xml"), str(tmp_path), ""])]
+            argv += ["--out", pick([str(tmp_path / "h.xml"), str(tmp_path / "no" / "dir" / "h.xml"), str(tmp_path), "",
+                                    "/proc/graspjax_fuzz.xml", str(tmp_path / "file.txt" / "h.xml")])]
         if rng.random() < 0.7:
             argv += ["--fingertip-radius", pick(FLOATS)]
         return argv
@@ -197,7 +212,9 @@ def random_argv(rng, tmp_path, dirs):
         if cmd == "improve" and rng.random() < 0.5:
             argv += ["--steps", pick(INTS)]
         if cmd == "improve" and rng.random() < 0.3:
-            argv += ["--method", pick(["sign", "line_search", "newton"])]
+            argv += ["--method", pick(["sign", "line_search", "newton", ""])]
+        if cmd == "evaluate" and rng.random() < 0.3:
+            argv.append(pick(["--all", "--al"]))
         return argv
     return [cmd] if cmd else []
 
@@ -237,19 +254,40 @@ def sweep_dirs(tmp_path):
 
 
 def test_fuzz_command_line(tmp_path, capsys):
+    from graspjax.cli.outdir import OutputLock
+
     rng = np.random.default_rng(SEED + 1)
     (tmp_path / "file.txt").write_text("not a directory")
+    (tmp_path / "binary.toml").write_bytes(b"\xff\xfe\x00\x81[problem]\x00" * 8)
+    (tmp_path / "empty.toml").write_text("# nothing\n")
     dirs = sweep_dirs(tmp_path)
-    tried = 0
+    locked = tmp_path / "locked"  # a complete sweep's files, held by "another process": refused, never run
+    locked.mkdir()
+    from graspjax.io.files import file_digest, savez_atomic, write_json_atomic
+
+    npz = savez_atomic(locked / "grasps.npz", q=np.zeros((1, 15)), wrist=np.zeros((1, 6)), feasible=np.ones(1, bool),
+                       objective=np.zeros(1))
+    write_json_atomic(locked / "summary.json", {"config": config_to_dict(SweepConfig()), "complete": True,
+                                                "best": {"restart": 0, "p_world_contact_m": [[0.02, 0, 0]] * 5,
+                                                         "wrist": [0.0] * 6},
+                                                "files": {"grasps.npz": file_digest(npz)}})
+    dirs.append(str(locked))
+    tried = locked_refused = 0
     codes = {0: 0, 2: 0}
-    for _ in range(220):
-        argv = random_argv(rng, tmp_path, dirs)
-        (tmp_path / "h.xml").unlink(missing_ok=True)
-        code, out, err = run(argv)
-        check_outcome(argv, code, out, err)
-        codes[code] += 1
-        if code == 2 and argv[:1] == ["mjcf"]:  # nothing written for a rejected input
-            assert not (tmp_path / "h.xml").exists(), argv
-        tried += 1
+    with OutputLock(locked, "sweep"):
+        for _ in range(260):
+            argv = random_argv(rng, tmp_path, dirs)
+            (tmp_path / "h.xml").unlink(missing_ok=True)
+            code, out, err = run(argv)
+            check_outcome(argv, code, out, err)
+            codes[code] += 1
+            if code == 2 and argv[:1] == ["mjcf"]:  # nothing written for a rejected input
+                assert not (tmp_path / "h.xml").exists(), argv
+            if argv[:2] in (["improve", str(locked)], ["evaluate", str(locked)]) and set(argv[2:]) <= {"--all"}:
+                assert "in use by graspjax sweep" in err, (argv, err)
+                locked_refused += 1
+            tried += 1
+    assert not pathlib.Path("/proc/graspjax_fuzz").exists() and (tmp_path / "file.txt").read_text() == "not a directory"
+    assert not any(p.name.endswith(".tmp") for p in tmp_path.rglob("*"))  # no temporary left anywhere
     print(f"\ncommand-line fuzzing: {tried} command lines, exit 0: {codes[0]}, exit 2: {codes[2]}, no traceback")
-    assert tried == 220 and codes[2] >= 100 and codes[0] >= 10
+    assert tried == 260 and codes[2] >= 120 and codes[0] >= 10 and locked_refused >= 1

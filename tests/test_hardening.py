@@ -1,10 +1,11 @@
-"""Hardening of the sweep (issue 7): no lost work, resumable, deterministic, fault-isolated.
+"""Hardening of the sweep (issues 7 and 40): no lost work, resumable, deterministic, fault-isolated.
 
 One small problem throughout -- the 4b joint formulation with the thesis' constraints (point
 fingertips, non-penetration off), 2 x 20 solver iterations, no history, chunks of 4 restarts
 -- so that every in-process sweep here shares one compilation. The interrupted sweep is a real
-``python -m graspjax sweep`` in a subprocess that gets a real SIGINT; it is started first and
-compiles on the second core while the in-process reference run compiles on the first.
+``python -m graspjax sweep`` in a subprocess that gets a real SIGINT while it sets up (it abandons
+the step in flight and exits within seconds); a SIGTERM after the first chunk (in-process) stops
+after that chunk. Deleted, corrupt and truncated chunk files are tried on copies of the latter.
 """
 import json
 import os
@@ -12,6 +13,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -81,52 +83,41 @@ def reference(workdir):
 @pytest.fixture(scope="module")
 def interrupted(workdir, reference):
     """``python -m graspjax sweep`` in a subprocess, sent a real SIGINT as soon as it announces
-    the sweep (before its first chunk is done). Returns (exit code, stderr, output dir)."""
+    the sweep (while it sets up and compiles: before its first chunk is done). Returns (exit code,
+    stderr, output dir, seconds from the signal to the exit)."""
     out = workdir / "interrupted"
     env = dict(os.environ, PYTHONUNBUFFERED="1", JAX_COMPILATION_CACHE_DIR=str(workdir / "jax_cache"))
     proc = subprocess.Popen([sys.executable, "-m", "graspjax", "sweep", str(workdir / "small.toml"), *FLAGS,
                              "--out", str(out)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
-    lines = []
+    lines, sent = [], None
     try:
         for line in proc.stderr:
             lines.append(line)
             if "restarts of" in line and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
+                sent = time.perf_counter()
         proc.wait(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
-    return proc.returncode, "".join(lines), out
+    return proc.returncode, "".join(lines), out, time.perf_counter() - sent
 
 
 def test_interrupted_sweep_resumes_to_bit_identical_results(interrupted, reference, capsys):
-    code, err, out = interrupted
+    code, err, out, seconds = interrupted
     assert code == 130, err  # 128 + SIGINT
-    assert "Traceback" not in err and "stopped by SIGINT after 4 of 8 restarts" in err, err
-    # the chunk in flight was finished and saved; the summary covers what is done, nothing else is written
+    assert "Traceback" not in err and "stopped by SIGINT before the first chunk finished" in err, err
+    # the first step was abandoned, not finished (issue 40: a chunk can take minutes): the process
+    # ended within seconds, the checkpoint is resumable, the summary says that nothing is done
+    assert seconds < 15.0, f"{seconds:.1f} s from SIGINT to the exit"
     manifest = json.loads((out / "checkpoint" / "manifest.json").read_text())
-    assert list(manifest["chunks"]) == ["0"] and manifest["n_chunks"] == 2
+    assert manifest["chunks"] == {} and manifest["n_chunks"] == 2
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["complete"] is False and summary["restarts"] == 4 and summary["restarts_requested"] == 8
-    assert sum(summary["status_counts"].values()) == 4
+    assert summary["complete"] is False and summary["restarts"] == 0 and summary["restarts_requested"] == 8
     assert not (out / "grasps.npz").exists()
     capsys.readouterr()
     assert cli.main(["evaluate", str(out)]) == 2  # an interrupted sweep is not read as a result
     assert "interrupted" in capsys.readouterr().err
-
-    # a corrupt chunk file is detected on resume, with the file named (on a copy)
-    broken = out.parent / "broken"
-    shutil.copytree(out, broken)
-    chunk = broken / "checkpoint" / "chunk_00000.npz"
-    data = bytearray(chunk.read_bytes())
-    data[len(data) // 2] ^= 0xFF
-    chunk.write_bytes(bytes(data))
-    assert cli.main(["sweep", "--resume", str(broken)]) == 2
-    msg = capsys.readouterr().err.strip().splitlines()[-1]
-    assert msg.startswith("graspjax: error: ") and "chunk_00000.npz" in msg and "corrupt" in msg
-    chunk.write_bytes(bytes(data[: len(data) // 3]))
-    assert cli.main(["sweep", "--resume", str(broken)]) == 2
-    assert "truncated" in capsys.readouterr().err
 
     # a checkpoint of another graspjax build (its source digest differs) is refused, not finished
     other = out.parent / "other_build"
@@ -164,12 +155,36 @@ def test_sigterm_stops_after_the_chunk_and_restores_the_handlers(workdir, refere
     assert cli.main(["sweep", str(workdir / "small.toml"), *FLAGS, "--out", str(out)]) == 143
     assert "stopped by SIGTERM after 4 of 8" in capsys.readouterr().err
     assert signal.getsignal(signal.SIGTERM) is before
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] is False and summary["restarts"] == 4 and sum(summary["status_counts"].values()) == 4
     # a fresh sweep into the interrupted directory would discard work: refused
     assert cli.main(["sweep", str(workdir / "small.toml"), "--out", str(out)]) == 2
     assert "--resume" in capsys.readouterr().err
     assert cli.main(["sweep", "--resume", str(out), "--seed", "1"]) == 2
     assert "drop --seed" in capsys.readouterr().err
     monkeypatch.undo()
+
+    # a corrupt chunk file is detected on resume, with the file and the fix named (on a copy)
+    broken = out.parent / "broken"
+    shutil.copytree(out, broken)
+    chunk = broken / "checkpoint" / "chunk_00000.npz"
+    data = bytearray(chunk.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    chunk.write_bytes(bytes(data))
+    assert cli.main(["sweep", "--resume", str(broken)]) == 2
+    msg = capsys.readouterr().err.strip().splitlines()[-1]
+    assert msg.startswith("graspjax: error: ") and "chunk_00000.npz" in msg and "corrupt" in msg
+    assert "delete it to have that chunk recomputed" in msg
+    chunk.write_bytes(bytes(data[: len(data) // 3]))
+    assert cli.main(["sweep", "--resume", str(broken)]) == 2
+    assert "truncated" in capsys.readouterr().err
+    # ... and the documented fix works (issue 40): the deleted chunk is recomputed, with a note
+    chunk.unlink()
+    assert cli.main(["sweep", "--resume", str(broken), "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert "graspjax: note: " in err and "chunk_00000.npz" in err and "computing them again" in err
+    assert (broken / "grasps.npz").read_bytes() == (reference / "grasps.npz").read_bytes()
+
     assert cli.main(["sweep", "--resume", str(out), "--no-plots"]) == 0
     assert (out / "grasps.npz").read_bytes() == (reference / "grasps.npz").read_bytes()
 
@@ -185,6 +200,34 @@ def test_same_config_and_seed_give_bit_identical_files(small_cfg, tmp_path):
         files.append((tmp_path / str(k) / "grasps.npz").read_bytes())
     assert files[0] == files[1]
     assert files[0] != files[2]
+
+
+def test_a_sweep_stopped_before_its_first_chunk_returns_zero_restarts_of_the_right_shapes(small_cfg):
+    """A stop flag that abandons steps in flight (StopOnSignals' ``immediate``), set from the start:
+    nothing is compiled or run, and the result holds zero restarts with every array shaped and
+    typed as a real sweep's (so summaries and resumes need no special case)."""
+
+    class AlreadyStopped:
+        immediate = True
+
+        def __call__(self):
+            return True
+
+    cfg = small_cfg.replace(sweep={"restarts": 4})
+    full = go.sweep(cfg, history=False)
+    empty = go.sweep(cfg, history=False, stop=AlreadyStopped())
+    assert not empty.complete and empty.best == -1 and empty.timings["compile_s"] == 0.0
+    for name, a in full._asdict().items():
+        if isinstance(a, np.ndarray):
+            b = getattr(empty, name)
+            assert b.shape == (0, *a.shape[1:]) and b.dtype == a.dtype, name
+    for name in full.checks._fields:
+        a, b = getattr(full.checks, name), getattr(empty.checks, name)
+        assert b.shape == (0, *a.shape[1:]) and b.dtype == a.dtype, name
+    with_history = go.sweep(cfg, history=True, stop=AlreadyStopped())
+    T = cfg.solver.outer_iterations * cfg.solver.inner_iterations
+    assert {k: v.shape for k, v in with_history.history.items()} == {k: (0, T) for k in with_history.history}
+    assert with_history.history_length.shape == (0,)
 
 
 def test_a_bad_lane_is_frozen_and_the_others_are_bit_identical(small_cfg, monkeypatch):

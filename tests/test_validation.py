@@ -162,4 +162,6 @@ def test_cli_rejects_a_bad_posture_csv_before_compiling(tmp_path, capsys):
     out = tmp_path / "out"
     assert cli.main(["sweep", str(tmp_path / "s.toml"), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1].startswith("graspjax: error: hand.synergies: ") and "p.csv:1" in err[-1] and not out.exists()
+    # one line naming the configuration, then the CSV and its line (issue 40), before the run's banner
+    assert len(err) == 1 and err[-1].startswith(f"graspjax: error: {tmp_path / 's.toml'}: hand.synergies: ")
+    assert "p.csv:1" in err[-1] and not out.exists()

@@ -1,14 +1,16 @@
 """The ``graspjax`` command line.
 
-    graspjax                       evaluate the built-in grasp and print a table
+    graspjax                       evaluate the built-in (collision-free) grasp and print a table
     graspjax grasp [FILE.toml]     evaluate a grasp (hand posture, wrist, object) from a file
+                                   (--reproduction: the thesis-mode built-in grasp)
     graspjax mjcf --out PATH       write the hand's MJCF (open it in the MuJoCo viewer)
     graspjax sweep [CONFIG.toml] [--restarts N] [--seed S] [--out DIR]
                                    batched random-restart grasp optimization (thesis ch. 4-6)
     graspjax improve DIR           sequential grasp improvement (ch. 7) from a sweep's best grasp
     graspjax evaluate DIR          physics validation (C MuJoCo, six pushes) of a sweep's grasps
 
-Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback).
+Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback); options
+are never abbreviated (``--restart 5`` is an error, not ``--restarts 5``).
 
 Compiled programs are kept in JAX's persistent compilation cache, so that a second ``graspjax
 sweep`` of the same problem and chunk size loads its solver instead of compiling it again
@@ -21,17 +23,62 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 
 from graspjax.cli.compile_cache import enable_compile_cache
-from graspjax.cli.grasp import UsageError, _load, _print_table, evaluate
-from graspjax.cli.sweep import _cmd_evaluate, _cmd_improve, _cmd_sweep, _setup_devices
+from graspjax.cli.grasp import (
+    COLLISION_FREE_GRASP,
+    REPRODUCTION_GRASP,
+    UsageError,
+    _load,
+    _print_table,
+    evaluate,
+)
+from graspjax.cli.outputs import _cmd_evaluate, _cmd_improve
+from graspjax.cli.sweep import _cmd_sweep, _setup_devices
+from graspjax.io.checkpoint import CheckpointNote
 from graspjax.model.hand import dlr_hit2
 from graspjax.verify.mjcf import write_hand_mjcf
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)  # --restart 5 is a typo, not --restarts 5
+        super().__init__(*args, **kwargs)
+
     def error(self, message):  # one line, exit 2
+        if message.startswith("unrecognized arguments: "):  # a close option name: say which
+            import difflib
+
+            parsers, known = [self], []
+            while parsers:
+                parser = parsers.pop()
+                for a in parser._actions:
+                    known += [o for o in a.option_strings if o.startswith("--")]
+                    if isinstance(a, argparse._SubParsersAction):
+                        parsers += list(a.choices.values())
+            for word in message.split(": ", 1)[1].split():
+                close = difflib.get_close_matches(word.split("=")[0], known, n=1, cutoff=0.75) if word.startswith("--") else []
+                if close:
+                    message += f" (did you mean {close[0]}?)"
+                    break
         self.exit(2, f"graspjax: error: {message}\n")
+
+
+def _os_error_message(exc: OSError) -> str:
+    """An OSError in one line naming its file, without Python's "[Errno N]" prefix."""
+    what = exc.strerror or str(exc) or type(exc).__name__
+    if exc.filename is not None:
+        return f"{exc.filename}: {what}" + (f" ({exc.filename2})" if getattr(exc, "filename2", None) else "")
+    return what
+
+
+def _show_note(message, category, filename, lineno, file=None, line=None, _show=warnings.showwarning):
+    """CheckpointNote warnings as one ``graspjax: note:`` line; others as Python shows them."""
+    if issubclass(category, CheckpointNote):
+        print(f"graspjax: note: {message}", file=sys.stderr, flush=True)
+    else:
+        _show(message, category, filename, lineno, file, line)
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -42,8 +89,12 @@ def _parser() -> argparse.ArgumentParser:
                     "else ~/.cache/graspjax/jax)")
     sub = ap.add_subparsers(dest="cmd")
     g = sub.add_parser("grasp", help="evaluate a grasp and print a table (default command)")
-    g.add_argument("file", nargs="?", help="TOML file with [hand], [object], [contact], [grasp] tables; "
-                   "missing entries take the built-in grasp's values")
+    g.add_argument("file", nargs="?", help="TOML file with [hand], [object], [contact], [grasp] tables; missing "
+                   "entries take the thesis-mode grasp's values (point fingertips); without a file: the built-in "
+                   "collision-free grasp")
+    g.add_argument("--reproduction", action="store_true",
+                   help="the thesis-mode built-in grasp instead (point fingertips, the thesis' constraints only: "
+                   "its links pass into the object, docs/model.md §5)")
     g.add_argument("--json", action="store_true", help="print the report as JSON")
     g.add_argument("--fingertip-radius", type=float, help="override hand.fingertip_radius [m]")
     g.add_argument("--mu", type=float, help="override contact.mu")
@@ -77,7 +128,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="skip the MJX contact check of the grasps (contact_check.enabled = false)")
     im = sub.add_parser("improve", help="run SGI (thesis ch. 7) from the best grasp of a sweep's output directory")
     im.add_argument("dir", help="a directory written by graspjax sweep")
-    im.add_argument("--method", choices=("sign", "line_search"), default="sign")
+    im.add_argument("--method", choices=("sign", "line_search"), default=None,
+                    help="sign (Alg. 2, the default) or line_search (backtracking steps); without it, line_search "
+                    "when the grasp is within one sign step of a joint limit (sign would stop at once)")
     im.add_argument("--steps", type=int, default=240, help="maximum SGI iterations")
     ev = sub.add_parser("evaluate", help="physics validation of a sweep's grasps in MuJoCo (six pushes, [physics] "
                         "table); results go into DIR/summary.json")
@@ -96,6 +149,12 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_note
+        return _main(args)
+
+
+def _main(args) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)  # the command line works in float64 throughout
@@ -119,7 +178,10 @@ def main(argv: list[str] | None = None) -> int:
             if not target.parent.is_dir():
                 raise UsageError(f"--out {args.out}: no such directory {target.parent}")
             hand = dlr_hit2(args.fingertip_radius)
-            path = write_hand_mjcf(target, hand)
+            try:
+                path = write_hand_mjcf(target, hand)
+            except OSError as exc:  # written atomically: nothing is left behind
+                raise UsageError(f"--out {args.out}: cannot write it ({exc.strerror or exc})") from None
             print(f"wrote {path}  (view: python -m mujoco.viewer --mjcf={path})")
             return 0
         if args.cmd == "sweep":
@@ -129,12 +191,20 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "evaluate":
             return _cmd_evaluate(args)
         file = getattr(args, "file", None)
-        cfg = _load(file)
+        reproduction = getattr(args, "reproduction", False)
+        # a file's missing entries keep taking the thesis-mode grasp's values (point fingertips: what
+        # configs/grasps/sgi_*.toml rely on); without a file, the collision-free grasp is shown
+        cfg = _load(file, REPRODUCTION_GRASP if reproduction or file is not None else COLLISION_FREE_GRASP)
+        overridden = False
         if getattr(args, "fingertip_radius", None) is not None:
             cfg["hand"]["fingertip_radius"] = args.fingertip_radius
+            overridden = True
         if getattr(args, "mu", None) is not None:
             cfg["contact"]["mu"] = args.mu
+            overridden = True
         rep = evaluate(cfg, source=file or "built-in grasp")
+        if file is None and not overridden:
+            rep["builtin"] = "reproduction" if reproduction else "collision-free"
         if getattr(args, "json", False):
             print(json.dumps(rep, indent=2))
         else:
@@ -143,10 +213,19 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("graspjax: interrupted (files already written are complete)", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # stdout closed early (graspjax | head): quietly, as Unix tools do
+        import os
+
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 141
     except (UsageError, ValueError, OSError) as exc:
         if args.debug:
             raise
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        msg = _os_error_message(exc) if isinstance(exc, OSError) else str(exc)
+        msg = msg.splitlines()[0] if msg else type(exc).__name__
         print(f"graspjax: error: {msg}", file=sys.stderr)
         return 2
     except Exception as exc:  # noqa: BLE001 - a bug, not bad input: one line, exit 1, --debug for the traceback

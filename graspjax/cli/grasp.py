@@ -45,8 +45,9 @@ from graspjax.verify import mjcf
 # fingertip signed distances from random starts, keeping fingertips off the caps and choosing a
 # large Ferrari-Canny ε). It
 # satisfies the thesis' constraints only -- its links pass into the object (the MuJoCo line of
-# the report says by how much): a reproduction-mode grasp, not a physically possible one.
-DEFAULT_GRASP: dict[str, Any] = {
+# the report says by how much): a reproduction-mode grasp, not a physically possible one, shown by
+# ``graspjax grasp --reproduction``.
+REPRODUCTION_GRASP: dict[str, Any] = {
     "hand": {"fingertip_radius": 0.0},
     "object": {"type": "cylinder", "radius": 0.02, "height": 0.15, "position": [0.0, 0.0, 0.0],
                "orientation": [0.0, 0.0, 0.0], "mass": 0.2},
@@ -59,6 +60,29 @@ DEFAULT_GRASP: dict[str, Any] = {
                   0.1820271989205448, 1.9772513511433614],
     },
 }
+
+DEFAULT_GRASP = REPRODUCTION_GRASP  # the name the tests of other modules import its values by
+
+# What a bare ``graspjax`` shows: a physically possible grasp of the same cylinder (weighing 2 N)
+# with the 10 mm fingertip spheres -- the best feasible grasp of ``graspjax sweep --restarts 6``
+# (the built-in default configuration: joint-angle formulation 4b, non-penetration on, seed 0;
+# restart 5, commit 8cc3983, float64, tests/data/grasp_cylinder_4cm_collision_free.json):
+# fingertips on the surface, every link, the palm and the fingers clear of the object and of each
+# other, the exact-cone optimal grasp force F* = 1.188072 N.
+COLLISION_FREE_GRASP: dict[str, Any] = {
+    "hand": {"fingertip_radius": 0.01},
+    "object": {"type": "cylinder", "radius": 0.02, "height": 0.15, "position": [0.0, 0.0, 0.0],
+               "orientation": [0.0, 0.0, 0.0], "mass": 0.2038735983690112},
+    "contact": {"mu": 0.8, "model": "hard", "gravity": [0.0, -9.81, 0.0], "cone_edges": 8},
+    "grasp": {
+        "q": [-0.2604386924795412, 0.089578699044829, 0.08777705946312948, 0.04367948275414754, 0.3600416783018293,
+              0.3018245558825109, 0.08662358988426527, 0.635639789640953, 0.10741324728060692, -0.2617891999247208,
+              0.9384746402728336, 0.5970102772580517, 0.2317045063503764, 0.6922299137388827, 0.08796985194492403],
+        "wrist": [0.11987418382535585, -0.049887807481717505, -0.13055402547711067,
+                  0.024829352591853832, -1.2929615408022146, -0.568957235799713],
+    },
+}
+COLLISION_FREE_F_STAR = 1.188072  # N, the GFO optimum at its contacts (from the sweep that found it)
 
 _SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
     "hand": {"fingertip_radius": (int, float)},
@@ -76,9 +100,10 @@ class UsageError(ValueError):
     """Bad command-line or file input: reported in one line, exit status 2."""
 
 
-def _merge(source: str, user: dict) -> dict:
-    """Overlay a user's grasp file on the defaults, rejecting unknown tables and keys."""
-    out = json.loads(json.dumps(DEFAULT_GRASP))
+def _merge(source: str, user: dict, base: dict | None = None) -> dict:
+    """Overlay a user's grasp file on ``base`` (default :data:`REPRODUCTION_GRASP`), rejecting
+    unknown tables and keys."""
+    out = json.loads(json.dumps(REPRODUCTION_GRASP if base is None else base))
     for table, values in user.items():
         if table not in _SCHEMA:
             raise UsageError(f"{source}: unknown table [{table}] (known: {', '.join(_SCHEMA)})")
@@ -97,17 +122,31 @@ def _merge(source: str, user: dict) -> dict:
     return out
 
 
-def _load(path: str | None) -> dict:
-    if path is None:
-        return json.loads(json.dumps(DEFAULT_GRASP))
+def read_toml(path, error=ValueError) -> dict:
+    """The tables of a TOML file, every failure an ``error`` naming the file in one line: missing,
+    a directory, unreadable, not UTF-8 text (a binary file), not valid TOML."""
     try:
         with open(path, "rb") as fh:
-            user = tomllib.load(fh)
+            return tomllib.load(fh)
     except FileNotFoundError:
-        raise UsageError(f"{path}: no such file") from None
+        raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a directory, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a text file (byte {exc.start} is not UTF-8; a TOML file is UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:
-        raise UsageError(f"{path}: not valid TOML ({exc})") from None
-    return _merge(path, user)
+        raise error(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise error(f"{path}: unreadable ({exc.strerror or exc})") from None
+
+
+def _load(path: str | None, base: dict | None = None) -> dict:
+    """The grasp of a file overlaid on ``base``, or ``base`` itself (default: :data:`REPRODUCTION_GRASP`,
+    the library's long-standing default; ``graspjax`` passes :data:`COLLISION_FREE_GRASP`)."""
+    base = REPRODUCTION_GRASP if base is None else base
+    if path is None:
+        return json.loads(json.dumps(base))
+    return _merge(path, read_toml(path, UsageError), base)
 
 
 def evaluate(cfg: dict, source: str = "grasp") -> dict:
@@ -230,15 +269,23 @@ def _mujoco_penetration(hand, obj, q, wrist) -> dict:
                 worst_obj, worst_obj_pair = float(con.dist), pair
         elif con.dist < worst_hand:
             worst_hand, worst_hand_pair = float(con.dist), pair
-    return {"deepest_link_object_penetration_m": -worst_obj, "link_object_pair": worst_obj_pair,
-            "deepest_hand_hand_penetration_m": -worst_hand, "hand_hand_pair": worst_hand_pair}
+    return {"deepest_link_object_penetration_m": max(0.0, -worst_obj), "link_object_pair": worst_obj_pair,
+            "deepest_hand_hand_penetration_m": max(0.0, -worst_hand), "hand_hand_pair": worst_hand_pair}
 
 
 def _print_table(rep: dict) -> None:
     o = rep["object"]
     sizes = ", ".join(f"{k} {o[k]}" for k in ("radius", "height", "half_extents", "semi_axes") if k in o)
-    print(f"{rep['hand']} grasp of a {o['type']} ({sizes} m, mass {o['mass']} kg), "
+    print(f"{rep['hand']} grasp of a {o['type']} ({sizes} m, mass {o['mass']:.4g} kg), "
           f"mu {rep['mu']}, {rep['contact_model']}-finger contacts, fingertip radius {rep['fingertip_radius_m']} m")
+    builtin = rep.get("builtin")
+    if builtin == "collision-free":
+        print(f"the built-in grasp: collision-free, found by the default sweep (6 restarts, seed 0); its optimal "
+              f"grasp force F* = {COLLISION_FREE_F_STAR:.4f} N; "
+              "graspjax grasp --reproduction shows the thesis-mode one")
+    elif builtin == "reproduction":
+        print("the built-in reproduction-mode grasp: the thesis' constraints only, point fingertips "
+              "(links may enter the object)")
     print()
     print(f"{'finger':8s} {'q0':>8s} {'q1':>8s} {'q2':>8s}   {'tip x':>9s} {'tip y':>9s} {'tip z':>9s}   {'dist to surface':>15s}  limits")
     for f in rep["fingers"]:
@@ -251,8 +298,10 @@ def _print_table(rep: dict) -> None:
     m = rep["metrics"]
     lines = [
         ("F  at the min-norm force f = G†(-w) (eq. 2.29, 4.1 with λ = 0)", f"{m['F_min_norm_force_N']:.4f} N"),
-        ("   that force inside the friction cones (eq. 2.25)", "yes" if m["min_norm_force_in_cones"] else "no"),
-        ("M  manipulability sqrt(det J Jᵀ) (eq. 2.35)", f"{m['M']:.4e}"),
+        ("   that force inside the friction cones (eq. 2.25)", "yes" if m["min_norm_force_in_cones"] else
+         "no (internal forces are needed: see force closure)"),
+        ("M  manipulability sqrt(det J Jᵀ) (eq. 2.35)",
+         f"{m['M']:.4e} m¹⁵ (J maps rad to m: small in SI units)" if m["M"] > 0 else f"{m['M']:.4e}"),
         ("Q  joint-limit distance (eq. 2.36)", f"{m['Q']:.4f}"),
         ("rank G (eq. 2.19)", f"{m['rank_G']}"),
         ("Ferrari-Canny ε (8-edge cones, torque / max |c - cm|)",
@@ -270,3 +319,5 @@ def _print_table(rep: dict) -> None:
         print(f"{a:{width}s}  {b}")
     if mj["deepest_link_object_penetration_m"] > 1e-4 or mj["deepest_hand_hand_penetration_m"] > 1e-4:
         print("\nNote: links penetrate -- this grasp satisfies the thesis' constraints only (reproduction mode).")
+    elif rep["fingertip_radius_m"] > 0:
+        print("\nNo link, palm or finger enters the object or another finger (MuJoCo): a grasp the hand can make.")

@@ -1,10 +1,11 @@
-"""``graspjax sweep``, ``graspjax improve`` and ``graspjax evaluate``: the sweep with its progress
-bar, resume and closing table, sequential grasp improvement from a sweep's best grasp, and the
-physics validation of a sweep's grasps.
+"""``graspjax sweep``: the sweep with its progress bar, devices, output directory and its lock,
+signals, resume and closing table (``improve`` and ``evaluate``, the commands on a sweep's
+output directory, are in :mod:`graspjax.cli.outputs`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pathlib
 import sys
@@ -12,29 +13,31 @@ import sys
 import numpy as np
 
 from graspjax.cli.grasp import UsageError
-from graspjax.io.checkpoint import ChunkStore, StopOnSignals
+from graspjax.cli.outdir import OutputLock, prepare_output_dir
+from graspjax.io.checkpoint import Abandoned, ChunkStore, StopOnSignals, call_stoppable
 from graspjax.io.config import (
     MAX_RESTARTS,
     config_from_dict,
+    config_to_dict,
     config_to_toml,
     load_config,
 )
 from graspjax.io.files import (
     CheckpointError,
-    savez_atomic,
-    to_jsonable,
     write_json_atomic,
 )
 from graspjax.io.plots import render_scene_png
-from graspjax.io.results import load_sweep_outputs, sweep_summary, write_sweep_outputs
+from graspjax.io.results import (
+    environment_info,
+    sweep_summary,
+    write_sweep_outputs,
+)
 from graspjax.model.hand import FINGER_NAMES
-from graspjax.model.objects import surface_coordinates
+from graspjax.model.synergies import load_synergies
 from graspjax.optimize.checks import CHECK_TOL
-from graspjax.optimize.improvement import improve
-from graspjax.optimize.problem import COMPONENTS, build_problem
+from graspjax.optimize.problem import COMPONENTS
 from graspjax.optimize.sharding import initialize_distributed, request_cpu_devices
 from graspjax.optimize.sweep import GraspStatus, sweep
-from graspjax.verify import mjx_check, physics
 from graspjax.verify.contact_check import apply_contact_check
 
 
@@ -137,24 +140,100 @@ def _resume_settings(args):
 
 def _setup_devices(args) -> None:
     """--devices and --distributed, before JAX starts its backends."""
+    args.cpu_devices = None
     if args.devices is not None:
-        # a CPU has one JAX device unless told otherwise: one per requested device (per usable
-        # core for "all"); GPUs are unaffected, a device count set in XLA_FLAGS stands. The
-        # helper validates the count too, before anything starts
-
+        # a CPU has one JAX device unless told otherwise: one per requested device, at most one
+        # per usable core (more only compile and hold more copies of the program); GPUs are
+        # unaffected, a device count set in XLA_FLAGS stands. The helper validates the count too,
+        # before anything starts
         try:
-            request_cpu_devices(args.devices)
+            args.cpu_devices = request_cpu_devices(args.devices, cap_at_cores=True)
         except ValueError as e:
             raise UsageError(f"--{e}") from None
     if args.distributed:
         initialize_distributed()
 
 
+def _devices_to_use(args, restarts: int, chunk: int | None):
+    """The --devices value for sweep(), capped at the devices JAX sees (with a warning), and a note
+    when there are fewer chunks than devices (the sweep then runs on as many devices as chunks)."""
+    if args.devices is None:
+        return None
+    import jax
+
+    from graspjax.optimize.sharding import usable_cores
+
+    devices = jax.devices()
+    platform = devices[0].platform
+    if args.devices == "all":
+        count = len(devices)
+    else:
+        count = int(args.devices)
+        if count > len(devices):
+            import os
+
+            if platform != "cpu":
+                why = f"JAX sees {len(devices)} {platform} device(s)"
+            elif "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", ""):
+                why = f"XLA_FLAGS makes {len(devices)} CPU devices"
+            else:
+                why = (f"this CPU has {usable_cores()} usable core(s), and it gets at most one JAX device per core (more "
+                       "only compile and hold more copies of the program; XLA_FLAGS="
+                       f"--xla_force_host_platform_device_count={count} makes {count})")
+            print(f"graspjax sweep: warning: --devices {count}: {why}; using {len(devices)}", file=sys.stderr)
+            count = len(devices)
+    chunk = min(restarts, 256) if chunk is None else min(chunk, restarts)
+    n_chunks = -(-restarts // chunk)
+    if n_chunks < count and jax.process_count() == 1:
+        print(f"graspjax sweep: note: {restarts} restarts make {n_chunks} chunk(s) of {chunk}: running on {n_chunks} "
+              f"of {count} devices (--chunk sets the restarts per chunk and device)", file=sys.stderr)
+    return "all" if args.devices == "all" else count
+
+
+def _config_is_empty(path) -> bool:
+    """True for a TOML file without a single table or key (empty, or only comments)."""
+    import tomllib
+
+    try:
+        with open(path, "rb") as fh:
+            return not tomllib.load(fh)
+    except (OSError, ValueError):
+        return False
+
+
+def _load_sweep_config(path):
+    """load_config, with a binary or unreadable file reported in one line naming it."""
+    try:
+        return load_config(path)
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{path}: not a text file (byte {exc.start} is not UTF-8; a TOML file is UTF-8 text)") from None
+    except OSError as exc:
+        raise UsageError(f"{path}: unreadable ({exc.strerror or exc})") from None
+
+
+def _incomplete_summary(result, out: pathlib.Path) -> dict:
+    """summary.json of a stopped sweep (``complete: false``, the restarts done, the command to
+    resume); for zero restarts done, the configuration and the counts only."""
+    if len(result.objective):
+        summary = sweep_summary(result)
+    else:
+        summary = {"config": config_to_dict(result.config), **environment_info(), "timings_s": result.timings,
+                   "restarts": 0, "restarts_requested": int(result.config.sweep.restarts)}
+    summary["complete"] = False
+    summary["resume"] = f"graspjax sweep --resume {out}"
+    return summary
+
+
 def _cmd_sweep(args) -> int:
     if args.resume is not None:
         cfg, chunk, history, out = _resume_settings(args)
+        source = str(out / "checkpoint" / "manifest.json")
     else:
-        cfg = load_config(args.config)
+        cfg = _load_sweep_config(args.config)
+        source = args.config
+        if args.config is not None and _config_is_empty(args.config):
+            print(f"graspjax sweep: note: {args.config} is empty (no tables): running the built-in default "
+                  "configuration (graspjax sweep --print-config shows it)", file=sys.stderr)
         over = {}
         if args.restarts is not None:
             if args.restarts < 1:
@@ -178,39 +257,71 @@ def _cmd_sweep(args) -> int:
             cfg = cfg.replace(problem={"non_penetration": False, "label": (cfg.problem.label or cfg.problem.formulation)
                                        + " [thesis constraints]"}, hand={"fingertip_radius": 0.0})
         chunk, history = args.chunk, not args.no_history
+        if args.out is not None and args.out == "":
+            raise UsageError("--out '': expected a directory path")
         out = pathlib.Path("sweep_out" if args.out is None else args.out)
     if args.print_config:
         print(config_to_toml(cfg))
         return 0
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a directory")
+    synergies = None
+    if cfg.problem.formulation == "synergy":  # the posture CSV, before anything is announced or compiled
+        try:
+            synergies = load_synergies(cfg.hand.synergies, cfg.hand.n_synergies)
+        except ValueError as exc:
+            raise UsageError(f"{source or 'the built-in default'}: {exc}") from None
+    devices = _devices_to_use(args, cfg.sweep.restarts, chunk)
+    import jax
 
-    if args.resume is None and (out / "checkpoint" / "manifest.json").exists():
-        raise UsageError(f"--out {out}: holds an interrupted sweep; continue it with graspjax sweep --resume {out}, "
-                         f"or remove {out / 'checkpoint'} to start over")
-    # SIGINT/SIGTERM during the sweep: finish the chunk in flight (it is saved), write the summary
-    # of the restarts done, exit 128 + signal; graspjax sweep --resume DIR continues
-    with StopOnSignals() as stop:
+    writer = jax.process_index() == 0  # several hosts: process 0 writes the outputs
+    if writer:
+        prepare_output_dir(out, "--resume" if args.resume is not None else "--out")
+    lock = OutputLock(out, "sweep", "--resume" if args.resume is not None else "--out") if writer \
+        else contextlib.nullcontext()
+    # SIGINT/SIGTERM during the sweep: the chunk in flight is abandoned (it is recomputed on
+    # resume), the finished ones are saved, the summary of those is written, exit 128 + signal;
+    # graspjax sweep --resume DIR continues. The output directory is locked throughout
+    with lock, StopOnSignals() as stop:
+        if args.resume is None and (out / "checkpoint" / "manifest.json").exists():
+            raise UsageError(f"--out {out}: holds an interrupted sweep; continue it with graspjax sweep --resume {out}, "
+                             f"or remove {out / 'checkpoint'} to start over")
         what = f"the sweep in {out}" if args.resume is not None else (args.config or "the built-in default")
         print(f"graspjax sweep: {cfg.sweep.restarts} restarts of {what} "
               "(the first batch includes JAX compilation)", file=sys.stderr, flush=True)
-        result = sweep(cfg, history=history, chunk=chunk, progress=_Progress(), checkpoint=out / "checkpoint",
-                       stop=stop, devices=args.devices, sharding=args.sharding)
-    import jax
+        try:
+            return _run_sweep(args, cfg, chunk, history, out, synergies, devices, stop, writer)
+        except KeyboardInterrupt:
+            print(f"graspjax sweep: stopped at once by a second signal; the finished chunks are in {out / 'checkpoint'}: "
+                  f"continue with graspjax sweep --resume {out}", file=sys.stderr)
+            raise
 
-    if jax.process_index() != 0:  # several hosts: process 0 writes the outputs
+
+def _run_sweep(args, cfg, chunk, history, out, synergies, devices, stop, writer) -> int:
+    result = sweep(cfg, history=history, chunk=chunk, progress=_Progress(), checkpoint=out / "checkpoint",
+                   stop=stop, devices=devices, sharding=args.sharding, synergies=synergies)
+    if not writer:
         return 0
-    if not result.complete:
-        summary = sweep_summary(result)
-        summary["resume"] = f"graspjax sweep --resume {out}"
-        path = write_json_atomic(out / "summary.json", summary)
-        print(f"graspjax sweep: stopped by {stop.name} after {len(result.objective)} of {cfg.sweep.restarts} restarts "
-              f"(saved in {out / 'checkpoint'}, summary of those in {path}); continue with: graspjax sweep --resume {out}",
+    stage = None
+    if result.complete and not stop() and cfg.contact_check.enabled and not args.no_contact_check \
+            and cfg.hand.fingertip_radius > 0:
+        print("graspjax sweep: MJX contact check of every restart (includes its compilation)", file=sys.stderr)
+        try:
+            result = call_stoppable(lambda r=result: apply_contact_check(r), stop)
+        except Abandoned:
+            stage = "during the MJX contact check"
+    if not result.complete or stop():
+        path = write_json_atomic(out / "summary.json", _incomplete_summary(result, out))
+        done = len(result.objective)
+        if stage is None and result.complete:
+            stage = "before the outputs were written"
+        when = f"after all {done} restarts, {stage}" if stage else (
+            f"after {done} of {cfg.sweep.restarts} restarts" if done else "before the first chunk finished")
+        saved = (f"the finished chunks are saved in {out / 'checkpoint'}, a summary of them in {path}" if done else
+                 f"nothing was finished; {out / 'checkpoint'} holds the sweep's record")
+        print(f"graspjax sweep: stopped by {stop.name} {when} ({saved}); continue with: graspjax sweep --resume {out}",
               file=sys.stderr)
         return stop.exit_code
-    if cfg.contact_check.enabled and not args.no_contact_check and cfg.hand.fingertip_radius > 0:
-        print("graspjax sweep: MJX contact check of every restart (includes its compilation)", file=sys.stderr)
-        result = apply_contact_check(result)
     paths = write_sweep_outputs(out, result, plots=not args.no_plots)
     ChunkStore(out / "checkpoint", {}, 0).clear()  # the chunks are in grasps.npz now
     _print_sweep_table(result, paths)
@@ -224,109 +335,4 @@ def _cmd_sweep(args) -> int:
     if "best_scene" in paths and not args.no_plots:
         _, msg = render_scene_png(paths["best_scene"], out / "best_mujoco.png")
         print(f"{msg}: {out / 'best_mujoco.png'}" if msg.startswith("rendered") else msg)
-    return 0
-
-
-def _cmd_improve(args) -> int:
-    d = pathlib.Path(args.dir)
-    summary, _ = load_sweep_outputs(d)
-    if not summary.get("best"):
-        raise UsageError(f"{d}: the sweep found no feasible grasp to improve")
-    if args.steps < 1:
-        raise UsageError(f"--steps must be >= 1, got {args.steps}")
-    cfg = config_from_dict(summary["config"], str(d / "summary.json"))
-    if cfg.object.type not in ("cylinder", "sphere", "ellipsoid"):
-        raise UsageError(f"object.type {cfg.object.type!r}: SGI needs surface coordinates (cylinder, sphere, ellipsoid)")
-    prob = build_problem(cfg)
-    best = summary["best"]
-    try:
-        restart = int(best["restart"])
-        contacts = np.asarray(best["p_world_contact_m"], dtype=np.float64)
-        wrist = np.asarray(best["wrist"], dtype=np.float64)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise UsageError(f"{d / 'summary.json'}: best: not a grasp ({type(exc).__name__}: {exc})") from None
-    if contacts.shape != (prob.hand.n_fingers, 3) or wrist.shape != (6,) or not (
-            np.all(np.isfinite(contacts)) and np.all(np.isfinite(wrist))):
-        raise UsageError(f"{d / 'summary.json'}: best: expected finite p_world_contact_m (5, 3) and wrist (6,), got "
-                         f"shapes {contacts.shape} and {wrist.shape}")
-    best["restart"] = restart
-    coords = np.asarray(surface_coordinates(prob.obj, contacts))
-    p0 = np.concatenate([coords[:, 0], coords[:, 1], wrist])
-    res = improve(prob.hand, prob.obj, p0, mu=cfg.contact.mu, weights=(1.0, 0.3, 0.3), method=args.method,
-                     max_iterations=args.steps, gravity=cfg.contact.gravity)
-    h = res.history
-    rep = {"method": res.method, "from_restart": best["restart"], "iterations": res.iterations,
-           "stop_reason": res.stop_reason, "p_initial": p0, "p_final": res.p, "q_final_rad": res.q,
-           "history": h, "log_m_ref": res.log_m_ref,
-           "note": "SGI (thesis ch. 7, z = F + 0.3 M_ref/M + 0.3 Q) keeps the thesis' constraints (IK limits, finger "
-                   "order, force closure); it does not re-check non-penetration: a reproduction of ch. 7"}
-    path = write_json_atomic(d / "improve.json", rep)
-    print(f"SGI ({res.method}) from restart {best['restart']}: {res.iterations} steps, stopped: {res.stop_reason}")
-    print(f"  F {h['F'][0]:.5f} -> {h['F'][-1]:.5f} N,  M_ref/M {h['inv_M'][0]:.4f} -> {h['inv_M'][-1]:.4f},  "
-          f"Q {h['Q'][0]:.4f} -> {h['Q'][-1]:.4f}")
-    print(f"wrote {path}")
-    return 0
-
-
-def _cmd_evaluate(args) -> int:
-    """``graspjax evaluate DIR``: physics validation of a sweep's grasps, into DIR/summary.json."""
-    d = pathlib.Path(args.dir)
-    summary, grasps = load_sweep_outputs(d)
-    missing = [k for k in ("feasible", "q", "wrist", "objective") if k not in grasps]
-    if missing:
-        raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (no {', '.join(missing)})")
-    n = len(grasps["objective"])
-    if grasps["q"].shape != (n, 15) or grasps["wrist"].shape != (n, 6) or grasps["feasible"].shape != (n,):
-        raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (q {grasps['q'].shape}, wrist "
-                         f"{grasps['wrist'].shape}, feasible {grasps['feasible'].shape} for {n} restarts)")
-    cfg = config_from_dict(summary["config"], str(d / "summary.json"))
-    prob = build_problem(cfg)
-    feasible_analytic = np.asarray(grasps.get("feasible_analytic", grasps["feasible"]), bool)
-    passed = grasps.get("contact_passed")
-    if passed is None and cfg.hand.fingertip_radius > 0:
-        cc = cfg.contact_check
-        hm = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported, report_range=cc.report_range,
-                                     penetration_tol=cc.penetration_tol, tip_gap_tol=cc.tip_gap_tol)
-        passed = np.asarray(mjx_check.check_contacts(hm, prob.obj, grasps["q"], grasps["wrist"]).passed)
-    selected = np.arange(len(feasible_analytic)) if args.all else np.flatnonzero(feasible_analytic)
-    if selected.size == 0:
-        raise UsageError(f"{d}: no analytically feasible grasp to simulate (use --all to simulate every restart)")
-    print(f"graspjax evaluate: simulating {selected.size} grasps x 6 pushes in C MuJoCo", file=sys.stderr)
-    rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, grasps["q"][selected], grasps["wrist"][selected],
-                                  cfg.physics)
-    order = np.argsort(grasps["objective"][selected], kind="stable")  # best first, positions in `selected`
-    block = physics.physics_summary(rep, cfg.physics, order=order)
-    block["selection"] = "every restart" if args.all else "analytically feasible restarts"
-    block["restarts"] = selected
-    if passed is not None:
-        mjx_ok = np.asarray(passed, bool)[selected]
-        both = mjx_ok & rep.success
-        k = min(cfg.physics.best_k, selected.size)
-        block["mjx_pass"] = int(mjx_ok.sum())
-        block["mjx_and_physics_pass"] = int(both.sum())
-        block["mjx_and_physics_rate"] = float(both.mean())
-        block["best_k"]["mjx_and_physics_success"] = int(both[order[:k]].sum())
-        block["best_k"]["mjx_and_physics_rate"] = float(both[order[:k]].mean())
-    summary["physics"] = to_jsonable(block)
-    savez_atomic(d / "physics.npz", restarts=selected, displacement=rep.displacement, rotation=rep.rotation,
-                 direction_ok=rep.direction_ok, success=rep.success, squeeze_displacement=rep.squeeze_displacement,
-                 initial_penetration=rep.initial_penetration, squeeze_penetration=rep.squeeze_penetration,
-                 max_speed=rep.max_speed, unstable=rep.unstable, directions=np.asarray(physics.DIRECTIONS))
-    path = write_json_atomic(d / "summary.json", summary)
-    print(f"physics validation: {int(rep.success.sum())} of {selected.size} grasps hold in all six pushes "
-          f"({100.0 * rep.success.mean():.1f} %), {block['outcomes']['dropped']} dropped, "
-          f"{block['outcomes']['unstable']} unstable simulations; failures per direction "
-          + ", ".join(f"{k} {v}" for k, v in block["failures_per_direction"].items()))
-    if "mjx_and_physics_pass" in block:
-        bk = block["best_k"]
-        print(f"  MJX check and physics: {block['mjx_and_physics_pass']} of {selected.size}; best {bk['k']} by objective: "
-              f"{bk['mjx_and_physics_success']} pass both")
-    pen = block["penetration_m"]
-    print(f"  deepest penetration: initial {1e3 * pen['initial_max']:.3f} mm, after the squeeze "
-          f"{1e3 * pen['after_squeeze_max']:.3f} mm;  {rep.timings['simulate_s']:.1f} s simulated on "
-          f"{rep.timings['threads']} threads")
-    if (d / "best.xml").exists() and not (d / "best_mujoco.png").exists():
-        _, msg = render_scene_png(d / "best.xml", d / "best_mujoco.png")
-        print(msg)
-    print(f"wrote {path}, {d / 'physics.npz'}")
     return 0

@@ -1,7 +1,8 @@
 """Checkpoints of a sweep: :class:`ChunkStore` keeps every finished chunk as an atomic ``.npz``
 with its SHA-256 in a manifest, keyed by a fingerprint of the sweep (configuration, starts and
 :func:`build_id`), so an interrupted sweep resumes bit-identically; :class:`StopOnSignals` turns
-SIGINT/SIGTERM into a stop after the chunk in flight.
+SIGINT/SIGTERM into a stop flag, and :func:`call_stoppable` runs a step (a compilation, a chunk)
+so that the flag abandons it at once: it is recomputed on resume.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ import json
 import pathlib
 import signal
 import threading
+import warnings
+import weakref
 
 import numpy as np
 
@@ -24,6 +27,11 @@ from graspjax.io.files import (
 from graspjax.io.trace_cache import source_digest
 
 MANIFEST = "manifest.json"
+
+
+class CheckpointNote(UserWarning):
+    """Something a resumed sweep does differently from what was recorded (a chunk file deleted by
+    hand is recomputed); the command line prints it as a ``note:`` line."""
 
 _FORMAT = 1
 
@@ -99,7 +107,9 @@ class ChunkStore:
                     f"start again")
             raise CheckpointError(f"{self.manifest_path}: the checkpoint is of another sweep (differs in: "
                                   f"{', '.join(differ) or 'n_chunks'}); use another directory or remove it")
-        out = {}
+        out, chunks, missing = {}, {}, []
+        fix = (f"delete it to have that chunk recomputed (graspjax sweep --resume), or remove {self.directory} "
+               "to start over")
         for name, digest in manifest["chunks"].items():
             try:
                 k = int(name)
@@ -108,13 +118,24 @@ class ChunkStore:
             if not 0 <= k < self.n_chunks or not isinstance(digest, dict):
                 raise CheckpointError(f"{self.manifest_path}: bad chunk entry {name!r}")
             path = self._chunk_path(k)
-            verify_file(path, digest, "chunk file")
+            if not path.exists():  # deleted (the fix for a corrupt one): computed again
+                missing.append(k)
+                continue
+            try:
+                verify_file(path, digest, "chunk file")
+            except CheckpointError as exc:
+                raise CheckpointError(f"{exc}; {fix}") from None
             try:
                 with np.load(path, allow_pickle=False) as z:
                     out[k] = {key: z[key] for key in z.files}
             except Exception as exc:  # noqa: BLE001 - a file that passed its checksum but does not parse
-                raise CheckpointError(f"{path}: unreadable chunk file ({exc})") from None
-        self.chunks = dict(manifest["chunks"])
+                raise CheckpointError(f"{path}: unreadable chunk file ({exc}); {fix}") from None
+            chunks[name] = digest
+        if missing:
+            names = ", ".join(self._chunk_path(k).name for k in missing)
+            warnings.warn(CheckpointNote(f"{self.directory}: {len(missing)} recorded chunk file(s) missing ({names}): "
+                                         "computing them again"), stacklevel=2)
+        self.chunks = chunks  # the next save records the recomputed ones
         return out
 
     def begin(self) -> None:
@@ -153,12 +174,16 @@ class StopOnSignals:
     """Context manager: SIGINT/SIGTERM set a stop flag instead of ending the process.
 
     Call the object to poll the flag (``sweep(..., stop=flag)``); ``signum`` is the first signal
-    received and ``exit_code`` the conventional 128 + signum (130, 143). A second signal raises
+    received and ``exit_code`` the conventional 128 + signum (130, 143). Its ``immediate``
+    attribute tells :func:`graspjax.sweep` to poll it while a chunk is in flight too and abandon
+    that chunk (recomputed on resume) instead of finishing it: the first signal stops a sweep
+    within a second or so, whatever it is compiling or computing. A second signal raises
     ``KeyboardInterrupt`` at once. Outside the main thread (where Python cannot install signal
     handlers) it does nothing and never stops.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    immediate = True
 
     def __init__(self):
         self.signum: int | None = None
@@ -190,3 +215,62 @@ class StopOnSignals:
         for s, handler in self._previous.items():
             signal.signal(s, signal.SIG_DFL if handler is None else handler)
         self._previous = {}
+
+
+_POLL_S = 0.05  # how often call_stoppable polls the stop flag [s]
+_ABANDONED: "weakref.WeakSet[threading.Thread]" = weakref.WeakSet()  # threads of abandoned steps
+
+
+class Abandoned(Exception):
+    """Raised by :func:`call_stoppable` when the stop flag turned true before the call finished."""
+
+
+def call_stoppable(fn, stop=None):
+    """``fn()``, abandoned as soon as ``stop()`` turns true.
+
+    Without ``stop`` this is ``fn()``. With it, ``fn`` runs in a daemon thread (under the caller's
+    ``jax_enable_x64``, which is thread-local) while this thread polls ``stop`` every 50 ms: a
+    compilation or computation that holds XLA for minutes no longer holds the signal handlers
+    back (Python runs them in the main thread only, between bytecodes). When ``stop()`` is true
+    first, :class:`Abandoned` is raised and ``fn`` goes on in its thread, its result unused;
+    :func:`work_in_flight` tells whether such a thread is still running (the command line then
+    ends the process with ``os._exit`` once its files are written: XLA aborts the process if the
+    interpreter shuts down under a running computation). An exception of ``fn`` is re-raised
+    here; a ``KeyboardInterrupt`` of a second signal leaves this call at once.
+    """
+    if stop is None:
+        return fn()
+    import jax
+
+    x64 = bool(jax.config.jax_enable_x64)
+    box: dict = {}
+    done = threading.Event()
+
+    def work():
+        try:
+            with jax.enable_x64(x64):
+                box["value"] = fn()
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller
+            box["error"] = exc
+        finally:
+            done.set()
+
+    if stop():
+        raise Abandoned
+    thread = threading.Thread(target=work, name="graspjax-step", daemon=True)
+    thread.start()
+    try:
+        while not done.wait(_POLL_S):
+            if stop():
+                raise Abandoned
+    except BaseException:  # Abandoned, or the KeyboardInterrupt of a second signal: fn runs on
+        _ABANDONED.add(thread)
+        raise
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+def work_in_flight() -> bool:
+    """True while a step abandoned by :func:`call_stoppable` is still running in its thread."""
+    return any(t.is_alive() for t in list(_ABANDONED))

@@ -338,6 +338,7 @@ def _number(value, where: str) -> float:
 MAX_RESTARTS = 10_000_000  # x0 alone is ~3 GB at this size; split larger sweeps by seed
 MAX_ITERATION_BOUND = 1_000_000  # outer x inner: int32 counters; the history keeps that many values per restart
 MAX_MU = 1e3
+MAX_OBJECT_DISTANCE = 2.0  # m: farther from the world origin is a unit slip (mm for m), not a grasp
 
 
 @functools.cache
@@ -360,6 +361,11 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:
     """The object out of the hand's reach (cheap, conservative bounds from the finger lengths):
     wider than any thumb-finger span, or placed by [sweep] beyond every fingertip at the start."""
     o = cfg.object
+    distance = math.sqrt(math.fsum(v * v for v in o.position))
+    if distance > MAX_OBJECT_DISTANCE:  # the sweep's free wrist would follow it; `graspjax grasp` rejects it
+        fail("object.position", f"out of the hand's reach: the object is {distance:.3g} m from the world origin, "
+             f"where the hand works (within {MAX_OBJECT_DISTANCE:g} m of it: the random starts, the scenes' floor "
+             "and camera); positions are metres, not millimetres")
     r = cfg.hand.fingertip_radius
     if r >= 0.105:  # dlr_hit2 itself rejects it with the finger length in the message
         fail("hand.fingertip_radius", "must be smaller than the fingers (0.105 m long)")
@@ -613,8 +619,12 @@ def load_config(path: str | pathlib.Path | None) -> SweepConfig:
         raise ConfigError(f"{path}: no such file") from None
     except IsADirectoryError:
         raise ConfigError(f"{path}: is a directory, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a text file (byte {exc.start} is not UTF-8; a TOML file is UTF-8 text)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: unreadable ({exc.strerror or exc})") from None
     return config_from_dict(user, path)
 
 

@@ -55,7 +55,8 @@ def _write_atomic(path, write: Callable[[io.BufferedWriter], None]) -> pathlib.P
     The temporary is ``.<name>.<random>.tmp`` in the same directory (``os.replace`` is atomic
     only within one file system). An existing target keeps its permission bits; a new one gets
     the usual 0o666 & ~umask. On any exception the temporary is removed and the target is left
-    as it was.
+    as it was; an ``OSError`` of the temporary (a directory that cannot hold files, a full disk)
+    is raised naming ``path``, the file the caller asked for.
     """
     path = pathlib.Path(path)
     directory = path.parent if str(path.parent) else pathlib.Path(".")
@@ -63,7 +64,10 @@ def _write_atomic(path, write: Callable[[io.BufferedWriter], None]) -> pathlib.P
         mode = stat.S_IMODE(os.stat(path).st_mode)
     except FileNotFoundError:
         mode = _default_file_mode()
-    fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:  # the error names the target, not the temporary it never became
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     try:
         with os.fdopen(fd, "wb") as f:
             write(f)
@@ -71,11 +75,13 @@ def _write_atomic(path, write: Callable[[io.BufferedWriter], None]) -> pathlib.P
             os.fchmod(f.fileno(), mode)
             os.fsync(f.fileno())
         os.replace(tmp_name, path)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.unlink(tmp_name)
         except FileNotFoundError:
             pass
+        if isinstance(exc, OSError) and exc.filename == tmp_name:  # a full disk, a target that is a directory
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
         raise
     _fsync_directory(directory)
     return path

@@ -76,20 +76,41 @@ def _best_restart(objective, violation, feasibility_tol: float) -> int:
     return int(np.nanargmin(np.where(np.isnan(z_end), np.inf, z_end)))
 
 
-def _draw_series(ax, arr, label, color, best, floor=None):
-    """One curve (1-D) or median + 10-90 % band + best restart (2-D)."""
+def _with_final(arr: np.ndarray, final) -> tuple[np.ndarray, np.ndarray]:
+    """``arr`` (1-D: one run, ``final`` a number; 2-D: ``final`` (restarts,)) with each run's final
+    value put right after its last finite entry, and the iteration of that point per run."""
+    rows = np.atleast_2d(arr)
+    f = np.asarray(final, dtype=np.float64).reshape(-1)
+    if f.shape != (rows.shape[0],):
+        raise ValueError(f"final: expected one value per run ({rows.shape[0]},), got {np.shape(final)}")
+    finite = np.isfinite(rows)
+    at = np.where(finite.any(axis=1), rows.shape[1] - np.argmax(finite[:, ::-1], axis=1), 0)
+    out = np.full((rows.shape[0], max(rows.shape[1], int(at.max()) + 1)), np.nan)
+    out[:, : rows.shape[1]] = rows
+    out[np.arange(rows.shape[0]), at] = f
+    return (out[0] if arr.ndim == 1 else out), at
+
+
+def _draw_series(ax, arr, label, color, best, floor=None, lw=1.6, zorder=2, alpha=1.0, final_at=None):
+    """One curve (1-D) or median + 10-90 % band + best restart (2-D); ``final_at`` (the iteration
+    of each run's final value, :func:`_with_final`) marks the result of the run (of the best)."""
     clip = (lambda a: np.maximum(a, floor)) if floor is not None else (lambda a: a)
     if arr.ndim == 1:
-        ax.plot(np.arange(arr.shape[0]), clip(arr), color=color, lw=1.6, label=label)
+        ax.plot(np.arange(arr.shape[0]), clip(arr), color=color, lw=lw, label=label, zorder=zorder, alpha=alpha)
+        if final_at is not None:
+            ax.plot(final_at[:1], clip(arr[final_at[:1]]), ls="none", marker="o", ms=5, color=color, zorder=zorder + 1)
         return
     x = np.arange(arr.shape[1])
     with warnings.catch_warnings():  # iterations where every restart is NaN (padding)
         warnings.simplefilter("ignore", RuntimeWarning)
         med = np.nanmedian(arr, axis=0)
         lo, hi = np.nanpercentile(arr, _BAND, axis=0)
-    ax.fill_between(x, clip(lo), clip(hi), color=color, alpha=0.18, lw=0)
-    ax.plot(x, clip(med), color=color, lw=1.6, label=label)
-    ax.plot(x, clip(arr[best]), color=color, lw=1.0, ls="--")
+    ax.fill_between(x, clip(lo), clip(hi), color=color, alpha=0.18 * alpha, lw=0, zorder=zorder - 1)
+    ax.plot(x, clip(med), color=color, lw=lw, label=label, zorder=zorder, alpha=alpha)
+    ax.plot(x, clip(arr[best]), color=color, lw=max(1.0, lw - 0.6), ls="--", zorder=zorder, alpha=alpha)
+    if final_at is not None:
+        k = int(final_at[best])
+        ax.plot([k], clip(arr[best, k:k + 1]), ls="none", marker="o", ms=5, color=color, zorder=zorder + 1)
 
 
 def plot_convergence(
@@ -102,6 +123,7 @@ def plot_convergence(
     feasibility_tol: float = 1e-6,
     yscale: str = "linear",
     dpi: int = 120,
+    final: Mapping | None = None,
 ) -> pathlib.Path:
     """Objective, its components and the constraint violation against the iterations (PNG).
 
@@ -116,6 +138,13 @@ def plot_convergence(
     restart (dashed) are drawn. NaN entries (restarts that stopped early and were padded) are
     ignored. Entries may have different lengths.
 
+    ``final`` holds what each run ended at, by key (a number for a 1-D entry, one value per
+    restart for a 2-D one): a history stops before graspjax's restoration polish and force
+    re-solve, so without it the plot never shows the result. Each final value is drawn one
+    iteration after the run's last recorded one, the best (or single) run's marked with a dot.
+    The objective is a wide band under its components: visible where it equals one of them (z =
+    F when only the force term is weighted; the legend then says so).
+
     Args:
       path: the PNG to write (atomically).
       history: mapping of names to arrays, see above.
@@ -127,6 +156,7 @@ def plot_convergence(
       feasibility_tol: the violation tolerance of the solver.
       yscale: matplotlib scale of the top panel ("linear", "log", "symlog").
       dpi: resolution.
+      final: the runs' final values by key, see above (keys absent from the history are ignored).
     Returns:
       The path written.
     Raises:
@@ -139,6 +169,12 @@ def plot_convergence(
     keys = ["objective", *[c for c in components if c != "objective"]]
     series = {k: a for k in keys if (a := _history_series(history, k)) is not None}
     violation = _history_series(history, "violation")
+    final_at = {}
+    for k, value in (final or {}).items():
+        if value is not None and k in series:
+            series[k], final_at[k] = _with_final(series[k], value)
+        elif value is not None and k == "violation" and violation is not None:
+            violation, final_at[k] = _with_final(violation, value)
     if not series and violation is None:
         raise ValueError(f"history: nothing to draw (no non-zero entry among {keys + ['violation']})")
     batched = [a for a in [*series.values(), violation] if a is not None and a.ndim == 2]
@@ -164,12 +200,22 @@ def plot_convergence(
     top = axes[0] if series else None
     for k, arr in series.items():
         color = colors.get(k) or next(palette, "tab:gray")
-        _draw_series(top, arr, _SERIES_LABELS.get(k, k), color, best)
+        label = _SERIES_LABELS.get(k, k)
+        style = {}
+        if k == "objective":  # wide and underneath: visible where a component lies on it
+            same = [_SERIES_LABELS.get(c, c).split(" [")[0] for c, a in series.items() if c != k and a.shape == arr.shape
+                    and np.allclose(a, arr, rtol=1e-9, atol=1e-12, equal_nan=True)]  # z = F: only wF > 0
+            label = "z (objective)" + "".join(f" = {c}" for c in same)
+            style = dict(lw=4.0, zorder=1.5, alpha=0.45)
+        _draw_series(top, arr, label, color, best, final_at=final_at.get(k), **style)
     extra = []
     if batched:
         extra = [Line2D([], [], color="0.3", lw=1.6, label=f"median of {n} restarts"),
                  Patch(color="0.3", alpha=0.18, label=f"{_BAND[0]:g}-{_BAND[1]:g} % of restarts"),
                  Line2D([], [], color="0.3", lw=1.0, ls="--", label=f"best restart (#{best})")]
+    if final_at:
+        extra.append(Line2D([], [], color="0.3", ls="none", marker="o", ms=5,
+                            label="the final result" + (f" of #{best}" if batched else "")))
     if top is not None:
         top.set_yscale(yscale)
         top.set_ylabel("objective and components")
@@ -179,7 +225,7 @@ def plot_convergence(
     if violation is not None:
         ax = axes[-1]
         label = "max violation" + (f" (0 drawn at {_VIOLATION_FLOOR:g})" if np.any(violation <= _VIOLATION_FLOOR) else "")
-        _draw_series(ax, violation, label, "tab:red", best, floor=_VIOLATION_FLOOR)
+        _draw_series(ax, violation, label, "tab:red", best, floor=_VIOLATION_FLOOR, final_at=final_at.get("violation"))
         ax.axhline(feasibility_tol, color="0.4", ls=":", lw=1.0, label=f"tolerance {feasibility_tol:g}")
         ax.set_yscale("log")
         ax.set_ylabel("max constraint\nviolation")

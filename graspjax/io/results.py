@@ -214,10 +214,13 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
                 idx = np.arange(v.shape[1])[None, :]
                 v[idx >= np.asarray(result.history_length)[:, None]] = np.nan  # padding past each restart's end
                 hist[k] = v
-            # every component; plot_convergence skips the all-zero ones (unused terms)
+            # every component; plot_convergence skips the all-zero ones (unused terms). The history
+            # ends before the restoration polish: each restart's result is appended after it
+            final = {"objective": result.objective, "violation": result.violation,
+                     **{name: result.components[:, i] for i, name in enumerate(COMPONENTS)}}
             paths["convergence"] = plot_convergence(out / "convergence.png", hist, title=f"{label}{tag}",
                                                     components=COMPONENTS, best=result.best if result.best >= 0 else None,
-                                                    feasibility_tol=result.config.solver.tol)
+                                                    feasibility_tol=result.config.solver.tol, final=final)
         b = result.best if result.best >= 0 else int(np.argmin(result.violation))
         paths["grasp_3d"] = plot_grasp_3d(
             out / "grasp_3d.png", prob.hand, prob.obj, result.q[b], result.wrist[b], q_initial=result.q0[b],

@@ -42,17 +42,20 @@ def usable_cores() -> int:
     return os.cpu_count() or 1
 
 
-def request_cpu_devices(count, *, override_xla_flags: bool = False) -> None:
+def request_cpu_devices(count, *, override_xla_flags: bool = False, cap_at_cores: bool = False) -> int:
     """Ask for ``count`` CPU devices (``"all"``: one per usable core) before JAX starts its
     backends (it starts none itself). A CPU host has one JAX device unless
     told otherwise, and one device runs a batch on XLA's thread pool; D devices run D chunks at
     once (``graspjax sweep --devices``, the baseline's ``--cpu-devices``). Only the CPU backend
     reads this: an accelerator host's devices are unaffected.
 
-    A device count the user set in ``XLA_FLAGS`` (``--xla_force_host_platform_device_count``)
-    stands unless ``override_xla_flags`` (``jax_num_cpu_devices`` would silently win over it).
-    Once the backends have started (JAX was used already in this process) the count can no
-    longer change and stays as it is."""
+    ``cap_at_cores`` (the command line) asks for at most one device per usable core: CPU
+    devices beyond the cores run nothing faster, and every one of them compiles and holds its
+    own copy of the program (99 devices on 2 cores grew past 9 GB). A device count the user set
+    in ``XLA_FLAGS`` (``--xla_force_host_platform_device_count``) is an explicit request: it
+    stands, uncapped, unless ``override_xla_flags`` (``jax_num_cpu_devices`` would silently win
+    over it). Once the backends have started (JAX was used already in this process) the count
+    can no longer change and stays as it is. Returns the number of CPU devices asked for."""
     if count == "all":
         n = usable_cores()
     else:
@@ -64,12 +67,15 @@ def request_cpu_devices(count, *, override_xla_flags: bool = False) -> None:
             raise ValueError(f"devices: expected 'all' or a positive integer, got {count!r}") from None
         if n < 1:
             raise ValueError(f"devices: must be >= 1, got {count!r}")
+    if cap_at_cores:
+        n = min(n, usable_cores())
     flag_set = "xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
     if override_xla_flags or not flag_set:
         try:
             jax.config.update("jax_num_cpu_devices", n)
         except RuntimeError:  # the backends have started
             pass
+    return n
 
 
 def resolve_devices(devices) -> list:

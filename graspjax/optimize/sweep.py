@@ -17,13 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from graspjax.grasp.forces import GFOStatus
-from graspjax.io.checkpoint import ChunkStore, build_id
+from graspjax.io.checkpoint import Abandoned, ChunkStore, build_id, call_stoppable
 from graspjax.io.config import SweepConfig, config_to_dict
 from graspjax.io.files import array_digest
 from graspjax.optimize.checks import GraspChecks
 from graspjax.optimize.problem import COMPONENTS, build_problem
 from graspjax.optimize.sharding import MODES, StepRunner, resolve_devices
 from graspjax.optimize.solve import (
+    KKTResidual,
     compiled_program,
     float64,
     packed_program,
@@ -142,6 +143,26 @@ def _print_progress(done: int, total: int, feasible: int, best: float) -> None:
     print(f"graspjax sweep: {done}/{total} restarts, {feasible} feasible, best z {best:.6g}", file=sys.stderr, flush=True)
 
 
+def _empty_chunk(prob, x0, q0, n_history: int | None) -> dict[str, np.ndarray]:
+    """The chunk-file arrays of zero restarts (a sweep stopped before its first chunk finished)."""
+    nc, f64, i32 = int(np.asarray(prob.hand.n_fingers)), np.float64, np.int32
+    k = len(COMPONENTS)
+    shapes = {"x": (x0.shape[1],), "objective": (), "components": (k,), "violation": (), "status": ((), i32),
+              "outer_iterations": ((), i32), "inner_iterations": ((), i32), "ev_q": (q0.shape[1],), "ev_wrist": (6,),
+              "ev_p_world_contact": (nc, 3), "ev_R_world_contact": (nc, 3, 3), "ev_f": (nc, 3), "gfo_f": (nc, 3),
+              "gfo_F": (), "gfo_F_push": (), "gfo_status": ((), i32)}
+    shapes.update({f"check_{name}": ((), bool) if name == "feasible" else () for name in GraspChecks._fields})
+    shapes.update({f"kkt_{name}": () for name in KKTResidual._fields})
+    if n_history is not None:
+        shapes.update({"history_objective": (n_history,), "history_violation": (n_history,),
+                       "history_components": (n_history, k), "history_length": ((), i32)})
+    out = {}
+    for key, spec in shapes.items():
+        shape, dtype = spec if len(spec) == 2 and isinstance(spec[1], type) else (spec, f64)
+        out[key] = np.zeros((0, *shape), dtype)
+    return out
+
+
 def _chunk_arrays(out) -> dict[str, np.ndarray]:
     """One chunk's solver, grasp and check outputs as flat NumPy arrays (the chunk-file format)."""
     res, ev, chk, forces, kkt = out
@@ -176,12 +197,17 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         chunk is written there atomically, and chunks already recorded there by the same sweep
         (same configuration, restarts, chunk size, history switch and starts) are loaded, after
         their checksums are verified, instead of recomputed -- an interrupted sweep resumes.
-      stop: optional callable polled after each chunk (e.g.
+      stop: optional callable polled after each step (e.g.
         :class:`graspjax.io.checkpoint.StopOnSignals`); when it returns True the sweep returns the
-        restarts finished so far with ``complete=False``.
+        restarts finished so far with ``complete=False`` (zero restarts when none had finished).
+        A callable with a true attribute ``immediate`` (``StopOnSignals``) is also polled every
+        50 ms while a step compiles or runs (:func:`graspjax.io.checkpoint.call_stoppable`): the
+        step in flight is then abandoned, not finished, and its chunks are recomputed on resume.
       devices: None (one device), "all", a device count N or a list of :class:`jax.Device`: the
         chunks are spread over a 1-D mesh of these devices, D chunks per step
         (:mod:`graspjax.optimize.sharding`; several hosts after :func:`graspjax.initialize_distributed`).
+        Never more devices than there are chunks to run (each device compiles its own program
+        in "replicas" mode): with one chunk the sweep is a one-device sweep.
       sharding: "replicas" (default: the one-device program on every device -- bit-identical
         results whatever the device count) or "spmd" (one ``shard_map`` program; identical for
         every device count >= 2, not bitwise equal to a one-device run).
@@ -226,6 +252,9 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     n_chunks = math.ceil(n / chunk)
     pad = n_chunks * chunk - n
     x0_padded = np.concatenate([x0, np.repeat(x0[-1:], pad, axis=0)]) if pad else x0
+    one_process = jax.process_count() == 1  # several hosts: every process keeps its devices in the mesh
+    if sharding == "spmd" and one_process:  # the mesh's size is part of an SPMD program: fixed by the chunks
+        devs = devs[:n_chunks]
     store, loaded = None, {}
     if checkpoint is not None:
         fingerprint = {"config": config_to_dict(cfg), "restarts": n, "chunk": chunk, "history": bool(history),
@@ -253,18 +282,32 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     for k in sorted(loaded):
         tally(k, loaded[k])
     pending = [k for k in range(n_chunks) if k not in loaded]
+    if sharding == "replicas" and one_process:  # one compiled program per device: none for an idle one
+        devs = devs[:max(len(pending), 1)]
+    mode = sharding if len(devs) > 1 else "replicas"  # one device: the one-device program
     D = len(devs)
+    urgent = stop if getattr(stop, "immediate", False) else None  # polled while a step is in flight
+
+    def run_step(runner, x_step):
+        t_c = 0.0
+        if runner is None:
+            t0 = time.perf_counter()
+            static, numbers = settings.split(prob.mu.dtype)
+            runner = StepRunner(packed_program(static), lambda p, x: compiled_program(p, static, x), devs, mode)
+            runner.compile((prob, numbers), jnp.asarray(x_step[:chunk]))
+            t_c = time.perf_counter() - t0
+        return runner, t_c, runner(x_step)
+
     for s in range(0, len(pending), D):
         ks = pending[s:s + D]
         slots = ks + [ks[-1]] * (D - len(ks))  # a short last step repeats its last chunk (discarded)
         x_step = np.concatenate([x0_padded[k * chunk:(k + 1) * chunk] for k in slots]).astype(prob.mu.dtype)
-        if runner is None:
-            t0 = time.perf_counter()
-            static, numbers = settings.split(prob.mu.dtype)
-            runner = StepRunner(packed_program(static), lambda p, x: compiled_program(p, static, x), devs, sharding)
-            runner.compile((prob, numbers), jnp.asarray(x_step[:chunk]))
-            t_compile = time.perf_counter() - t0
-        for k, out in zip(ks, runner(x_step)):
+        try:
+            runner, t_c, step_out = call_stoppable(lambda r=runner, xs=x_step: run_step(r, xs), urgent)
+        except Abandoned:  # a signal: the chunks in flight are dropped, recomputed on resume
+            break
+        t_compile += t_c
+        for k, out in zip(ks, step_out):
             arrays = _chunk_arrays(out)
             if store is not None and jax.process_index() == 0:  # several hosts: process 0 writes
                 store.save(k, arrays)
@@ -279,8 +322,10 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         if k not in results:
             break
         outputs.append(results[k])
+    if not outputs:  # stopped before the first chunk finished
+        outputs = [_empty_chunk(prob, x0, q0, cfg.solver.outer_iterations * cfg.solver.inner_iterations if history else None)]
     t_total = time.perf_counter() - t_start
-    n_done = min(len(outputs) * chunk, n)
+    n_done = min(len(outputs) * chunk, n) if outputs[0]["x"].shape[0] else 0
 
     def cat(key):
         return np.concatenate([o[key] for o in outputs])[:n_done]
@@ -316,5 +361,5 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         gfo_status=gfo_status, forces_resolved=resolved, kkt_stationarity=kkt_s, kkt_complementarity=kkt_c,
         kkt_tol=float(cfg.solver.kkt_tol), grasp_status=status,
         timings={"setup_s": t_setup, "compile_s": t_compile, "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
-        complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=sharding,
+        complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=mode,
     )
