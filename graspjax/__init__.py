@@ -76,6 +76,7 @@ from graspjax.optimize.formulations import evaluate_grasp  # noqa: E402
 from graspjax.optimize.improvement import (  # noqa: E402
     Sensitivities,
     SGIResult,
+    SGIStatus,
     improve,
     kkt_sensitivities,
 )
@@ -118,7 +119,7 @@ __all__ = [
     "SweepConfig", "load_config", "config_from_dict", "config_to_toml", "ConfigError",
     "GraspProblem", "GraspEvaluation", "GraspChecks", "SweepResult", "build_problem", "evaluate_grasp",
     "initial_guesses", "solve_grasps", "compiled_solver", "check_grasps", "sweep",
-    "improve", "SGIResult", "kkt_sensitivities", "Sensitivities",
+    "improve", "SGIResult", "SGIStatus", "kkt_sensitivities", "Sensitivities",
     "resolve_devices", "initialize_distributed",
     # verification
     "apply_contact_check", "check_contacts", "make_hand_mjx", "HandMJX", "ContactReport", "ContactStatus",

@@ -1,5 +1,8 @@
 """Run in a subprocess by tests/test_sharding.py: JAX must see 4 fake CPU devices, which is
-fixed before JAX starts (XLA_FLAGS=--xla_force_host_platform_device_count=4)."""
+fixed before JAX starts (XLA_FLAGS=--xla_force_host_platform_device_count=4).
+
+Prints one JSON object of facts (what ran, what agreed bit for bit, the largest SPMD-vs-one-device
+differences); the test file states what they must be."""
 
 import json
 import sys
@@ -11,11 +14,28 @@ import graspjax as gj
 import jax
 
 FIELDS = ("x", "objective", "status", "violation", "q", "wrist", "f", "outer_iterations", "inner_iterations")
+FLOAT_FIELDS = ("x", "objective", "violation", "q", "wrist", "f")
 
 
 def same(a, b):
     return all(np.array_equal(getattr(a, k), getattr(b, k), equal_nan=True) for k in FIELDS) and \
         np.array_equal(a.feasible, b.feasible) and a.best == b.best
+
+
+def differences(a, b):
+    """{field: largest |a - b| / max(1, |b|) over the entries finite in both} for the float fields,
+    whether their NaNs sit at the same places, and whether the integer fields (status, iteration
+    counts, feasibility) and the best restart are equal."""
+    out = {}
+    for k in FLOAT_FIELDS:
+        x, y = np.asarray(getattr(a, k), np.float64), np.asarray(getattr(b, k), np.float64)
+        both = np.isfinite(x) & np.isfinite(y)
+        out[k] = float(np.max(np.abs(x - y)[both] / np.maximum(1.0, np.abs(y[both])))) if both.any() else 0.0
+        out[k + "_nan_equal"] = bool(np.array_equal(np.isnan(x), np.isnan(y)))
+    for k in ("status", "outer_iterations", "inner_iterations", "feasible"):
+        out[k + "_equal"] = bool(np.array_equal(getattr(a, k), getattr(b, k)))
+    out["best_equal"] = a.best == b.best
+    return out
 
 
 def main():
@@ -25,30 +45,42 @@ def main():
     # matrix's pseudo-inverse and the metrics use them)
     cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 12, "polish_steps": 0},
                                    problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
-    kw = dict(restarts=5, seed=3, chunk=2, history=False)
+    kw = {"restarts": 5, "seed": 3, "chunk": 2, "history": False}
     ref = gj.sweep(cfg, **kw)  # one device: 3 chunks, the last padded
     out["restarts"] = int(ref.x.shape[0])
     out["devices_ref"] = list(ref.devices)
-    # replicas compile the solver once per device (JAX's CPU cache key holds the device
-    # assignment): 2 devices, whose second step has an idle slot. The SPMD mesh runs on 2 and on
-    # all 4 (one step, one idle slot)
-    r = gj.sweep(cfg, devices=2, **kw)
-    out["replicas_2_equal"] = same(ref, r)
-    out["replicas_2_devices"] = len(r.devices)
-    spmd = {D: gj.sweep(cfg, devices=D, sharding="spmd", **kw) for D in (2, 4)}
-    out["spmd_2_vs_4_equal"] = same(spmd[2], spmd[4])
-    out["spmd_finite"] = bool(np.all(np.isfinite(spmd[2].objective)))
-    # interrupted on 2 devices after the first step (chunks 0-1 of 8; stop is polled only
-    # between steps), resumed on 1 device: identical to the one-device run
-    kw8 = dict(restarts=15, seed=3, chunk=2, history=False)
+    out["ref_x_finite"] = bool(np.all(np.isfinite(ref.x)))
+    kw8 = {"restarts": 15, "seed": 3, "chunk": 2, "history": False}  # 8 chunks of 2, the last padded
     ref8 = gj.sweep(cfg, **kw8)
-    with tempfile.TemporaryDirectory() as tmp:
-        part = gj.sweep(cfg, devices=2, checkpoint=tmp, stop=lambda: True, **kw8)
-        out["stopped_complete"] = bool(part.complete)
-        out["stopped_restarts"] = int(part.x.shape[0])
-        out["stopped_prefix_equal"] = bool(np.array_equal(part.x, ref8.x[: part.x.shape[0]]))
-        full = gj.sweep(cfg, devices=1, checkpoint=tmp, **kw8)
-        out["resumed_equal"] = same(ref8, full)
+    # replicas compile the solver once per device (JAX's CPU cache key holds the device
+    # assignment): the 8 chunks run in 4 steps of 2, 3 steps of 3 (the last with an idle slot) or
+    # 2 steps of 4; the 5 restarts (3 chunks) on 2 devices leave an idle slot in the second step
+    out["replicas_equal"], out["replicas_devices"] = {}, {}
+    for D in (2, 3, 4):
+        r = gj.sweep(cfg, devices=D, **kw8)
+        out["replicas_equal"][str(D)] = same(ref8, r)
+        out["replicas_devices"][str(D)] = len(r.devices)
+    out["replicas_5_on_2_equal"] = same(ref, gj.sweep(cfg, devices=2, **kw))
+    # the SPMD mesh on 2, 3 and all 4 devices (the 8 chunks in 4, 3 (an idle slot) and 2 steps):
+    # bitwise the same for every device count, and against the one-device result the largest
+    # differences
+    spmd = {D: gj.sweep(cfg, devices=D, sharding="spmd", **kw8) for D in (2, 3, 4)}
+    out["spmd_devices"] = {str(D): len(r.devices) for D, r in spmd.items()}
+    out["spmd_equal_to_2"] = {str(D): same(spmd[2], spmd[D]) for D in (3, 4)}
+    out["spmd_x_finite"] = bool(np.all(np.isfinite(spmd[2].x)))
+    out["spmd_vs_1"] = {str(D): differences(spmd[D], ref8) for D in (2, 3, 4)}
+    # interrupted after the first step (stop is polled only between steps), resumed from the
+    # checkpoint on fewer devices: identical to the one-device run. 2 devices stop after 2 chunks
+    # (4 restarts), 4 devices after 4 chunks (8 restarts)
+    out["stop_resume"] = {}
+    for stop_on, resume_on in ((2, 1), (4, 2)):
+        with tempfile.TemporaryDirectory() as tmp:
+            part = gj.sweep(cfg, devices=stop_on, checkpoint=tmp, stop=lambda: True, **kw8)
+            full = gj.sweep(cfg, devices=resume_on, checkpoint=tmp, **kw8)
+        out["stop_resume"][f"{stop_on}->{resume_on}"] = {
+            "stopped_complete": bool(part.complete), "stopped_restarts": int(part.x.shape[0]),
+            "stopped_prefix_equal": bool(np.array_equal(part.x, ref8.x[: part.x.shape[0]])),
+            "resumed_equal": same(ref8, full), "resumed_complete": bool(full.complete)}
     json.dump(out, sys.stdout)
 
 

@@ -1,4 +1,11 @@
-"""Strict mode for every test: float64 and rank promotion raises (STYLE.md, "Tests")."""
+"""Strict mode for every test: float64 and rank promotion raises (STYLE.md, "Tests"); the shared
+compilation cache, the hypothesis profiles, the xdist groups and the `slow` marker.
+
+No hook reruns failed tests: an in-place rerun reuses the test's fixture values (its ``tmp_path``,
+``monkeypatch`` and ``rng`` as the failed run left them), so it could not tell a one-off fault from
+an input- or state-dependent bug, and a skip or fail raised in a rerun escaped pytest's handling.
+To see whether a failure recurs, run the test again in a fresh process
+(``python -m pytest tests/FILE.py::TEST``)."""
 import jax
 
 jax.config.update("jax_enable_x64", True)
@@ -54,62 +61,74 @@ def rng():
 
 
 # Test files that run the same compiled sweep solver (the collision-free 4b problem on the ⌀4 cm
-# cylinder, 6 restarts) share one pytest-xdist worker, so that graspjax's compiled-function cache
-# compiles it once; every other file is its own group (pytest-xdist's "loadfile", which keeps the
-# module-scoped fixtures in one process).
-_SHARED_WORKER = {"test_readme.py": "test_grasp_optimization.py"}
+# cylinder, 6 restarts, seed 3) share one pytest-xdist worker, so that graspjax's compiled-function
+# cache compiles it once; every other file is its own group (pytest-xdist's "loadfile", which keeps
+# the module-scoped fixtures in one process).
+_SHARED_WORKER = {"test_readme.py": "test_grasp_optimization.py", "test_evaluate.py": "test_grasp_optimization.py"}
+
+# The `slow` marker (pyproject.toml): whole sweeps, subprocesses, multi-device runs and the heaviest
+# compilations, deselected by `python -m pytest -m "not slow"` (the quick loop, meant to stay under
+# 5 minutes on the 2-core CPU); CI runs everything. The quick loop keeps the float64 checks of every
+# stage against its references; the compilations it leaves out are the MJX check, the GFO layer's
+# batched solves and derivatives (the property tests keep the GFO in it), the KKT sensitivities, float32
+# variants and jit/vmap-against-loop checks. One list here rather than decorators spread over files.
+# Whole files, except the named quick tests in them:
+_SLOW_FILES = {
+    "test_grasp_optimization.py": {"test_grasp_status_classes", "test_face_excess_is_the_projects_into_a_face_predicate"},
+    "test_hardening.py": set(),  # interrupted and resumed sweeps, a real SIGINT to a subprocess
+    "test_evaluate.py": {"test_a_bug_exits_1_with_one_line", "test_bad_input_exits_2_not_1"},
+    # the KKT sensitivities and SGI: one compilation of ~20-70 s that every SGI test needs
+    "test_grasp_improvement.py": {"test_sgi_status_follows_the_status_convention"},
+    # 4 fake CPU devices in a subprocess, CPU-device counts in subprocesses
+    "test_sharding.py": {"test_bad_devices_rejected", "test_resolve_devices_forms", "test_bad_cpu_device_counts_rejected",
+                         "test_sweep_rejects_bad_sharding_before_work"},
+    # one MJX model and check compiled for the whole file (~40 s), more for the clearance rows
+    "test_mjx_check.py": {"test_missing_mjx_pair_raises_at_setup"},
+    # batched GFO solves of several shapes, in float64 and float32, and their Jacobians
+    "test_force_optimization.py": set(),
+    "test_gfo_derivatives.py": set(),
+}
+# Single tests:
+_SLOW_TESTS = {
+    "test_linalg.py": {"test_sweep_program_has_no_lapack_calls",  # the whole sweep program, lowered twice
+                       "test_float32_programs_use_full_precision_products",  # the sweep program traced in float32
+                       "test_derivatives_match_central_differences"},
+    "test_config.py": {"test_cli_config_error_exits_2_with_one_line"},  # subprocesses
+    "test_cli.py": {"test_the_installed_entry_point_runs_and_rejects_bad_input"},  # subprocesses
+    "test_benchmarks.py": {"test_scipy_baseline_child_runs_on_one_core", "test_scipy_baseline_one_restart"},  # subprocesses
+    "test_xla_flags.py": {"test_jitted_linear_algebra_does_not_deadlock", "test_importing_after_backend_start_warns",
+                          "test_large_vmapped_batches_are_exact", "test_a_user_choice_is_kept"},  # subprocesses
+    # heavy compilations of their own (10-25 s each on the 2-core CPU)
+    "test_clearance.py": {"test_self_clearance_is_the_self_part_of_clearances", "test_float32_runs_without_nan",
+                          "test_clearance_gradients_match_finite_differences"},
+    "test_augmented_lagrangian.py": {"test_float32_solve_matches_slsqp", "test_float32_restoration_polish_reaches_rounding_level",
+                                     "test_float32_start_with_float64_outputs_of_fun"},
+    "test_kinematics.py": {"test_jit_vmap_and_loop_agree", "test_float32_ik_at_the_limits"},
+    "test_objects.py": {"test_jit_vmap_loop_agree", "test_float32_objects"},
+    "test_hand_model.py": {"test_model_is_an_immutable_pytree_with_static_names"},
+}
+
+
+def _is_slow(item) -> bool:
+    name, test = item.path.name, getattr(item, "originalname", item.name)
+    if name in _SLOW_FILES:
+        return test not in _SLOW_FILES[name]
+    return test in _SLOW_TESTS.get(name, ())
 
 
 def pytest_collection_modifyitems(config, items):
+    checked = set()
     for item in items:
         name = item.path.name
         item.add_marker(pytest.mark.xdist_group(_SHARED_WORKER.get(name, name)))
-
-
-@pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item, call):
-    """On a failed test body, run it three times more and add the outcomes to the report (the
-    test still fails): once with the same compiled programs, once after ``jax.clear_caches()``
-    with the persistent compilation cache on (what the shared cache holds is reloaded, a miss
-    recompiles), once after another ``jax.clear_caches()`` with that cache off. A flake of the
-    ellipsoid tests (a wrong value from one jitted program, seen in about one full run in five,
-    never alone) is then told apart: a one-off runtime fault (the first rerun passes), a bad
-    executable in memory (the reload passes), a bad entry of the shared cache (only the fresh
-    compile passes) or a deterministic failure (all fail). Function-scoped fixtures are reused, so a
-    test drawing from ``rng`` reruns on new draws. Only for bodies under 30 s;
-    GRASPJAX_TEST_RERUN_DIAGNOSIS=0 turns it off."""
-    outcome = yield
-    report = outcome.get_result()
-    if call.when != "call" or not report.failed or os.environ.get("GRASPJAX_TEST_RERUN_DIAGNOSIS", "1") == "0":
-        return
-    if call.duration > 30.0:  # a slow test would stretch a failing CI run by twice its time
-        return
-
-    def rerun():
-        try:
-            item.runtest()
-            return "passed"
-        except Exception as exc:  # noqa: BLE001 - any failure is an outcome
-            return f"failed ({type(exc).__name__})"
-
-    same = rerun()
-    cache_on = jax.config.jax_enable_compilation_cache
-    jax.clear_caches()
-    reloaded = rerun() if cache_on and jax.config.jax_compilation_cache_dir else "not run (no persistent cache)"
-    try:
-        jax.clear_caches()
-        jax.config.update("jax_enable_compilation_cache", False)
-        fresh = rerun()
-    finally:
-        jax.config.update("jax_enable_compilation_cache", cache_on)
-    verdict = ("a one-off runtime fault" if same == "passed" else
-               "a bad executable in memory" if reloaded == "passed" and fresh == "passed" else
-               "a bad entry of the persistent cache" if fresh == "passed" and reloaded.startswith("failed") else
-               "a bad executable (in memory or from the persistent cache)" if fresh == "passed" else
-               "deterministic")
-    text = (f"same programs: {same}; reloaded (persistent cache on, a miss recompiles): {reloaded}; "
-            f"freshly compiled, no persistent cache: {fresh} -> {verdict}")
-    report.sections.append(("rerun diagnosis", text))
+        if _is_slow(item):
+            item.add_marker(pytest.mark.slow)
+        module = getattr(item, "module", None)
+        if module is not None and name not in checked:  # a renamed test must not drop out of the lists
+            checked.add(name)
+            stale = {t for t in (_SLOW_FILES.get(name, set()) | _SLOW_TESTS.get(name, set())) if not hasattr(module, t)}
+            if stale:
+                raise pytest.UsageError(f"tests/conftest.py names tests that {name} does not define: {sorted(stale)}")
 
 
 def pytest_unconfigure(config):

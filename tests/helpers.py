@@ -1,8 +1,11 @@
 """Shared test utilities: central finite differences in float64."""
 import numpy as np
 
+FD_STEP = 1e-6  # default step of central differences (float64, arguments of size ~1)
+CLARABEL_TOL = 1e-13  # Clarabel's gap and feasibility tolerances for the reference GFO
 
-def central_fd(f, x, eps=1e-6):
+
+def central_fd(f, x, eps=FD_STEP):
     """Jacobian of f at x by central differences; f maps an (n,) array to any shape.
 
     Returns an array of shape f(x).shape + (n,).
@@ -51,7 +54,7 @@ def clarabel_gfo(G, w, mu):
     f = cp.Variable(3 * nc)
     cons = [G @ f == -w] + [cp.SOC(mu * f[3 * i], f[3 * i + 1 : 3 * i + 3]) for i in range(nc)]
     prob = cp.Problem(cp.Minimize(cp.norm(f[0::3])), cons)
-    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-13, tol_gap_rel=1e-13, tol_feas=1e-13, max_iter=400)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=CLARABEL_TOL, tol_gap_rel=CLARABEL_TOL, tol_feas=CLARABEL_TOL, max_iter=400)
     return prob.status, prob.value, f.value
 
 

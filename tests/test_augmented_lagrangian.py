@@ -11,6 +11,20 @@ from graspjax.solvers.augmented_lagrangian import ALSettings, ALStatus, al_solve
 
 SETTINGS = ALSettings(outer_iterations=10, inner_iterations=80, history=True)
 
+_ATOL_X_SLSQP = 1e-6  # x against SciPy SLSQP (tol 1e-14), float64
+_ATOL_X_SLSQP_F32 = 5e-5  # the same in float32
+_KKT_RTOL = 1e-4  # stationarity residual relative to 1 + |∇z|
+_INFEASIBLE_VIOLATION = 1e-3  # an infeasible problem's reported violation is at least this
+_RTOL_SAME, _ATOL_SAME = 1e-9, 1e-10  # streamed lanes against one lane per start: x
+_RTOL_HIST, _ATOL_HIST = 1e-6, 1e-9  # ... the objective history
+_RTOL_MULT, _ATOL_MULT = 1e-6, 1e-8  # ... the multipliers
+_RTOL_VMAP, _ATOL_VMAP = 1e-10, 1e-12  # one start alone against the same start in a batch
+_RTOL_OPTAX, _ATOL_OPTAX = 1e-12, 1e-15  # the L-BFGS direction against optax's
+_ATOL_POLISH_F32 = 1e-6  # float32 restoration polish on linear constraints
+_ATOL_X_QUADRATIC_F32 = 1e-5  # float32 solve of a separable quadratic
+_Z_ABOVE_OPTIMUM = 1e-5  # a handoff stops short of SLSQP's optimum by at most this (z from 0.09 to 72)
+_Z_BELOW_OPTIMUM = 1e-12  # ... and is never below it (feasible)
+
 
 def _rosenbrock(x, d):
     """Rosenbrock with x0 + x1 = d (equality), x0 + x1²/10 <= 0.8 (inequality), x1 >= 0 (bound)."""
@@ -45,10 +59,14 @@ def batch():
 
 def test_matches_slsqp_on_every_lane(batch):
     x0, d, res = batch
-    assert np.all(np.asarray(res.status) == ALStatus.CONVERGED) or np.all(np.asarray(res.status) <= ALStatus.MAX_ITERATIONS)
+    status = np.asarray(res.status)
+    # every lane ends within the tolerance: CONVERGED, or MAX_ITERATIONS (feasible, not yet stationary);
+    # INFEASIBLE or NAN on any lane fails
+    assert np.all(ALStatus.ok(status)), [ALStatus.describe(c) for c in status]
+    assert not np.any((status == ALStatus.INFEASIBLE) | (status == ALStatus.NAN))
     for i in range(len(d)):
         ref = _slsqp(d[i], [0.5, 0.5])
-        np.testing.assert_allclose(np.asarray(res.x[i]), ref, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(res.x[i]), ref, atol=_ATOL_X_SLSQP)
         assert float(res.violation[i]) <= SETTINGS.tol
 
 
@@ -61,14 +79,14 @@ def test_inequality_multiplier_matches_kkt(batch):
     lam, nu = float(res.eq_multipliers[i][0]), float(res.ineq_multipliers[i][0])
     assert nu > 0
     residual = grad_z + lam * np.array([1.0, 1.0]) + nu * np.array([1.0, 0.2 * x[1]])
-    assert np.max(np.abs(residual)) < 1e-4 * (1 + np.max(np.abs(grad_z)))
+    assert np.max(np.abs(residual)) < _KKT_RTOL * (1 + np.max(np.abs(grad_z)))
 
 
 def test_vmap_equals_loop(batch):
     x0, d, res = batch
     for i in (0, 3):
         one = _solve(jnp.asarray(x0[i: i + 1]), jnp.asarray(d[i: i + 1]))
-        np.testing.assert_allclose(np.asarray(one.x[0]), np.asarray(res.x[i]), rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(one.x[0]), np.asarray(res.x[i]), rtol=_RTOL_VMAP, atol=_ATOL_VMAP)
         assert int(one.inner_iterations[0]) == int(res.inner_iterations[i])
 
 
@@ -102,7 +120,7 @@ def test_infeasible_problem_is_reported():
     res = jax.jit(lambda x: al_solve(fun, x, None, settings=ALSettings(outer_iterations=6, inner_iterations=30),
                                      batched_data=False))(jnp.zeros((2, 2)))
     assert np.all(np.asarray(res.status) == ALStatus.INFEASIBLE)
-    assert np.all(np.asarray(res.violation) > 1e-3)
+    assert np.all(np.asarray(res.violation) > _INFEASIBLE_VIOLATION)
 
 
 def test_bad_shapes_raise():
@@ -123,12 +141,12 @@ def _solve_lanes(x0, d, lanes):
 
 
 def _assert_same_solves(out, res):
-    np.testing.assert_allclose(np.asarray(out.x), np.asarray(res.x), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(out.x), np.asarray(res.x), rtol=_RTOL_SAME, atol=_ATOL_SAME)
     for f in ("status", "inner_iterations", "outer_iterations"):
         np.testing.assert_array_equal(np.asarray(getattr(out, f)), np.asarray(getattr(res, f)), err_msg=f)
     np.testing.assert_array_equal(np.asarray(out.history.length), np.asarray(res.history.length))
-    np.testing.assert_allclose(np.asarray(out.history.objective), np.asarray(res.history.objective), rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(np.asarray(out.eq_multipliers), np.asarray(res.eq_multipliers), rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(out.history.objective), np.asarray(res.history.objective), rtol=_RTOL_HIST, atol=_ATOL_HIST)
+    np.testing.assert_allclose(np.asarray(out.eq_multipliers), np.asarray(res.eq_multipliers), rtol=_RTOL_MULT, atol=_ATOL_MULT)
 
 
 def test_streamed_lanes_give_every_start_its_own_solve(batch):
@@ -150,7 +168,7 @@ def test_streamed_lanes_keep_leading_axes_and_isolate_a_nan_start(batch):
     out = _solve_lanes(jnp.asarray(x0), jnp.asarray(bad), 4)
     assert int(out.status[1]) == ALStatus.NAN
     keep = np.arange(6) != 1
-    np.testing.assert_allclose(np.asarray(out.x)[keep], np.asarray(res.x)[keep], rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(out.x)[keep], np.asarray(res.x)[keep], rtol=_RTOL_SAME, atol=_ATOL_SAME)
     np.testing.assert_array_equal(np.asarray(out.status)[keep], np.asarray(res.status)[keep])
 
 
@@ -200,8 +218,8 @@ def test_lbfgs_direction_matches_optax():
         g = grad(u)
         d_ref, s_ref = ref.update(g, s_ref, u)
         d_new, s_new = _lbfgs_direction(g, s_new, u, max_step)
-        np.testing.assert_allclose(d_new, d_ref, rtol=1e-12, atol=1e-15, err_msg=f"step {k}")
-        capped += bool(np.linalg.norm(d_ref) >= max_step * (1 - 1e-12))
+        np.testing.assert_allclose(d_new, d_ref, rtol=_RTOL_OPTAX, atol=_ATOL_OPTAX, err_msg=f"step {k}")
+        capped += bool(np.linalg.norm(d_ref) >= max_step * (1 - _RTOL_OPTAX))
         negative += bool(np.any(np.asarray(s_new.rho) < 0))
         u = u + (0.5 if k % 3 else 1.7) * d_ref  # steps off and beyond the direction's length
     assert capped > 0 and negative > 0
@@ -258,7 +276,7 @@ def test_float32_solve_matches_slsqp():
     assert np.all(ALStatus.ok(np.asarray(res.status)))
     assert np.all(np.asarray(res.violation) <= settings.tol)
     for i in range(len(d)):
-        np.testing.assert_allclose(np.asarray(res.x[i], np.float64), _slsqp(d[i], [0.5, 0.5]), atol=5e-5)
+        np.testing.assert_allclose(np.asarray(res.x[i], np.float64), _slsqp(d[i], [0.5, 0.5]), atol=_ATOL_X_SLSQP_F32)
 
 
 def test_float32_restoration_polish_reaches_rounding_level():
@@ -273,8 +291,8 @@ def test_float32_restoration_polish_reaches_rounding_level():
     x0 = jnp.asarray([[0.31, 0.6], [0.25, 0.8]], jnp.float32)
     res = jax.jit(lambda x: al_solve(fun, x, None, settings=settings, batched_data=False))(x0)
     assert res.x.dtype == jnp.float32
-    np.testing.assert_allclose(np.asarray(res.x, np.float64), [[0.3, 0.7], [0.3, 0.7]], atol=1e-6)
-    assert np.all(np.asarray(res.violation) <= 1e-5)
+    np.testing.assert_allclose(np.asarray(res.x, np.float64), [[0.3, 0.7], [0.3, 0.7]], atol=_ATOL_POLISH_F32)
+    assert np.all(np.asarray(res.violation) <= settings.tol)
 
 
 def test_float32_start_with_float64_outputs_of_fun():
@@ -290,7 +308,7 @@ def test_float32_start_with_float64_outputs_of_fun():
                    batched_data=False)
     assert res.x.dtype == jnp.float32 and res.objective.dtype == jnp.float32
     assert np.all(np.asarray(res.status) == ALStatus.CONVERGED)
-    np.testing.assert_allclose(np.asarray(res.x), 1.0, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(res.x), 1.0, atol=_ATOL_X_QUADRATIC_F32)
 
 
 def test_handoff_ends_the_outer_loop_early_and_the_polish_finishes(batch):
@@ -313,7 +331,7 @@ def test_handoff_ends_the_outer_loop_early_and_the_polish_finishes(batch):
         # feasible, so no lower than SLSQP's optimum; stopped short of the multipliers' convergence,
         # so above it by O(handoff) (here up to 4e-6, with z between 0.09 and 72)
         z_ref = float(_rosenbrock(jnp.asarray(_slsqp(d[i], [0.5, 0.5])), d[i])[0])
-        assert z_ref - 1e-12 <= float(res.objective[i]) <= z_ref + 1e-5
+        assert z_ref - _Z_BELOW_OPTIMUM <= float(res.objective[i]) <= z_ref + _Z_ABOVE_OPTIMUM
     for bad in (-1e-3, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="handoff_violation"):
             al_solve(_rosenbrock, jnp.zeros((2, 2)), jnp.ones(2), settings=ALSettings(handoff_violation=bad))

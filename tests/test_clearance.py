@@ -37,6 +37,11 @@ _MJ_TOL = 1e-8  # separated pairs vs mj_geomDistance (observed: <= 4e-11 for GJK
 _EXACT_TOL = 1e-12  # closed-form distances, and the segment-object search vs its own brute force
 _FD_STEP = 1e-6
 _FD_TOL = 1e-7  # |jax.grad - central FD| for gradients of size ~1
+_FD_TOL_CLEARANCES = 1e-6  # gradient of a weighted sum of all 271 clearances against central differences
+_TOL_SAME = 1e-15  # the same arithmetic or stored values: radii, mounts, batching, symmetric arguments
+_RATE_TOL = 1e-9  # d(distance)/d(offset) = 1 along the unit offset of two segments
+_RIM_MARGIN_M = 1e-4  # cylinder points this far from a rim are on the lateral surface
+_OVERLAP_M = 1e-4  # pairs overlapping this much count as overlaps
 _F32_TOL = 1e-5  # float32 clearances vs float64 (world coordinates ~0.2 m)
 
 _FINGERTIP_RADIUS = 0.01
@@ -160,17 +165,17 @@ def test_clearances_against_mujoco(hand_r, kind):
                 # cylinder point is on the lateral surface
                 y = (fromto[3:] - np.asarray(obj.position)) @ np.asarray(obj.rotation)[:, 1]
                 assert ours <= ref + _MJ_TOL, what
-                if abs(y) < float(obj.height) / 2 - 1e-4:
+                if abs(y) < float(obj.height) / 2 - _RIM_MARGIN_M:
                     assert ours == pytest.approx(ref, abs=_MJ_TOL), what
                 continue
             types = frozenset([int(model.geom_type[g1]), int(model.geom_type[g2])])
             if ref > _MJ_TOL or types in _EXACT_IN_PENETRATION:
                 assert ours == pytest.approx(ref, abs=_MJ_TOL), what
-                n_exact_overlap += ref < -1e-4
+                n_exact_overlap += ref < -_OVERLAP_M
             else:
                 assert ours < _MJ_TOL, what  # both report an overlap
             n_separated += ref > 0
-            n_overlap += ref < -1e-4
+            n_overlap += ref < -_OVERLAP_M
     # the postures exercise both regimes
     assert n_separated > 100 and n_overlap > 5 and n_exact_overlap > 0
 
@@ -192,7 +197,7 @@ def test_hand_capsules_are_the_mjcf_geoms(hand_r):
         ends = np.stack([data.geom_xpos[g] - half * axis, data.geom_xpos[g] + half * axis])
         if np.linalg.norm(ours[0] - ends[0]) > np.linalg.norm(ours[0] - ends[1]):
             ends = ends[::-1]
-        np.testing.assert_allclose(ours, ends, atol=1e-12, err_msg=what)
+        np.testing.assert_allclose(ours, ends, atol=_EXACT_TOL, err_msg=what)
 
     for b in range(4):
         data.qpos[:] = qpos[b]
@@ -201,14 +206,14 @@ def test_hand_capsules_are_the_mjcf_geoms(hand_r):
             for k, name in enumerate(gc.CAPSULE_NAMES):
                 g = model.geom(f"{f}_{name}").id
                 assert_segment(caps.segments[b, i, k], g, f"{f}_{name}")
-                assert caps.radii[b, i, k] == pytest.approx(model.geom_size[g, 0], abs=1e-15)
+                assert caps.radii[b, i, k] == pytest.approx(model.geom_size[g, 0], abs=_TOL_SAME)
             mount = _geom_id(model, f"{f}_mount")
             if mount is None:  # a base inside the palm box: zero-length mount at the base
-                np.testing.assert_allclose(caps.mount_segments[b, i, 0], caps.mount_segments[b, i, 1], atol=1e-15)
-                np.testing.assert_allclose(caps.mount_segments[b, i, 1], caps.segments[b, i, 0, 0], atol=1e-12)
+                np.testing.assert_allclose(caps.mount_segments[b, i, 0], caps.mount_segments[b, i, 1], atol=_TOL_SAME)
+                np.testing.assert_allclose(caps.mount_segments[b, i, 1], caps.segments[b, i, 0, 0], atol=_EXACT_TOL)
             else:
                 assert_segment(caps.mount_segments[b, i], mount, f"{f}_mount")
-                assert caps.mount_radius[b] == pytest.approx(model.geom_size[mount, 0], abs=1e-15)
+                assert caps.mount_radius[b] == pytest.approx(model.geom_size[mount, 0], abs=_TOL_SAME)
     # the shipped hand: thumb, index, middle and ring bases lie outside the palm box
     assert [_geom_id(model, f"{f}_mount") is not None for f in hand_r.finger_names] == [True] * 4 + [False]
 
@@ -271,7 +276,7 @@ def test_segment_object_distance_matches_dense_sampling(kind):
     if kind == "box":
         T = np.eye(4)
         T[:3, :3], T[:3, 3] = np.asarray(obj.rotation), np.asarray(obj.position)
-        np.testing.assert_allclose(jax.jit(gj.grasp.distances.segment_box_distance)(T, obj.half_extents, a, b), ours, atol=1e-15)
+        np.testing.assert_allclose(jax.jit(gj.grasp.distances.segment_box_distance)(T, obj.half_extents, a, b), ours, atol=_TOL_SAME)
 
 
 @pytest.mark.parametrize("kind", ["cylinder", "box", "ellipsoid", "sphere"])
@@ -334,8 +339,8 @@ def test_segment_segment_distance_against_reference():
     a0, a1, b0, b1 = (np.array(x) for x in zip(*pairs))
     ours = np.asarray(seg_seg_jit(a0, a1, b0, b1))
     ref = np.array([_segment_segment_reference(*p) for p in pairs])
-    np.testing.assert_allclose(ours, ref, atol=_EXACT_TOL, rtol=1e-12)
-    np.testing.assert_allclose(ours, np.asarray(seg_seg_jit(b0, b1, a0, a1)), atol=1e-15)  # symmetric
+    np.testing.assert_allclose(ours, ref, atol=_EXACT_TOL, rtol=_EXACT_TOL)
+    np.testing.assert_allclose(ours, np.asarray(seg_seg_jit(b0, b1, a0, a1)), atol=_TOL_SAME)  # symmetric
     grads = seg_seg_grad_jit(a0, a1, b0, b1)
     assert all(np.all(np.isfinite(g)) for g in grads)  # parallel, zero-length, crossing: no NaN
     # translating B along the unit offset between the segments moves their distance at rate 1,
@@ -344,7 +349,7 @@ def test_segment_segment_distance_against_reference():
     for j, offset in [(0, e[1]), (3, e[0]), (7, e[2]), (8, e[2])]:
         k = 24 + j
         rate = (np.asarray(grads[2][k]) + np.asarray(grads[3][k])) @ offset
-        assert rate == pytest.approx(1.0, abs=1e-9), j
+        assert rate == pytest.approx(1.0, abs=_RATE_TOL), j
 
 
 def test_segment_segment_gradient_matches_finite_differences():
@@ -406,7 +411,7 @@ def test_box_object_distance_against_mujoco(kind):
         elif kind == "cylinder":
             assert ours[k] <= ref + _MJ_TOL, k  # conservative
             y = (fromto[3:] - np.asarray(obj.position)) @ np.asarray(obj.rotation)[:, 1]
-            if abs(y) < float(obj.height) / 2 - 1e-4:
+            if abs(y) < float(obj.height) / 2 - _RIM_MARGIN_M:
                 assert ours[k] == pytest.approx(ref, abs=_MJ_TOL), k
                 n_exact += 1
         else:
@@ -437,7 +442,7 @@ def test_clearance_gradients_match_finite_differences(hand_r):
 
     x = np.concatenate([q[0], wrist[0], np.asarray(obj.position)])
     fd = central_fd(value, x, eps=_FD_STEP)
-    np.testing.assert_allclose(np.concatenate([np.asarray(g) for g in grads]), fd, atol=1e-6)
+    np.testing.assert_allclose(np.concatenate([np.asarray(g) for g in grads]), fd, atol=_FD_TOL_CLEARANCES)
 
 
 def test_jit_vmap_equals_python_loop(hand_r):
@@ -447,7 +452,7 @@ def test_jit_vmap_equals_python_loop(hand_r):
     for b in range(3):
         one = clearances_jit(hand_r, obj, q[b], wrist[b])
         for field, x in zip(gj.Clearances._fields, one):
-            np.testing.assert_allclose(getattr(batched, field)[b], x, atol=1e-15, err_msg=field)
+            np.testing.assert_allclose(getattr(batched, field)[b], x, atol=_TOL_SAME, err_msg=field)
 
 
 def test_self_clearance_is_the_self_part_of_clearances(hand_r):
@@ -465,7 +470,7 @@ def test_self_clearance_is_the_self_part_of_clearances(hand_r):
     assert ref[-2] > 0 and (ref[:-2] < 0).all() and palm_ref[-1] < min(pairs_ref[-1], 0.0)
     ours = np.asarray(jax.jit(gj.grasp.clearance.self_clearance)(hand_r, q))
     np.testing.assert_allclose(ours, ref, atol=_EXACT_TOL)
-    np.testing.assert_allclose(gj.grasp.clearance.self_clearance(hand_r, q[3]), ours[3], atol=1e-15)
+    np.testing.assert_allclose(gj.grasp.clearance.self_clearance(hand_r, q[3]), ours[3], atol=_TOL_SAME)
     # its two stages (the start sampler calls them apart): the capsule pairs, the palm search
     pairs = jax.jit(jax.vmap(lambda q_: gc._self_pair_margin_core(hand_r, q_)))(q)
     palm = jax.jit(jax.vmap(lambda q_: gc._link_palm_margin_core(hand_r, q_)))(q)
@@ -549,7 +554,7 @@ def test_pair_rows_follow_finger_pair_index_for_any_finger_count(n_fingers):
         seg, rad = np.asarray(caps.segments), np.asarray(caps.radii)
         i, j, k, m = idx.T
         ref = seg_seg_jit(seg[i, k, 0], seg[i, k, 1], seg[j, m, 0], seg[j, m, 1]) - rad[i, k] - rad[j, m]
-        np.testing.assert_allclose(c.finger_finger, ref, atol=1e-15)
+        np.testing.assert_allclose(c.finger_finger, ref, atol=_TOL_SAME)
 
 
 def test_input_validation(hand_r):

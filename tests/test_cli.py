@@ -5,6 +5,7 @@ import subprocess
 import sys
 import warnings
 
+import jax
 import numpy as np
 import pytest
 
@@ -13,6 +14,14 @@ import graspjax.cli.compile_cache
 import graspjax.cli.grasp
 import graspjax.cli.sweep
 from graspjax import cli
+
+_ATOL_M = 1e-12  # [m] positions and distances recomputed in NumPy
+_ON_SURFACE_M = 1e-9  # [m] the built-in grasp's fingertips on the cylinder
+_ATOL_N = 1e-12  # [N, N m] equilibrium of the minimum-norm forces
+_RTOL = 1e-10  # closed-form quantities recomputed in NumPy
+_FD_STEP = 1e-6  # [rad] central differences of the forward kinematics
+_RTOL_FD = 1e-7  # quantities from the finite-difference Jacobian
+_IK_ROUND_TRIP_RAD = 1e-9
 
 
 def run_cli(*args, cwd=None):
@@ -27,19 +36,58 @@ def default_report():
     return cli.grasp.evaluate(cli.grasp._load(None), source="built-in grasp")
 
 
+def _skew(r):
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+
+
 def test_default_grasp_report_is_consistent(default_report, hand):
+    """The report's numbers against independent NumPy computations from the posture alone: the
+    cylinder's lateral distance and normals, the world-frame grasp matrix [I; [p - c]×] per contact,
+    the hand Jacobian by central differences of the forward kinematics."""
     rep = default_report
-    q = np.array(cli.grasp.DEFAULT_GRASP["grasp"]["q"])
-    wrist = np.array(cli.grasp.DEFAULT_GRASP["grasp"]["wrist"])
+    g = cli.grasp.DEFAULT_GRASP
+    q, wrist = np.array(g["grasp"]["q"]), np.array(g["grasp"]["wrist"])
+    radius, mass, mu = g["object"]["radius"], g["object"]["mass"], g["contact"]["mu"]
+    com, gravity = np.array(g["object"]["position"]), np.array(g["contact"]["gravity"])
+    assert g["object"]["type"] == "cylinder" and g["object"]["orientation"] == [0.0, 0.0, 0.0]  # axis along y
+    assert g["hand"]["fingertip_radius"] == 0.0  # point contacts: the contact points are the fingertips
     tips = np.array([f["tip_world_m"] for f in rep["fingers"]])
-    np.testing.assert_allclose(tips, graspjax.fingertip_positions(hand, q, wrist), atol=1e-15)
-    # the built-in grasp puts every fingertip on the cylinder, within the joint limits
-    assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < 1e-9
+    np.testing.assert_allclose(tips, graspjax.fingertip_positions(hand, q, wrist), atol=_ATOL_M)
+    # distances to the lateral surface and inward normals of the y-axis cylinder
+    radial = (tips - com) * [1.0, 0.0, 1.0]
+    rho = np.linalg.norm(radial, axis=1)
+    assert np.all(np.abs(tips[:, 1] - com[1]) < g["object"]["height"] / 2)  # beside the lateral surface
+    np.testing.assert_allclose([f["surface_distance_m"] for f in rep["fingers"]], rho - radius, atol=_ATOL_M)
+    assert np.max(np.abs(rho - radius)) < _ON_SURFACE_M  # the built-in grasp puts every fingertip on it
+    normals = -radial / rho[:, None]
+    # within the joint limits, finger by finger
+    lo, hi = np.asarray(hand.q_min), np.asarray(hand.q_max)
+    assert [f["within_limits"] for f in rep["fingers"]] == list(((q >= lo) & (q <= hi)).reshape(5, 3).all(axis=1))
     assert all(f["within_limits"] for f in rep["fingers"])
     m = rep["metrics"]
-    assert m["rank_G"] == 6 and m["force_closure"] and m["ferrari_canny_epsilon"] > 0
-    assert m["M"] > 0 and m["Q"] >= 0 and m["F_min_norm_force_N"] > 0
-    assert m["ik_round_trip_rad"] < 1e-9
+    # grasp matrix in world frames (the contact frames rotate its blocks: the same rank, the same
+    # minimum-norm forces expressed in other coordinates)
+    Gw = np.hstack([np.vstack([np.eye(3), _skew(p - com)]) for p in tips])
+    w_ext = np.concatenate([mass * gravity, np.zeros(3)])
+    f0 = (np.linalg.pinv(Gw) @ -w_ext).reshape(5, 3)  # eq. 4.1 with λ = 0
+    np.testing.assert_allclose(Gw @ f0.reshape(-1), -w_ext, atol=_ATOL_N)
+    fn = np.sum(f0 * normals, axis=1)
+    ft = np.linalg.norm(f0 - fn[:, None] * normals, axis=1)
+    assert m["rank_G"] == np.linalg.matrix_rank(Gw) == 6
+    assert m["F_min_norm_force_N"] == pytest.approx(np.linalg.norm(fn), rel=_RTOL)
+    assert m["min_norm_force_in_cones"] == bool(np.all(ft <= mu * fn))
+    # M = sqrt(det J Jᵀ) = |det J| for the square 15 x 15 Jacobian; the contact frames are rotations,
+    # so |det| is that of the world-frame d(tips)/dq, here by central differences
+    fk = jax.jit(lambda q_: graspjax.fingertip_positions(hand, q_, wrist).reshape(-1))
+    Jw = np.stack([(np.asarray(fk(q + e)) - np.asarray(fk(q - e))) / (2 * _FD_STEP)
+                   for e in _FD_STEP * np.eye(15)], axis=1)
+    assert m["M"] == pytest.approx(abs(np.linalg.det(Jw)), rel=_RTOL_FD)
+    assert m["Q"] == pytest.approx(np.sum(((q - (lo + hi) / 2) / (hi - lo)) ** 2), rel=_RTOL)
+    # H = (G†)ᵀ J (eqs. 2.39-2.40) is the same in world and contact frames
+    H = np.linalg.pinv(Gw).T @ Jw
+    assert m["H_force_ratio_min"] == pytest.approx(1.0 / np.sqrt(np.linalg.eigvalsh(H @ H.T).max()), rel=_RTOL_FD)
+    assert m["force_closure"] and m["ferrari_canny_epsilon"] > 0  # its value: tests/test_metrics.py
+    assert m["ik_round_trip_rad"] < _IK_ROUND_TRIP_RAD
 
 
 def test_table_and_json_output(capsys):
@@ -120,7 +168,7 @@ def test_example_configs_place_their_fingertips_on_the_surface():
     assert files
     for path in files:
         rep = cli.grasp.evaluate(cli.grasp._load(str(path)), source=str(path))
-        assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < 1e-9, path
+        assert max(abs(f["surface_distance_m"]) for f in rep["fingers"]) < _ON_SURFACE_M, path
         assert all(f["within_limits"] for f in rep["fingers"]), path
         assert rep["metrics"]["rank_G"] == 6
 

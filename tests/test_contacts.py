@@ -16,6 +16,20 @@ jac = jax.jit(graspjax.hand_jacobian, static_argnames="contact")
 
 RADIUS = 0.02  # cylinder of radius 2 cm, axis along world y (the thesis' object)
 
+# tolerances, float64
+_TOL_SAME = 1e-15  # exact values and the same arithmetic (skew products, stored blocks, batching)
+_TOL_ORTHONORMAL = 1e-14  # frames: RᵀR = I, det R = 1; single wrenches
+_TOL_ROUNDING = 1e-13  # products of a few matrices (G f against the summed wrench, batched H)
+_TOL_FORMULA = 1e-12  # block formulas, G G† = I, the projection identity, normalized tangents
+_TOL_FALLBACK = 1e-11  # the frame's fallback tangent 1e-12 off the reference axis
+_FD_RTOL, _FD_ATOL = 1e-6, 1e-6  # G† derivatives against central differences
+_FD_TOL = 1e-9  # d G / d com (linear) against central differences
+_FD_FRAMES_RTOL, _FD_FRAMES_ATOL = 1e-6, 1e-8  # contact-frame derivatives against central differences
+_RTOL_PINV = 1e-9  # G† against NumPy's SVD pseudo-inverse, relative to its largest entry
+_RTOL_H = 1e-10  # H = (G†)ᵀ J against NumPy, relative to its largest entry
+_RTOL_HHT, _ATOL_HHT = 1e-9, 1e-12  # H Hᵀ against NumPy (atol relative to its largest entry)
+_CONDITION = 1e-3  # five cylinder contacts: smallest singular value of G at least this of the largest
+
 
 def cylinder_contacts(rng, n=5, batch=()):
     """Random points on the side of the cylinder with inward normals, and a centre of mass."""
@@ -40,7 +54,7 @@ def random_rotations(rng, n):
 
 def test_skew_is_the_cross_product(rng):
     r, x = rng.normal(size=(2, 4, 3))
-    np.testing.assert_allclose(graspjax.grasp.contacts.skew(r) @ x[..., None], np.cross(r, x)[..., None], atol=1e-15)
+    np.testing.assert_allclose(graspjax.grasp.contacts.skew(r) @ x[..., None], np.cross(r, x)[..., None], atol=_TOL_SAME)
     np.testing.assert_array_equal(graspjax.grasp.contacts.skew(r[0]), np_skew(r[0]))
 
 
@@ -49,20 +63,20 @@ def test_contact_frames_are_right_handed_with_the_given_normal(rng):
     n_hat = n / np.linalg.norm(n, axis=-1, keepdims=True)
     for reference in (None, rng.normal(size=3), rng.normal(size=(3, 5, 3))):
         R = np.asarray(frames_fn(n, reference))
-        np.testing.assert_allclose(np.swapaxes(R, -1, -2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
-        np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-14)
-        np.testing.assert_allclose(R[..., 0], n_hat, atol=1e-15)
-        np.testing.assert_allclose(np.cross(R[..., 0], R[..., 1]), R[..., 2], atol=1e-15)
+        np.testing.assert_allclose(np.swapaxes(R, -1, -2) @ R, np.broadcast_to(np.eye(3), R.shape), atol=_TOL_ORTHONORMAL)
+        np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=_TOL_ORTHONORMAL)
+        np.testing.assert_allclose(R[..., 0], n_hat, atol=_TOL_SAME)
+        np.testing.assert_allclose(np.cross(R[..., 0], R[..., 1]), R[..., 2], atol=_TOL_SAME)
         ref = np.array([0.0, 1.0, 0.0]) if reference is None else reference
         ref = np.broadcast_to(ref, n.shape)
         proj = ref - np.sum(ref * n_hat, -1, keepdims=True) * n_hat  # projection on the tangent plane
-        np.testing.assert_allclose(R[..., 1], proj / np.linalg.norm(proj, axis=-1, keepdims=True), atol=1e-12)
+        np.testing.assert_allclose(R[..., 1], proj / np.linalg.norm(proj, axis=-1, keepdims=True), atol=_TOL_FORMULA)
 
 
 def test_cylinder_frames_have_the_axis_as_tangent(rng):
     _, normals = cylinder_contacts(rng, 7)
     R = np.asarray(frames_fn(normals))
-    np.testing.assert_allclose(R[:, :, 1], np.tile([0.0, 1.0, 0.0], (7, 1)), atol=1e-15)
+    np.testing.assert_allclose(R[:, :, 1], np.tile([0.0, 1.0, 0.0], (7, 1)), atol=_TOL_SAME)
 
 
 def test_frame_fallback_where_the_normal_is_along_the_reference():
@@ -70,8 +84,8 @@ def test_frame_fallback_where_the_normal_is_along_the_reference():
         n = np.array([[0.0, sign, 0.0], [1e-12, sign, 0.0]])  # end caps of the y-cylinder
         R = np.asarray(frames_fn(n))
         assert np.all(np.isfinite(R))
-        np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
-        np.testing.assert_allclose(R[:, :, 1], [[1.0, 0.0, 0.0]] * 2, atol=1e-11)  # world x projected
+        np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=_TOL_FORMULA)
+        np.testing.assert_allclose(R[:, :, 1], [[1.0, 0.0, 0.0]] * 2, atol=_TOL_FALLBACK)  # world x projected
     g = jax.jacfwd(lambda n_: graspjax.contact_frames(n_))(jnp.array([[0.0, 1.0, 0.0]]))
     assert bool(jnp.all(jnp.isfinite(g)))
 
@@ -80,7 +94,7 @@ def test_contact_frames_are_smooth(rng):
     n = rng.normal(size=(2, 3))
     J = np.asarray(jax.jacfwd(lambda x: graspjax.contact_frames(x.reshape(2, 3)))(jnp.asarray(n.ravel())))
     fd = central_fd(lambda x: frames_fn(x.reshape(2, 3)), n.ravel())
-    np.testing.assert_allclose(J, fd, atol=1e-8, rtol=1e-6)
+    np.testing.assert_allclose(J, fd, atol=_FD_FRAMES_ATOL, rtol=_FD_FRAMES_RTOL)
 
 
 # --- grasp matrix ---------------------------------------------------------------------------------
@@ -91,7 +105,7 @@ def test_grasp_matrix_of_five_cylinder_contacts_has_rank_6(rng):
     G = np.asarray(gm(points, normals, np.zeros(3)))
     assert G.shape == (6, 15)
     s = np.linalg.svd(G, compute_uv=False)
-    assert s[-1] > 1e-3 * s[0]
+    assert s[-1] > _CONDITION * s[0]
 
 
 def test_GtG_matches_its_block_formula(rng):
@@ -101,7 +115,7 @@ def test_GtG_matches_its_block_formula(rng):
     R = np.asarray(frames_fn(normals))
     S = [np_skew(c - com) for c in points]
     blocks = [[R[i].T @ R[j] + R[i].T @ S[i].T @ S[j] @ R[j] for j in range(5)] for i in range(5)]
-    np.testing.assert_allclose(G.T @ G, np.block(blocks), atol=1e-12)
+    np.testing.assert_allclose(G.T @ G, np.block(blocks), atol=_TOL_FORMULA)
 
 
 def test_wrenches_of_known_forces(rng):
@@ -110,12 +124,12 @@ def test_wrenches_of_known_forces(rng):
     points = np.array([[0.03, 0.0, 0.0], [-0.03, 0.0, 0.0]]) + com
     normals = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     f = np.array([2.0, 0.0, 0.0, 2.0, 0.0, 0.0])
-    np.testing.assert_allclose(gm(points, normals, com) @ f, np.zeros(6), atol=1e-15)
+    np.testing.assert_allclose(gm(points, normals, com) @ f, np.zeros(6), atol=_TOL_SAME)
     # A single force: (R f, (c - cm) × R f).
     c, n, f1 = rng.normal(size=(3, 3))
     R = np.asarray(frames_fn(n[None]))[0]
     g = np.asarray(gm(c[None], n[None], com) @ f1)
-    np.testing.assert_allclose(g, np.concatenate([R @ f1, np.cross(c - com, R @ f1)]), atol=1e-14)
+    np.testing.assert_allclose(g, np.concatenate([R @ f1, np.cross(c - com, R @ f1)]), atol=_TOL_ORTHONORMAL)
 
 
 def test_G_times_f_by_hand_for_all_contact_models(rng):
@@ -133,7 +147,7 @@ def test_G_times_f_by_hand_for_all_contact_models(rng):
             moment += np.cross(points[i] - com, f_world)
             if m == 4:
                 moment += fi[3] * R[i][:, 0]  # the soft finger's moment about n̂
-        np.testing.assert_allclose(G @ f, np.concatenate([force, moment]), atol=1e-13)
+        np.testing.assert_allclose(G @ f, np.concatenate([force, moment]), atol=_TOL_ROUNDING)
 
 
 def test_explicit_frames_replace_the_normals(rng):
@@ -141,8 +155,8 @@ def test_explicit_frames_replace_the_normals(rng):
     R = random_rotations(rng, 3)
     G = np.asarray(gm(points, None, com, frames=R))
     np.testing.assert_allclose(G, gm(points, R[:, :, 0], com, frames=R), atol=0)
-    np.testing.assert_allclose(G[:3, :3], R[0], atol=1e-15)
-    np.testing.assert_allclose(G[3:, 3:6], np_skew(points[1] - com) @ R[1], atol=1e-15)
+    np.testing.assert_allclose(G[:3, :3], R[0], atol=_TOL_SAME)
+    np.testing.assert_allclose(G[3:, 3:6], np_skew(points[1] - com) @ R[1], atol=_TOL_SAME)
 
 
 def test_grasp_matrix_batches_like_a_loop(rng):
@@ -151,8 +165,8 @@ def test_grasp_matrix_batches_like_a_loop(rng):
     G_batch = np.asarray(gm(points, normals, com))
     G_vmap = np.asarray(jax.vmap(graspjax.grasp_matrix)(points, normals, com))
     G_loop = np.stack([graspjax.grasp_matrix(p, n, c) for p, n, c in zip(points, normals, com)])
-    np.testing.assert_allclose(G_batch, G_loop, atol=1e-15)
-    np.testing.assert_allclose(G_vmap, G_loop, atol=1e-15)
+    np.testing.assert_allclose(G_batch, G_loop, atol=_TOL_SAME)
+    np.testing.assert_allclose(G_vmap, G_loop, atol=_TOL_SAME)
     # One centre of mass shared by a batch of grasps.
     np.testing.assert_allclose(gm(points, normals, com[0]), np.stack([gm(p, n, com[0]) for p, n in zip(points, normals)]))
 
@@ -174,17 +188,17 @@ def test_pinv_and_hand_object_jacobian_match_numpy(hand, rng):
     G = np.asarray(gm(points, normals, com))
     J = np.asarray(jac(hand, q, wrist, R, points))
     G_pinv = np.asarray(pinv(G))
-    np.testing.assert_allclose(G @ G_pinv, np.eye(6), atol=1e-12)
-    np.testing.assert_allclose(G_pinv, np.linalg.pinv(G), atol=1e-9 * np.abs(G_pinv).max())
+    np.testing.assert_allclose(G @ G_pinv, np.eye(6), atol=_TOL_FORMULA)
+    np.testing.assert_allclose(G_pinv, np.linalg.pinv(G), atol=_RTOL_PINV * np.abs(G_pinv).max())
     H = np.asarray(hoj(G, J))
     H_ref = np.linalg.pinv(G).T @ J
-    np.testing.assert_allclose(H, H_ref, atol=1e-10 * np.abs(H_ref).max())
-    np.testing.assert_allclose(H @ H.T, H_ref @ H_ref.T, rtol=1e-9, atol=1e-12 * np.abs(H_ref @ H_ref.T).max())
+    np.testing.assert_allclose(H, H_ref, atol=_RTOL_H * np.abs(H_ref).max())
+    np.testing.assert_allclose(H @ H.T, H_ref @ H_ref.T, rtol=_RTOL_HHT, atol=_ATOL_HHT * np.abs(H_ref @ H_ref.T).max())
     # The object twist ν = H q̇ produces the contact velocities of the rigid grasp: Gᵀν is the
     # projection of J q̇ on range(Gᵀ) (eqs. 2.37-2.41).
     qdot = rng.normal(size=15)
     x = J @ qdot
-    np.testing.assert_allclose(G.T @ (H @ qdot), G.T @ np.linalg.solve(G @ G.T, G @ x), atol=1e-12)
+    np.testing.assert_allclose(G.T @ (H @ qdot), G.T @ np.linalg.solve(G @ G.T, G @ x), atol=_TOL_FORMULA)
 
 
 def test_hand_object_jacobian_batches_like_a_loop(hand, rng):
@@ -192,9 +206,9 @@ def test_hand_object_jacobian_batches_like_a_loop(hand, rng):
     G = np.stack([gm(p, n, c) for _, _, p, n, c in grasps])
     J = np.stack([jac(hand, q, w, frames_fn(n), p) for q, w, p, n, _ in grasps])
     loop = np.stack([graspjax.hand_object_jacobian(g, j) for g, j in zip(G, J)])
-    np.testing.assert_allclose(hoj(G, J), loop, atol=1e-13)
-    np.testing.assert_allclose(jax.vmap(graspjax.hand_object_jacobian)(G, J), loop, atol=1e-13)
-    np.testing.assert_allclose(pinv(G), np.stack([graspjax.grasp.contacts.grasp_pinv(g) for g in G]), atol=1e-13)
+    np.testing.assert_allclose(hoj(G, J), loop, atol=_TOL_ROUNDING)
+    np.testing.assert_allclose(jax.vmap(graspjax.hand_object_jacobian)(G, J), loop, atol=_TOL_ROUNDING)
+    np.testing.assert_allclose(pinv(G), np.stack([graspjax.grasp.contacts.grasp_pinv(g) for g in G]), atol=_TOL_ROUNDING)
 
 
 # --- bad input ------------------------------------------------------------------------------------
@@ -240,10 +254,10 @@ def test_pinv_and_grasp_matrix_derivatives_match_finite_differences(rng):
     normals = -np.stack([np.cos(phi), np.zeros(5), -np.sin(phi)], -1)
     com = np.array([0.001, -0.002, 0.003])
     pinv = lambda x: graspjax.grasp.contacts.grasp_pinv(graspjax.grasp_matrix(x.reshape(5, 3), normals, com)).reshape(-1)  # noqa: E731
-    np.testing.assert_allclose(jax.jacfwd(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=1e-6, atol=1e-6)
-    np.testing.assert_allclose(jax.jacrev(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(jax.jacfwd(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=_FD_RTOL, atol=_FD_ATOL)
+    np.testing.assert_allclose(jax.jacrev(pinv)(points.reshape(-1)), central_fd(pinv, points.reshape(-1)), rtol=_FD_RTOL, atol=_FD_ATOL)
     of_com = lambda c: graspjax.grasp_matrix(points, normals, c).reshape(-1)  # noqa: E731
-    np.testing.assert_allclose(jax.jacfwd(of_com)(com), central_fd(of_com, com), atol=1e-9)
+    np.testing.assert_allclose(jax.jacfwd(of_com)(com), central_fd(of_com, com), atol=_FD_TOL)
 
 
 def test_rank_deficient_grasp_gives_nan_not_garbage():

@@ -13,6 +13,15 @@ solve = jax.jit(graspjax.solve_gfo)
 OBJ = graspjax.cylinder(0.02, 0.15, mass=0.2)
 W_EXT = np.asarray(graspjax.weight_wrench(OBJ))
 
+# tolerances, float64 unless named [N, N m]
+_RTOL_F_CLARABEL = 1e-8  # F* against Clarabel's optimum (tolerances 1e-13)
+_RTOL_F_FORCES = 2e-5  # f* against Clarabel's forces, relative to their largest (Clarabel's f is ~1e-6 accurate)
+_ATOL_CHECK_N = 1e-9  # equilibrium and cones of f* against the Clarabel reference
+_ATOL_PRIMAL_N = 1e-12  # the KKT check: equilibrium and cones
+_ATOL_DUAL = 1e-10  # ... dual feasibility, and the duality gap relative to F
+_RTOL_SAME = 1e-12  # F = ‖fn‖, and batched, looped and vmapped solves
+_RTOL_F32 = 1e-5  # float32 F* against float64
+
 
 def cylinder_grasp(rng, nc):
     coords = np.stack([rng.uniform(-0.06, 0.06, nc), rng.uniform(-np.pi, np.pi, nc)], -1)
@@ -36,13 +45,13 @@ def test_optimum_matches_clarabel_or_both_say_infeasible(grasps):
                 n_optimal += 1
                 assert int(res.status[k]) == GFOStatus.CONVERGED
                 # f*: Clarabel's own forces are accurate to ~1e-6 here; exactness is certified below
-                np.testing.assert_allclose(np.asarray(res.f[k]), f_ref, rtol=0, atol=2e-5 * np.abs(f_ref).max())
-                assert abs(float(res.F[k]) - F_ref) <= 1e-8 * F_ref
+                np.testing.assert_allclose(np.asarray(res.f[k]), f_ref, rtol=0, atol=_RTOL_F_FORCES * np.abs(f_ref).max())
+                assert abs(float(res.F[k]) - F_ref) <= _RTOL_F_CLARABEL * F_ref
                 f = np.asarray(res.f[k])
-                np.testing.assert_allclose(G @ f, -W_EXT, atol=1e-9)  # equilibrium, eq. 2.27
+                np.testing.assert_allclose(G @ f, -W_EXT, atol=_ATOL_CHECK_N)  # equilibrium, eq. 2.27
                 fb = f.reshape(nc, 3)
-                assert np.all(np.hypot(fb[:, 1], fb[:, 2]) <= 0.8 * fb[:, 0] + 1e-9)  # cones, eq. 2.25
-                np.testing.assert_allclose(float(res.F[k]), np.linalg.norm(fb[:, 0]), rtol=1e-12)
+                assert np.all(np.hypot(fb[:, 1], fb[:, 2]) <= 0.8 * fb[:, 0] + _ATOL_CHECK_N)  # cones, eq. 2.25
+                np.testing.assert_allclose(float(res.F[k]), np.linalg.norm(fb[:, 0]), rtol=_RTOL_SAME)
             else:
                 assert status == "infeasible"
                 n_infeasible += 1
@@ -67,14 +76,14 @@ def test_returned_forces_and_multipliers_certify_optimality(grasps):
             y = np.asarray(res.eq_multipliers[k])
             z = np.asarray(res.cone_duals[k])
             Gty = (G.T @ y).reshape(nc, 3)
-            np.testing.assert_allclose(G @ f.reshape(-1), -W_EXT, atol=1e-12)
-            assert np.all(np.hypot(f[:, 1], f[:, 2]) <= mu * f[:, 0] + 1e-12)
-            np.testing.assert_allclose(z[:, 1:], Gty[:, 1:], atol=1e-10)
-            assert np.all(z[:, 0] >= np.hypot(z[:, 1], z[:, 2]) - 1e-10)
+            np.testing.assert_allclose(G @ f.reshape(-1), -W_EXT, atol=_ATOL_PRIMAL_N)
+            assert np.all(np.hypot(f[:, 1], f[:, 2]) <= mu * f[:, 0] + _ATOL_PRIMAL_N)
+            np.testing.assert_allclose(z[:, 1:], Gty[:, 1:], atol=_ATOL_DUAL)
+            assert np.all(z[:, 0] >= np.hypot(z[:, 1], z[:, 2]) - _ATOL_DUAL)
             v = Gty[:, 0] - mu * z[:, 0]
-            assert np.linalg.norm(v) <= 1.0 + 1e-10
+            assert np.linalg.norm(v) <= 1.0 + _ATOL_DUAL
             F = np.linalg.norm(f[:, 0])
-            assert abs(F - W_EXT @ y) <= 1e-10 * F  # zero gap: f is optimal, y = ∂F*/∂w_ext
+            assert abs(F - W_EXT @ y) <= _ATOL_DUAL * F  # zero gap: f is optimal, y = ∂F*/∂w_ext
 
 
 def test_float32_matches_the_reference(grasps):
@@ -86,7 +95,7 @@ def test_float32_matches_the_reference(grasps):
     assert res32.f.dtype == jnp.float32
     # DEGENERATE in float32 = regular in float64 but ill-conditioned at float32 precision
     assert np.all(GFOStatus.ok(np.asarray(res32.status))[ok])
-    np.testing.assert_allclose(np.asarray(res32.F)[ok], np.asarray(res64.F)[ok], rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(res32.F)[ok], np.asarray(res64.F)[ok], rtol=_RTOL_F32)
 
 
 def test_one_sided_grasp_is_infeasible_and_a_nan_lane_leaves_the_others_bit_identical(grasps):
@@ -118,8 +127,8 @@ def test_jit_vmap_and_loop_agree(grasps):
     looped = [solve(G[k], W_EXT, 0.8) for k in range(len(G))]  # one jitted problem at a time
     vmapped = jax.vmap(solve, in_axes=(0, None, None))(G, W_EXT, 0.8)
     for k in range(len(G)):
-        np.testing.assert_allclose(np.asarray(batched.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)
-        np.testing.assert_allclose(np.asarray(vmapped.F)[k], looped[k].F, rtol=1e-12, equal_nan=True)
+        np.testing.assert_allclose(np.asarray(batched.F)[k], looped[k].F, rtol=_RTOL_SAME, equal_nan=True)
+        np.testing.assert_allclose(np.asarray(vmapped.F)[k], looped[k].F, rtol=_RTOL_SAME, equal_nan=True)
         assert int(batched.status[k]) == int(looped[k].status)
 
 

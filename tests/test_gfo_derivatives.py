@@ -18,7 +18,12 @@ SPH = gj.sphere(0.025, mass=0.2)
 BOX = gj.box((0.02, 0.03, 0.02), mass=0.2)
 W_EXT = np.asarray(gj.weight_wrench(CYL))
 MU = 0.8
-RTOL = 1e-5
+RTOL = 1e-5  # derivatives against central differences of re-solves (relative to the largest entry)
+_ZERO_N = 1e-12  # [N] a normal force this small is zero (an unloaded contact)
+_ATOL_MULTIPLIER = 1e-10  # ∂F*/∂w_ext (reverse mode) against the equality multipliers
+_RANK_TOL = 1e-9  # singular-value threshold of rank G
+_MAX_DERIVATIVE = 1e3  # degenerate grasps: derivatives finite and bounded by this
+_RTOL_SAME, _ATOL_SAME = 1e-10, 1e-12  # a batch with a NaN lane against the loop over clean lanes
 
 
 @jax.jit
@@ -66,7 +71,7 @@ def test_cylinder_coordinate_jacobians_match_central_differences():
 def test_sphere_grasp_with_an_unloaded_contact():
     (F_f, status) = flat(_G_sph(SPH_COORDS))
     assert status == GFOStatus.CONVERGED  # fn = 0 at the apex, its dual strictly inside: regular
-    assert np.min(F_f[1::3]) < 1e-12 < np.max(F_f[1::3])
+    assert np.min(F_f[1::3]) < _ZERO_N < np.max(F_f[1::3])
     check_coordinate_jacobians(_G_sph, SPH_COORDS)
 
 
@@ -82,18 +87,18 @@ def test_box_grasp_jacobians_in_G_w_and_mu_and_grad_F_wrt_w_is_the_multiplier():
         directional = np.einsum("kij,ij->k", JG, dG) + Jw @ dw + Jmu * dmu
         assert rel_err(directional, fd) < RTOL
     # envelope theorem: ∂F*/∂w_ext = y, the equality multipliers
-    np.testing.assert_allclose(gfo_jacrev(G, W_EXT, MU)[1][0], gfo_solve(G, W_EXT, MU).eq_multipliers, atol=1e-10)
+    np.testing.assert_allclose(gfo_jacrev(G, W_EXT, MU)[1][0], gfo_solve(G, W_EXT, MU).eq_multipliers, atol=_ATOL_MULTIPLIER)
 
 
 def test_rank_deficient_grasp_is_degenerate_with_a_finite_gradient():
     # all five contacts on one line through the axis: G has rank 5, the multipliers are not unique
     coords = np.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [0.0, np.pi], [0.0, np.pi]]).reshape(-1)
     G = np.asarray(_G_cyl(coords))
-    assert np.linalg.matrix_rank(G, tol=1e-9) == 5
+    assert np.linalg.matrix_rank(G, tol=_RANK_TOL) == 5
     r = gfo_solve(G, W_EXT, MU)
     assert int(r.status) == GFOStatus.DEGENERATE and np.isfinite(float(r.F))
     JG = gfo_jacrev(G, W_EXT, MU)[0]
-    assert np.all(np.isfinite(JG)) and np.max(np.abs(JG)) < 1e3
+    assert np.all(np.isfinite(JG)) and np.max(np.abs(JG)) < _MAX_DERIVATIVE
 
 
 def test_nan_lane_leaves_other_gradients_bit_identical_batched_equals_loop():
@@ -113,4 +118,4 @@ def test_nan_lane_leaves_other_gradients_bit_identical_batched_equals_loop():
     np.testing.assert_array_equal(dirty[[0, 2]], clean[[0, 2]])
     assert np.all(dirty[1] == 0.0)
     looped = np.stack([np.asarray(gfo_jacrev(G[k], W_EXT, MU)[0][0]) for k in range(3)])
-    np.testing.assert_allclose(clean, looped, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(clean, looped, rtol=_RTOL_SAME, atol=_ATOL_SAME)

@@ -27,6 +27,7 @@ from graspjax import cli
 from graspjax.solvers.augmented_lagrangian import ALStatus
 from graspjax.grasp.forces import GFOStatus
 from graspjax.io.config import config_from_dict, load_config
+from graspjax.optimize.improvement import SGIStatus
 from graspjax.optimize.problem import build_problem
 from graspjax.optimize.formulations import evaluate_grasp
 from graspjax.optimize.starts import initial_guesses
@@ -317,7 +318,9 @@ def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
     rep = json.loads((default_sweep_dir / "improve.json").read_text())
     assert rep["from_restart"] == json.loads((default_sweep_dir / "summary.json").read_text())["best"]["restart"]
     z, p_hist = np.asarray(rep["history"]["z"]), np.asarray(rep["history"]["p"])
-    assert len(z) >= 1 and np.all(np.isfinite(z))
+    assert len(z) == rep["iterations"] + 1 and np.all(np.isfinite(z))
+    assert rep["stop_reason"] in {m.message for m in SGIStatus}
+    assert (rep["stop_reason"] == SGIStatus.MAX_ITERATIONS.message) == (rep["iterations"] == 3)
     np.testing.assert_allclose(rep["p_initial"], p_hist[0], atol=1e-12)
     # the returned grasp is the best iterate of the history (SGI never returns a worse grasp)
     np.testing.assert_allclose(rep["p_final"], p_hist[int(np.argmin(z))], atol=1e-12)

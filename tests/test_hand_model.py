@@ -9,21 +9,28 @@ import pytest
 import graspjax
 from graspjax.model import hand as hm
 
+# tolerances
+_TOL_ORTHONORMAL = 1e-14  # rotations: RᵀR = I, det R = 1
+_TOL_PRINTED = 2e-6  # the base rotations against the thesis' printed (rounded) matrices
+_TOL_SAME = 1e-15  # [m, rad] stored values: offsets, limits, the base translations
+_TOL_FORMULA = 1e-12  # [m] positions from the DH parameters recomputed
+_TOL_F32_M = 1e-6  # [m] float32 fingertip positions against float64
+
 
 def test_base_transforms_are_proper_rotations(hand):
     T = np.asarray(hand.T_wrist_base)
     for i in range(5):
         R = T[i, :3, :3]
-        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-14)
-        assert abs(np.linalg.det(R) - 1) < 1e-14
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=_TOL_ORTHONORMAL)
+        assert abs(np.linalg.det(R) - 1) < _TOL_ORTHONORMAL
         # re-orthonormalization moves the printed 6-digit rotations by no more than the print precision
-        np.testing.assert_allclose(R, hm._DLR_BASE_ROTATIONS[i], atol=2e-6)
+        np.testing.assert_allclose(R, hm._DLR_BASE_ROTATIONS[i], atol=_TOL_PRINTED)
 
 
 def test_units_are_si_and_translations_are_centimetres(hand):
     T = np.asarray(hand.T_wrist_base)
     # middle finger base printed as (-0.37, 1, 11.9043545) cm
-    np.testing.assert_allclose(T[2, :3, 3], [-0.0037, 0.01, 0.119043545], atol=1e-15)
+    np.testing.assert_allclose(T[2, :3, 3], [-0.0037, 0.01, 0.119043545], atol=_TOL_SAME)
     np.testing.assert_allclose(np.asarray(hand.dh_a)[0], [0, 0, 0.055, 0.025, 0])
     np.testing.assert_allclose(np.asarray(hand.dh_d)[0], [0, 0, 0, 0, 0.025])
 
@@ -36,7 +43,7 @@ def test_fingers_extend_along_wrist_z_and_flex_towards_palm_side(hand):
     p1 = np.asarray(graspjax.fingertip_positions(hand, q_flexed, np.zeros(6)))
     base = np.asarray(hand.T_wrist_base)[:, :3, 3]
     # non-thumb fingers: straight finger is 0.105 m along +z from its base
-    np.testing.assert_allclose(p0[1:, 2] - base[1:, 2], 0.105 * np.asarray(hm._DLR_BASE_ROTATIONS)[1:, 2, 0], atol=1e-12)
+    np.testing.assert_allclose(p0[1:, 2] - base[1:, 2], 0.105 * np.asarray(hm._DLR_BASE_ROTATIONS)[1:, 2, 0], atol=_TOL_FORMULA)
     assert np.all(p1[1:, 0] > p0[1:, 0] + 0.02)  # flexion moves the tip towards +x
     assert np.all(np.diff(base[1:, 1]) < 0)  # index ... pinky spread along -y
 
@@ -127,7 +134,7 @@ def test_dtype_float32(hand):
     p32 = graspjax.fingertip_positions(h32, jnp.asarray(q, jnp.float32), jnp.zeros(6, jnp.float32))
     p64 = graspjax.fingertip_positions(hand, q, np.zeros(6))
     assert p32.dtype == jnp.float32
-    np.testing.assert_allclose(p32, p64, atol=1e-6)
+    np.testing.assert_allclose(p32, p64, atol=_TOL_F32_M)
 
 
 # docs/model.md §3 typed in literally (rotation rows, translations in cm; ring entry (1, 2) = +0.087156),
@@ -146,10 +153,10 @@ def test_base_transforms_match_the_spec_table_literally(hand):
     T = np.asarray(hand.T_wrist_base)
     for i, name in enumerate(hand.finger_names):
         rows, t_cm = _SPEC_ROWS[name]
-        np.testing.assert_allclose(T[i, :3, :3], rows, atol=2e-6)
-        np.testing.assert_allclose(T[i, :3, 3], np.asarray(t_cm) / 100.0, atol=1e-15)
-    np.testing.assert_allclose(hand.q_min, np.deg2rad(np.tile([-15.0, 5.0, 5.0], 5)), atol=1e-15)
-    np.testing.assert_allclose(hand.q_max, np.deg2rad(np.tile([15.0, 85.0, 65.0], 5)), atol=1e-15)
+        np.testing.assert_allclose(T[i, :3, :3], rows, atol=_TOL_PRINTED)
+        np.testing.assert_allclose(T[i, :3, 3], np.asarray(t_cm) / 100.0, atol=_TOL_SAME)
+    np.testing.assert_allclose(hand.q_min, np.deg2rad(np.tile([-15.0, 5.0, 5.0], 5)), atol=_TOL_SAME)
+    np.testing.assert_allclose(hand.q_max, np.deg2rad(np.tile([15.0, 85.0, 65.0], 5)), atol=_TOL_SAME)
 
 
 def test_flexion_limit_beyond_the_unique_ik_branch_is_rejected():

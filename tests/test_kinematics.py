@@ -15,13 +15,27 @@ ik = jax.jit(graspjax.inverse_kinematics)
 frames_fn = jax.jit(graspjax.model.kinematics.link_frames)
 jac = jax.jit(graspjax.hand_jacobian, static_argnames="contact")
 
+# tolerances, float64 unless named
+_IK_TOL_RAD = 1e-9  # IK(FK(q)) = q
+_IK_POSITION_TOL_M = 1e-12  # IK's own position error where the target is reachable
+_UNREACHABLE_M = 1e-3  # an unreachable target is missed by at least this
+_FD_RTOL, _FD_ATOL = 1e-5, 1e-5  # IK Jacobian against central differences (step 1e-7)
+_FD_STEP_IK = 1e-7
+_FD_TOL = 1e-8  # FK Jacobians (link frames) against central differences, and J_IK J_FK = I
+_FD_TOL_CONTACT = 1e-9  # contact-frame Jacobian rows against central differences
+_TOL_AUTODIFF = 1e-13  # hand_jacobian against autodiff of FK, rotated into contact frames
+_TOL_FORMULA = 1e-12  # closed-form rows (the soft contact's spin row)
+_TOL_SAME = 1e-15  # the same arithmetic: jit, vmap, batching, defaults, stored constants
+_TOL_ORTHONORMAL = 1e-14  # rotations: RᵀR = I, det R = 1, the DH link lengths
+_IK_TOL_F32_RAD = 1e-4  # float32 IK at the joint limits
+
 
 def test_ik_of_fk_is_identity_over_the_joint_box(hand, rng):
     q, wrist = random_postures(hand, rng, 4096)
     sol = ik(hand, fk(hand, q, wrist), wrist)
-    np.testing.assert_allclose(sol.q, q, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(sol.q, q, atol=_IK_TOL_RAD, rtol=0)
     assert bool(jnp.all(sol.reachable)) and bool(jnp.all(sol.within_limits))
-    assert float(jnp.max(sol.position_error)) < 1e-12
+    assert float(jnp.max(sol.position_error)) < _IK_POSITION_TOL_M
 
 
 def test_ik_of_fk_at_the_corners_of_the_joint_box(hand):
@@ -30,7 +44,7 @@ def test_ik_of_fk_at_the_corners_of_the_joint_box(hand):
     q = np.tile(corners, 5)
     wrist = np.array([0.1, -0.05, 0.3, 0.2, -0.4, 1.0])
     sol = ik(hand, fk(hand, q, wrist), wrist)
-    np.testing.assert_allclose(sol.q, q, atol=1e-9, rtol=0)
+    np.testing.assert_allclose(sol.q, q, atol=_IK_TOL_RAD, rtol=0)
     assert bool(jnp.all(sol.within_limits))
 
 
@@ -43,7 +57,7 @@ def test_unreachable_targets_are_flagged_not_nan(hand):
         sol = ik(hand, targets, wrist)
         assert bool(jnp.all(jnp.isfinite(sol.q)))
         assert not bool(jnp.any(sol.reachable)) and not bool(jnp.any(sol.within_limits))
-        assert float(jnp.min(sol.position_error)) > 1e-3
+        assert float(jnp.min(sol.position_error)) > _UNREACHABLE_M
 
 
 def test_reachable_but_outside_the_joint_limits(hand):
@@ -52,7 +66,7 @@ def test_reachable_but_outside_the_joint_limits(hand):
     sol = ik(hand, fk(hand, q, np.zeros(6)), np.zeros(6))
     assert bool(jnp.all(sol.reachable))
     assert not bool(jnp.any(sol.within_limits))
-    np.testing.assert_allclose(sol.q, q, atol=1e-9)
+    np.testing.assert_allclose(sol.q, q, atol=_IK_TOL_RAD)
 
 
 def test_ik_gradient_matches_finite_differences(hand, rng):
@@ -63,11 +77,11 @@ def test_ik_gradient_matches_finite_differences(hand, rng):
         return ik(hand, x.reshape(5, 3), wrist[0]).q
 
     J_ad = jax.jacfwd(f)(jnp.asarray(p.reshape(-1)))
-    J_fd = central_fd(f, p.reshape(-1), eps=1e-7)
-    np.testing.assert_allclose(J_ad, J_fd, rtol=1e-5, atol=1e-5)
+    J_fd = central_fd(f, p.reshape(-1), eps=_FD_STEP_IK)
+    np.testing.assert_allclose(J_ad, J_fd, rtol=_FD_RTOL, atol=_FD_ATOL)
     # and it inverts the FK Jacobian of each finger
     J_fk = jax.jacfwd(lambda qq: fk(hand, qq, wrist[0]).reshape(-1))(q[0])
-    np.testing.assert_allclose(J_ad @ J_fk, np.eye(15), atol=1e-8)
+    np.testing.assert_allclose(J_ad @ J_fk, np.eye(15), atol=_FD_TOL)
 
 
 def _world_to_contact_rows(R, J_world):
@@ -84,8 +98,8 @@ def test_hand_jacobian_equals_autodiff_and_finite_differences_of_fk(hand, rng):
         assert J.shape == (15, 15)
         J_ad = np.asarray(jax.jacfwd(lambda qq: fk(hand, qq, wrist[k]).reshape(-1))(q[k]))
         J_fd = central_fd(lambda qq: fk(hand, qq, wrist[k]).reshape(-1), q[k])
-        np.testing.assert_allclose(J, _world_to_contact_rows(R, J_ad), atol=1e-13)
-        np.testing.assert_allclose(J, _world_to_contact_rows(R, J_fd), atol=1e-9)
+        np.testing.assert_allclose(J, _world_to_contact_rows(R, J_ad), atol=_TOL_AUTODIFF)
+        np.testing.assert_allclose(J, _world_to_contact_rows(R, J_fd), atol=_FD_TOL_CONTACT)
         # block diagonal: contact i moves only with finger i's joints
         mask = np.kron(np.eye(5), np.ones((3, 3)))
         assert np.all(J[mask == 0] == 0)
@@ -107,7 +121,7 @@ def test_hand_jacobian_at_offset_contact_points_and_other_contact_models(hand, r
 
     J_ad = np.asarray(jax.jacfwd(attached_points)(q))
     J_hard = np.asarray(jac(hand, q, wrist, R, c))
-    np.testing.assert_allclose(J_hard, _world_to_contact_rows(R, J_ad), atol=1e-13)
+    np.testing.assert_allclose(J_hard, _world_to_contact_rows(R, J_ad), atol=_TOL_AUTODIFF)
 
     # angular velocity of the distal link: ω = Σ ẑ_j q̇_j, read off d(R_tip)/dq
     dR = np.asarray(jax.jacfwd(lambda qq: graspjax.model.kinematics.fingertip_frames(hand, qq, wrist)[:, :3, :3])(q))  # (5,3,3,15)
@@ -120,9 +134,9 @@ def test_hand_jacobian_at_offset_contact_points_and_other_contact_models(hand, r
     J_fric = np.asarray(jac(hand, q, wrist, R, c, contact="frictionless"))
     assert J_soft.shape == (20, 15) and J_fric.shape == (5, 15)
     for f in range(5):
-        np.testing.assert_allclose(J_soft[4 * f : 4 * f + 3], J_hard[3 * f : 3 * f + 3], atol=1e-15)
-        np.testing.assert_allclose(J_soft[4 * f + 3], R[f][:, 0] @ omega[f], atol=1e-12)
-        np.testing.assert_allclose(J_fric[f], J_hard[3 * f], atol=1e-15)
+        np.testing.assert_allclose(J_soft[4 * f : 4 * f + 3], J_hard[3 * f : 3 * f + 3], atol=_TOL_SAME)
+        np.testing.assert_allclose(J_soft[4 * f + 3], R[f][:, 0] @ omega[f], atol=_TOL_FORMULA)
+        np.testing.assert_allclose(J_fric[f], J_hard[3 * f], atol=_TOL_SAME)
 
 
 def test_default_contact_point_uses_the_fingertip_radius(rng):
@@ -130,7 +144,7 @@ def test_default_contact_point_uses_the_fingertip_radius(rng):
     q, wrist = random_postures(h, rng, 1)
     R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(5, 3))))
     c = np.asarray(fk(h, q[0], wrist[0])) + 0.01 * R[:, :, 0]
-    np.testing.assert_allclose(jac(h, q[0], wrist[0], R), jac(h, q[0], wrist[0], R, c), atol=1e-15)
+    np.testing.assert_allclose(jac(h, q[0], wrist[0], R), jac(h, q[0], wrist[0], R, c), atol=_TOL_SAME)
 
 
 def test_jit_vmap_and_loop_agree(hand, rng):
@@ -138,19 +152,19 @@ def test_jit_vmap_and_loop_agree(hand, rng):
     R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(6, 5, 3))))
     eager_p = [graspjax.fingertip_positions(hand, q[i], wrist[i]) for i in range(6)]
     vmap_p = jax.vmap(graspjax.fingertip_positions, in_axes=(None, 0, 0))(hand, q, wrist)
-    np.testing.assert_allclose(vmap_p, np.stack(eager_p), atol=1e-15)
-    np.testing.assert_allclose(fk(hand, q, wrist), np.stack(eager_p), atol=1e-15)  # leading-axis batching
+    np.testing.assert_allclose(vmap_p, np.stack(eager_p), atol=_TOL_SAME)
+    np.testing.assert_allclose(fk(hand, q, wrist), np.stack(eager_p), atol=_TOL_SAME)  # leading-axis batching
     # broadcasting of leading axes: (2, 3) postures against one wrist
     np.testing.assert_allclose(fk(hand, q.reshape(2, 3, 15), wrist[0]).shape, (2, 3, 5, 3))
 
     eager_J = np.stack([graspjax.hand_jacobian(hand, q[i], wrist[i], R[i]) for i in range(6)])
-    np.testing.assert_allclose(jac(hand, q, wrist, R), eager_J, atol=1e-15)
-    np.testing.assert_allclose(jax.vmap(jac, in_axes=(None, 0, 0, 0))(hand, q, wrist, R), eager_J, atol=1e-15)
+    np.testing.assert_allclose(jac(hand, q, wrist, R), eager_J, atol=_TOL_SAME)
+    np.testing.assert_allclose(jax.vmap(jac, in_axes=(None, 0, 0, 0))(hand, q, wrist, R), eager_J, atol=_TOL_SAME)
 
     p = np.stack(eager_p)
     eager_q = np.stack([graspjax.inverse_kinematics(hand, p[i], wrist[i]).q for i in range(6)])
-    np.testing.assert_allclose(ik(hand, p, wrist).q, eager_q, atol=1e-15)
-    np.testing.assert_allclose(jax.vmap(ik, in_axes=(None, 0, 0))(hand, p, wrist).q, eager_q, atol=1e-15)
+    np.testing.assert_allclose(ik(hand, p, wrist).q, eager_q, atol=_TOL_SAME)
+    np.testing.assert_allclose(jax.vmap(ik, in_axes=(None, 0, 0))(hand, p, wrist).q, eager_q, atol=_TOL_SAME)
 
 
 def test_link_frames_are_rigid_transforms_and_chain_by_dh(hand, rng):
@@ -158,11 +172,11 @@ def test_link_frames_are_rigid_transforms_and_chain_by_dh(hand, rng):
     T = np.asarray(frames_fn(hand, q, wrist))
     assert T.shape == (2, 5, 6, 4, 4)
     R = T[..., :3, :3]
-    np.testing.assert_allclose(np.einsum("...ji,...jk->...ik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
-    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-14)
+    np.testing.assert_allclose(np.einsum("...ji,...jk->...ik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=_TOL_ORTHONORMAL)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=_TOL_ORTHONORMAL)
     # the distal link is a3 = 25 mm, the tip offset 25 mm, the proximal 55 mm
     d = np.linalg.norm(np.diff(T[..., :3, 3], axis=-2), axis=-1)
-    np.testing.assert_allclose(d[..., 1:], np.broadcast_to([0.0, 0.055, 0.025, 0.025], d[..., 1:].shape), atol=1e-14)
+    np.testing.assert_allclose(d[..., 1:], np.broadcast_to([0.0, 0.055, 0.025, 0.025], d[..., 1:].shape), atol=_TOL_ORTHONORMAL)
 
 
 def test_wrist_transform_is_xyz_fixed_angles():
@@ -177,7 +191,7 @@ def test_wrist_transform_is_xyz_fixed_angles():
     # fixed angles X-Y-Z: rotate about world x by α, then world y by β, then world z by γ
     R_ref = R_axis([0, 0, 1], g) @ R_axis([0, 1, 0], b) @ R_axis([1, 0, 0], a)
     T = np.asarray(graspjax.model.kinematics.wrist_transform(np.array([1.0, 2.0, 3.0, a, b, g])))
-    np.testing.assert_allclose(T[:3, :3], R_ref, atol=1e-15)
+    np.testing.assert_allclose(T[:3, :3], R_ref, atol=_TOL_SAME)
     np.testing.assert_allclose(T[:3, 3], [1, 2, 3])
 
 
@@ -204,7 +218,7 @@ def test_link_frame_orientations_match_finite_differences(hand, rng):
     q, wrist = random_postures(hand, rng, 1)
     f = lambda qq: np.asarray(frames_fn(hand, qq, wrist[0]))[..., :3, :].reshape(-1)  # noqa: E731
     J_ad = np.asarray(jax.jacfwd(lambda qq: graspjax.model.kinematics.link_frames(hand, qq, wrist[0])[..., :3, :].reshape(-1))(q[0]))
-    np.testing.assert_allclose(J_ad, central_fd(f, q[0]), atol=1e-8)
+    np.testing.assert_allclose(J_ad, central_fd(f, q[0]), atol=_FD_TOL)
 
 
 def test_float32_ik_at_the_limits(rng):
@@ -215,7 +229,7 @@ def test_float32_ik_at_the_limits(rng):
     sol = graspjax.inverse_kinematics(h32, graspjax.fingertip_positions(h32, q, wrist), wrist)
     assert sol.q.dtype == jnp.float32
     assert bool(jnp.all(sol.within_limits))
-    np.testing.assert_allclose(sol.q, q, atol=1e-4)
+    np.testing.assert_allclose(sol.q, q, atol=_IK_TOL_F32_RAD)
 
 
 def test_hand_jacobian_rejects_frames_that_are_not_rotations(hand):

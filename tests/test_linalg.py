@@ -16,31 +16,46 @@ L = type("Plain", (), {n: staticmethod(jax.jit(getattr(_linalg, f"plain_{n}"), s
                                          ("solve", ()), ("solve_triangular", ("lower",)))})
 
 jax.config.update("jax_enable_x64", True)
-RNG = np.random.default_rng(7)
+
+# tolerances, float64
+_TOL_SOLVE = 1e-10  # rtol and atol of LU solves against LAPACK (random matrices up to 31 x 31)
+_TOL_EXACT = 1e-12  # slogdet, triangular solves, |R| of QR against LAPACK
+_TOL_QR = 1e-13  # Q R = M and Qᵀ Q = I
+_RTOL_FD, _ATOL_FD = 1e-6, 1e-7  # derivatives against central differences (step 1e-6)
+_FD_STEP = 1e-6
+_RTOL_SPD, _ATOL_SPD = 1e-9, 1e-10  # spd_solve (Cholesky, unrolled) against LAPACK's LU
+_RTOL_BATCH, _ATOL_BATCH = 1e-14, 1e-15  # vmapped spd_solve against the one-at-a-time program
+
+
+def _rng(*key):
+    """A generator of its own per test (and parameter), so that draws do not depend on test order."""
+    return np.random.default_rng([7, *key])
 
 
 @pytest.mark.parametrize("n", [1, 3, 6, 15, 31])
 def test_solve_slogdet_match_lapack(n):
-    A = RNG.normal(size=(n, n))
-    b, B = RNG.normal(size=n), RNG.normal(size=(n, 3))
-    np.testing.assert_allclose(L.solve(A, b), np.linalg.solve(A, b), rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(L.solve(A, B), np.linalg.solve(A, B), rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(L.lu_solve(L.lu_factor(A), b, trans=1), np.linalg.solve(A.T, b), rtol=1e-10, atol=1e-10)
+    rng = _rng(1, n)
+    A = rng.normal(size=(n, n))
+    b, B = rng.normal(size=n), rng.normal(size=(n, 3))
+    np.testing.assert_allclose(L.solve(A, b), np.linalg.solve(A, b), rtol=_TOL_SOLVE, atol=_TOL_SOLVE)
+    np.testing.assert_allclose(L.solve(A, B), np.linalg.solve(A, B), rtol=_TOL_SOLVE, atol=_TOL_SOLVE)
+    np.testing.assert_allclose(L.lu_solve(L.lu_factor(A), b, trans=1), np.linalg.solve(A.T, b), rtol=_TOL_SOLVE, atol=_TOL_SOLVE)
     sign, logdet = L.slogdet(A)
     ref = np.linalg.slogdet(A)
     assert float(sign) == ref.sign
-    np.testing.assert_allclose(logdet, ref.logabsdet, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(logdet, ref.logabsdet, rtol=_TOL_EXACT, atol=_TOL_EXACT)
     T = np.triu(A) + n * np.eye(n)
-    np.testing.assert_allclose(L.solve_triangular(T, B, lower=False), np.linalg.solve(T, B), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(L.solve_triangular(T.T, B, lower=True), np.linalg.solve(T.T, B), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(L.solve_triangular(T, B, lower=False), np.linalg.solve(T, B), rtol=_TOL_EXACT, atol=_TOL_EXACT)
+    np.testing.assert_allclose(L.solve_triangular(T.T, B, lower=True), np.linalg.solve(T.T, B), rtol=_TOL_EXACT, atol=_TOL_EXACT)
 
 
 def test_qr_and_singular():
-    M = RNG.normal(size=(15, 6))
+    rng = _rng(2)
+    M = rng.normal(size=(15, 6))
     Q, R = L.qr(M)
-    np.testing.assert_allclose(Q @ R, M, atol=1e-13)
-    np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=1e-13)
-    np.testing.assert_allclose(np.abs(R), np.abs(np.linalg.qr(M)[1]), atol=1e-12)
+    np.testing.assert_allclose(Q @ R, M, atol=_TOL_QR)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(6), atol=_TOL_QR)
+    np.testing.assert_allclose(np.abs(R), np.abs(np.linalg.qr(M)[1]), atol=_TOL_EXACT)
     assert np.allclose(R, np.triu(R))
     sign, logdet = L.slogdet(np.ones((3, 3)))
     assert float(sign) == 0.0 and float(logdet) == -np.inf
@@ -49,7 +64,7 @@ def test_qr_and_singular():
         L.qr(np.ones((2, 3)))
 
 
-def _fd_grad(f, X, eps=1e-6):
+def _fd_grad(f, X, eps=_FD_STEP):
     f = jax.jit(f)
     g = np.zeros_like(X)
     for idx in np.ndindex(X.shape):
@@ -60,26 +75,28 @@ def _fd_grad(f, X, eps=1e-6):
 
 
 def test_derivatives_match_central_differences():
-    A = RNG.normal(size=(5, 5)) + 3 * np.eye(5)
-    b = RNG.normal(size=5)
+    rng = _rng(3)
+    A = rng.normal(size=(5, 5)) + 3 * np.eye(5)
+    b = rng.normal(size=5)
     f = lambda A_: jnp.sum(jnp.sin(L.solve(A_, b))) + L.slogdet(A_)[1]  # noqa: E731
-    np.testing.assert_allclose(jax.jit(jax.grad(f))(A), _fd_grad(f, A), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(jax.jit(jax.grad(f))(A), _fd_grad(f, A), rtol=_RTOL_FD, atol=_ATOL_FD)
     fb = lambda b_: jnp.sum(L.solve(A, b_) ** 3)  # noqa: E731
-    np.testing.assert_allclose(jax.grad(fb)(b), _fd_grad(fb, b), rtol=1e-6, atol=1e-7)
-    M = RNG.normal(size=(9, 4))
+    np.testing.assert_allclose(jax.grad(fb)(b), _fd_grad(fb, b), rtol=_RTOL_FD, atol=_ATOL_FD)
+    M = rng.normal(size=(9, 4))
     fq = lambda M_: jnp.sum(jnp.sin(L.qr(M_)[1])) + jnp.sum(L.qr(M_)[0] ** 3)  # noqa: E731
-    np.testing.assert_allclose(jax.jit(jax.grad(fq))(M), _fd_grad(fq, M), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(jax.jit(jax.grad(fq))(M), _fd_grad(fq, M), rtol=_RTOL_FD, atol=_ATOL_FD)
     T = np.triu(A)
     ft = lambda T_: jnp.sum(jnp.sin(L.solve_triangular(T_, b, lower=False)))  # noqa: E731
-    np.testing.assert_allclose(np.triu(jax.grad(ft)(T)), np.triu(_fd_grad(ft, T)), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(np.triu(jax.grad(ft)(T)), np.triu(_fd_grad(ft, T)), rtol=_RTOL_FD, atol=_ATOL_FD)
     # forward mode too (the sweep's polish linearizes)
-    d = RNG.normal(size=A.shape)
-    np.testing.assert_allclose(jax.jvp(f, (A,), (d,))[1], (f(A + 1e-6 * d) - f(A - 1e-6 * d)) / 2e-6, rtol=1e-6)
+    d = rng.normal(size=A.shape)
+    np.testing.assert_allclose(jax.jvp(f, (A,), (d,))[1], (f(A + _FD_STEP * d) - f(A - _FD_STEP * d)) / (2 * _FD_STEP), rtol=_RTOL_FD)
 
 
 def test_jit_vmap_loop_agree():
-    As = RNG.normal(size=(4, 6, 6)) + 2 * np.eye(6)
-    bs = RNG.normal(size=(4, 6))
+    rng = _rng(4)
+    As = rng.normal(size=(4, 6, 6)) + 2 * np.eye(6)
+    bs = rng.normal(size=(4, 6))
     batched = jax.jit(jax.vmap(L.solve))(As, bs)
     loop = np.stack([np.asarray(L.solve(a, b)) for a, b in zip(As, bs)])
     np.testing.assert_array_equal(np.asarray(batched), loop)
@@ -130,31 +147,33 @@ def test_float32_programs_use_full_precision_products():
 
 
 def test_spd_solve_matches_lapack_and_central_differences():
+    rng = _rng(5)
     for n in (1, 12, 13):  # 12: the largest unrolled size; 13: past SMALL_SPD, the LU fallback
-        P = RNG.normal(size=(n, n))
+        P = rng.normal(size=(n, n))
         A = P @ P.T + 0.1 * np.eye(n)
-        b, B = RNG.normal(size=n), RNG.normal(size=(n, 4))
-        np.testing.assert_allclose(_linalg.spd_solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-10)
-        np.testing.assert_allclose(_linalg.spd_solve(A, B), np.linalg.solve(A, B), rtol=1e-9, atol=1e-10)
+        b, B = rng.normal(size=n), rng.normal(size=(n, 4))
+        np.testing.assert_allclose(_linalg.spd_solve(A, b), np.linalg.solve(A, b), rtol=_RTOL_SPD, atol=_ATOL_SPD)
+        np.testing.assert_allclose(_linalg.spd_solve(A, B), np.linalg.solve(A, B), rtol=_RTOL_SPD, atol=_ATOL_SPD)
     n = 6  # G Gᵀ's size
-    P = RNG.normal(size=(n, n))
-    B = RNG.normal(size=(n, 4))
+    P = rng.normal(size=(n, n))
+    B = rng.normal(size=(n, 4))
     # derivatives through a symmetric A(P) = P Pᵀ + I and through B, both modes
     f = lambda P_, B_: jnp.sum(jnp.sin(_linalg.spd_solve(P_ @ P_.T + jnp.eye(n), B_)))  # noqa: E731
-    np.testing.assert_allclose(jax.jit(jax.grad(f))(P, B), _fd_grad(lambda P_: f(P_, B), P), rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(jax.grad(f, 1)(P, B), _fd_grad(lambda B_: f(P, B_), B), rtol=1e-6, atol=1e-7)
-    d = RNG.normal(size=P.shape)
+    np.testing.assert_allclose(jax.jit(jax.grad(f))(P, B), _fd_grad(lambda P_: f(P_, B), P), rtol=_RTOL_FD, atol=_ATOL_FD)
+    np.testing.assert_allclose(jax.grad(f, 1)(P, B), _fd_grad(lambda B_: f(P, B_), B), rtol=_RTOL_FD, atol=_ATOL_FD)
+    d = rng.normal(size=P.shape)
     np.testing.assert_allclose(jax.jvp(lambda P_: f(P_, B), (P,), (d,))[1],
-                               (f(P + 1e-6 * d, B) - f(P - 1e-6 * d, B)) / 2e-6, rtol=1e-6)
+                               (f(P + _FD_STEP * d, B) - f(P - _FD_STEP * d, B)) / (2 * _FD_STEP), rtol=_RTOL_FD)
 
 
 def test_spd_solve_batched_and_indefinite():
-    P = RNG.normal(size=(4, 6, 6))
+    rng = _rng(6)
+    P = rng.normal(size=(4, 6, 6))
     As = P @ np.swapaxes(P, 1, 2) + np.eye(6)
-    Bs = RNG.normal(size=(4, 6, 15))
+    Bs = rng.normal(size=(4, 6, 15))
     batched = jax.jit(jax.vmap(_linalg.spd_solve))(As, Bs)
     loop = np.stack([np.asarray(jax.jit(_linalg.spd_solve)(a, b)) for a, b in zip(As, Bs)])
-    np.testing.assert_allclose(np.asarray(batched), loop, rtol=1e-14, atol=1e-15)
-    np.testing.assert_allclose(batched, np.linalg.solve(As, Bs), rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(batched), loop, rtol=_RTOL_BATCH, atol=_ATOL_BATCH)
+    np.testing.assert_allclose(batched, np.linalg.solve(As, Bs), rtol=_RTOL_SPD, atol=_ATOL_SPD)
     # not positive definite: NaN, not a wrong finite answer
     assert np.all(np.isnan(np.asarray(_linalg.spd_solve(-As[0], Bs[0]))))

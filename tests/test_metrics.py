@@ -18,6 +18,22 @@ ratios = jax.jit(graspjax.grasp.metrics.transmission_ratios)
 compat = jax.jit(graspjax.task_compatibility)
 wrenches = jax.jit(graspjax.grasp.metrics.primitive_wrenches, static_argnames="k")
 
+# tolerances, float64 (relative unless named ATOL)
+_RTOL_SUM = 1e-14  # sums of squares recomputed in NumPy (F, Q)
+_RTOL_FD = 1e-8  # gradients against central differences
+_ATOL_FD_SCALED = 2e-6  # metric Jacobians (each row divided by its largest entry) against central differences
+_ATOL_FD_WRENCH = 1e-7  # primitive-wrench Jacobian against central differences
+_RTOL_DET = 1e-10  # M by QR against sqrt(det J Jᵀ), the task ratios β and C against NumPy
+_RTOL_LOG = 1e-12  # log M, the ratios α against NumPy; exact polytopes' ε
+_RANK_DEFICIENT = 1e-10  # M of a rank-deficient J relative to its rows' norms
+_RTOL_SAME = 1e-13  # jit, vmap and the loop over the batch
+_RTOL_EPS = 1e-10  # ε of the cube grasp against its value on paper
+_RTOL_LP = 1e-8  # the ray's exit from the hull by linear programming
+_ATOL_WRENCH = 1e-14  # primitive wrenches against their formula
+_CLOSURE_EPS = 1e-9  # ε above which a grasp is force closure (graspjax.is_force_closure)
+_DECIDED_EPS = 1e-6  # |ε| above which Qhull and the LP must agree
+_RTOL_EXIT = 1e-9  # every ray leaves the hull at ε or beyond (LP rounding)
+
 # Task of thesis ch. 6: torque and angular velocity about +y, plus a second direction each.
 FORCE_DIRS = np.array([[0, 0, 0, 0, 1.0, 0], [1.0, 0.5, 0, 0, 0, 0.02]])
 FORCE_W, FORCE_S = np.array([1.0, 0.5]), np.array([1.0, -1.0])
@@ -50,25 +66,25 @@ def test_force_norm_matches_its_formula(rng):
     f = rng.normal(size=(2, 20))
     for contact, m in (("hard", 3), ("soft", 4), ("frictionless", 1)):
         fn = f[:, : 5 * m].reshape(2, 5, m)[..., 0]
-        np.testing.assert_allclose(fnorm(f[:, : 5 * m], contact), np.sqrt(np.sum(fn**2, -1)), rtol=1e-14)
+        np.testing.assert_allclose(fnorm(f[:, : 5 * m], contact), np.sqrt(np.sum(fn**2, -1)), rtol=_RTOL_SUM)
     g = jax.grad(graspjax.force_norm)(jnp.zeros(15))
     np.testing.assert_array_equal(g, np.zeros(15))  # safe norm: finite at f = 0
     x = rng.normal(size=15)
-    np.testing.assert_allclose(jax.grad(graspjax.force_norm)(x), central_fd(fnorm, x), rtol=1e-8)
+    np.testing.assert_allclose(jax.grad(graspjax.force_norm)(x), central_fd(fnorm, x), rtol=_RTOL_FD)
 
 
 def test_manipulability_matches_sqrt_det(rng):
     for shape in ((15, 15), (6, 15), (2, 5, 15)):
         J = rng.normal(size=shape)
         ref = np.sqrt(np.linalg.det(J @ np.swapaxes(J, -1, -2)))
-        np.testing.assert_allclose(manip(J), ref, rtol=1e-10)
-        np.testing.assert_allclose(log_manip(J), np.log(ref), rtol=1e-12)
+        np.testing.assert_allclose(manip(J), ref, rtol=_RTOL_DET)
+        np.testing.assert_allclose(log_manip(J), np.log(ref), rtol=_RTOL_LOG)
     assert float(manip(rng.normal(size=(20, 15)))) == 0.0  # soft-finger rows: J Jᵀ singular
     # Rank-deficient wide J: J Jᵀ is singular up to rounding (its computed determinant may
     # be negative); M must be ~0, never NaN.
     J = rng.normal(size=(6, 5)) @ rng.normal(size=(5, 15))
     M = float(manip(J))
-    assert np.isfinite(M) and M < 1e-10 * np.sqrt(np.linalg.det(np.diag(np.sum(J * J, -1))))
+    assert np.isfinite(M) and M < _RANK_DEFICIENT * np.sqrt(np.linalg.det(np.diag(np.sum(J * J, -1))))
     assert not np.isnan(float(log_manip(J)))
 
 
@@ -76,9 +92,9 @@ def test_joint_limit_distance_matches_its_formula(hand, rng):
     q_min, q_max = np.asarray(hand.q_min), np.asarray(hand.q_max)
     q = rng.uniform(q_min - 0.2, q_max + 0.2, size=(3, 15))
     ref = np.sum(((q - 0.5 * (q_min + q_max)) / (q_max - q_min)) ** 2, axis=-1)
-    np.testing.assert_allclose(qdist(q, hand.q_min, hand.q_max), ref, rtol=1e-14)
+    np.testing.assert_allclose(qdist(q, hand.q_min, hand.q_max), ref, rtol=_RTOL_SUM)
     assert float(qdist(hand.q_mid, hand.q_min, hand.q_max)) == 0.0
-    np.testing.assert_allclose(qdist(hand.q_max, hand.q_min, hand.q_max), 15 / 4, rtol=1e-14)
+    np.testing.assert_allclose(qdist(hand.q_max, hand.q_min, hand.q_max), 15 / 4, rtol=_RTOL_SUM)
 
 
 def test_transmission_ratios_and_compatibility_match_numpy(rng):
@@ -86,23 +102,23 @@ def test_transmission_ratios_and_compatibility_match_numpy(rng):
     eta = rng.normal(size=(4, 6)) * 3  # not unit: normalized internally
     alpha, beta = ratios(H, eta)
     a_ref, b_ref = np_ratios(H, eta)
-    np.testing.assert_allclose(alpha, a_ref, rtol=1e-12)
-    np.testing.assert_allclose(beta, b_ref, rtol=1e-10)
-    np.testing.assert_allclose(compat(H, FORCE_DIRS, FORCE_W, FORCE_S, VEL_DIRS, VEL_W, VEL_S), np_compat(H), rtol=1e-10)
+    np.testing.assert_allclose(alpha, a_ref, rtol=_RTOL_LOG)
+    np.testing.assert_allclose(beta, b_ref, rtol=_RTOL_DET)
+    np.testing.assert_allclose(compat(H, FORCE_DIRS, FORCE_W, FORCE_S, VEL_DIRS, VEL_W, VEL_S), np_compat(H), rtol=_RTOL_DET)
     # Along an eigenvector of H Hᵀ with eigenvalue σ²: α = 1/σ, β = σ (the ellipsoids' axes).
     s2, V = np.linalg.eigh(H @ H.T)
     alpha, beta = ratios(H, V.T)
-    np.testing.assert_allclose(alpha, s2**-0.5, rtol=1e-10)
-    np.testing.assert_allclose(beta, s2**0.5, rtol=1e-10)
+    np.testing.assert_allclose(alpha, s2**-0.5, rtol=_RTOL_DET)
+    np.testing.assert_allclose(beta, s2**0.5, rtol=_RTOL_DET)
     # Either group may be empty.
     empty, none = np.zeros((0, 6)), np.zeros(0)
     a_ref, _ = np_ratios(H, FORCE_DIRS)
     np.testing.assert_allclose(
-        compat(H, FORCE_DIRS, FORCE_W, FORCE_S, empty, none, none), np.sum(FORCE_W * a_ref ** (2 * FORCE_S)), rtol=1e-12
+        compat(H, FORCE_DIRS, FORCE_W, FORCE_S, empty, none, none), np.sum(FORCE_W * a_ref ** (2 * FORCE_S)), rtol=_RTOL_LOG
     )
     _, b_ref = np_ratios(H, VEL_DIRS)
     np.testing.assert_allclose(
-        compat(H, empty, none, none, VEL_DIRS, VEL_W, VEL_S), np.sum(VEL_W * b_ref ** (2 * VEL_S)), rtol=1e-10
+        compat(H, empty, none, none, VEL_DIRS, VEL_W, VEL_S), np.sum(VEL_W * b_ref ** (2 * VEL_S)), rtol=_RTOL_DET
     )
 
 
@@ -110,14 +126,14 @@ def test_jit_vmap_and_loop_agree(rng):
     H = rng.normal(size=(3, 6, 15))
     J = rng.normal(size=(3, 15, 15))
     loop_c = np.array([compat_task(h) for h in H])
-    np.testing.assert_allclose(jax.jit(compat_task)(H), loop_c, rtol=1e-13)
-    np.testing.assert_allclose(jax.vmap(compat_task)(H), loop_c, rtol=1e-13)
+    np.testing.assert_allclose(jax.jit(compat_task)(H), loop_c, rtol=_RTOL_SAME)
+    np.testing.assert_allclose(jax.vmap(compat_task)(H), loop_c, rtol=_RTOL_SAME)
     loop_a = np.stack([graspjax.grasp.metrics.transmission_ratios(h, VEL_DIRS)[1] for h in H])
-    np.testing.assert_allclose(ratios(H, VEL_DIRS)[1], loop_a, rtol=1e-13)
-    np.testing.assert_allclose(jax.vmap(graspjax.grasp.metrics.transmission_ratios, (0, None))(H, VEL_DIRS)[1], loop_a, rtol=1e-13)
+    np.testing.assert_allclose(ratios(H, VEL_DIRS)[1], loop_a, rtol=_RTOL_SAME)
+    np.testing.assert_allclose(jax.vmap(graspjax.grasp.metrics.transmission_ratios, (0, None))(H, VEL_DIRS)[1], loop_a, rtol=_RTOL_SAME)
     loop_m = np.array([graspjax.manipulability(j) for j in J])
-    np.testing.assert_allclose(manip(J), loop_m, rtol=1e-13)
-    np.testing.assert_allclose(jax.vmap(graspjax.manipulability)(J), loop_m, rtol=1e-13)
+    np.testing.assert_allclose(manip(J), loop_m, rtol=_RTOL_SAME)
+    np.testing.assert_allclose(jax.vmap(graspjax.manipulability)(J), loop_m, rtol=_RTOL_SAME)
 
 
 # --- gradients through the hand --------------------------------------------------------------------
@@ -148,7 +164,7 @@ def hand_grasp(hand):
 
 def _assert_jacobian_close(J_ad, J_fd):
     scale = np.abs(J_fd).max(axis=-1, keepdims=True)  # per metric
-    np.testing.assert_allclose(J_ad / scale, J_fd / scale, atol=2e-6)
+    np.testing.assert_allclose(J_ad / scale, J_fd / scale, atol=_ATOL_FD_SCALED)
 
 
 def test_metric_gradients_wrt_joint_angles(hand, hand_grasp):
@@ -187,12 +203,12 @@ def test_hull_epsilon_of_known_polytopes():
     s = -sign(c): (1 - |c|_1)/√6. The cube [-1, 1]^6 has insphere radius 1."""
     E = np.eye(6)
     cross = np.concatenate([E, -E])
-    np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cross), 1 / np.sqrt(6), rtol=1e-12)
+    np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cross), 1 / np.sqrt(6), rtol=_RTOL_LOG)
     for shift in (0.5, 2.0):
         c = shift * E[2]
-        np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cross + c), (1 - shift) / np.sqrt(6), rtol=1e-12)
+        np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cross + c), (1 - shift) / np.sqrt(6), rtol=_RTOL_LOG)
     cube = np.array(np.meshgrid(*[[-1.0, 1.0]] * 6)).reshape(6, -1).T
-    np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cube), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(graspjax.grasp.metrics.wrench_hull_epsilon(cube), 1.0, rtol=_RTOL_LOG)
     flat = cross.copy()
     flat[:, 5] = 0.0  # in a hyperplane: no 6-ball fits
     assert graspjax.grasp.metrics.wrench_hull_epsilon(flat) == 0.0
@@ -245,17 +261,17 @@ def test_epsilon_of_the_cube_grasp_solved_on_paper(mu, scale):
     rho = scale * CUBE_HALF
     expected = mu / (scale * np.sqrt(3))
     eps = graspjax.ferrari_canny_epsilon(points, normals, com, mu, frames=frames, k=4, torque_scale=rho)
-    np.testing.assert_allclose(eps, expected, rtol=1e-10)
+    np.testing.assert_allclose(eps, expected, rtol=_RTOL_EPS)
     # Default frames: t̂ = world y, and world x where n̂ = ±y -- the same set of four edges.
     eps_default = graspjax.ferrari_canny_epsilon(points, normals, com, mu, k=4, torque_scale=rho)
-    np.testing.assert_allclose(eps_default, expected, rtol=1e-10)
+    np.testing.assert_allclose(eps_default, expected, rtol=_RTOL_EPS)
     # Independent check by LP (no Qhull): the ray from the origin along u leaves the hull at
     # t(u) >= ε, with equality along the facet normal u*.
     W = np.asarray(wrenches(points, normals, com, mu, frames=frames, k=4, torque_scale=rho)).reshape(-1, 6)
-    np.testing.assert_allclose(ray_exit(W, np.array([0, 0, 0, 1.0, 1.0, 1.0]) / np.sqrt(3)), expected, rtol=1e-8)
+    np.testing.assert_allclose(ray_exit(W, np.array([0, 0, 0, 1.0, 1.0, 1.0]) / np.sqrt(3)), expected, rtol=_RTOL_LP)
     u = np.random.default_rng(3).normal(size=(20, 6))
     exits = np.array([ray_exit(W, v / np.linalg.norm(v)) for v in u])
-    assert np.all(exits >= expected * (1 - 1e-9))
+    assert np.all(exits >= expected * (1 - _RTOL_EXIT))
 
 
 def ray_exit(W, u):
@@ -309,11 +325,11 @@ def test_primitive_wrenches_match_their_formula(rng):
     points, normals = cylinder_points(rng.uniform(0, 2 * np.pi, 5), rng.uniform(-0.05, 0.05, 5))
     W = np.asarray(wrenches(points, normals, np.zeros(3), 0.7, k=6))
     assert W.shape == (5, 6, 6)
-    np.testing.assert_allclose(W.reshape(-1, 6), np_cylinder_wrenches(points, normals, 0.7, 6), atol=1e-14)
+    np.testing.assert_allclose(W.reshape(-1, 6), np_cylinder_wrenches(points, normals, 0.7, 6), atol=_ATOL_WRENCH)
     # Pure JAX: differentiable in the contact points.
     f = lambda p: graspjax.grasp.metrics.primitive_wrenches(p.reshape(5, 3), normals, jnp.zeros(3), 0.7, k=6, torque_scale=0.03)
     J = np.asarray(jax.jacfwd(f)(jnp.asarray(points.ravel())))
-    np.testing.assert_allclose(J, central_fd(jax.jit(f), points.ravel()), atol=1e-7)
+    np.testing.assert_allclose(J, central_fd(jax.jit(f), points.ravel()), atol=_ATOL_FD_WRENCH)
 
 
 def test_force_closure_agrees_with_a_linear_program(rng):
@@ -326,14 +342,14 @@ def test_force_closure_agrees_with_a_linear_program(rng):
     eps = graspjax.ferrari_canny_epsilon(points, normals, np.zeros(3), 0.8)
     closure = graspjax.is_force_closure(points, normals, np.zeros(3), 0.8)
     assert eps.shape == closure.shape == (12,)
-    np.testing.assert_array_equal(closure, eps > 1e-9)
+    np.testing.assert_array_equal(closure, eps > _CLOSURE_EPS)
     lp = np.array([lp_force_closure_margin(np_cylinder_wrenches(p, n, 0.8, 8)) for p, n in zip(points, normals)])
-    decided = np.abs(eps) > 1e-6
-    np.testing.assert_array_equal(closure[decided], lp[decided] > 1e-9)
+    decided = np.abs(eps) > _DECIDED_EPS
+    np.testing.assert_array_equal(closure[decided], lp[decided] > _CLOSURE_EPS)
     assert 0 < closure.sum() < 12 and not closure[:3].any()
     # A batch is the loop over its grasps.
     np.testing.assert_allclose(eps[3:5], [graspjax.ferrari_canny_epsilon(p, n, np.zeros(3), 0.8) for p, n in
-                                          zip(points[3:5], normals[3:5])], rtol=1e-12)
+                                          zip(points[3:5], normals[3:5])], rtol=_RTOL_LOG)
 
 
 def test_good_five_finger_cylinder_grasp_is_force_closure():
@@ -345,7 +361,7 @@ def test_good_five_finger_cylinder_grasp_is_force_closure():
     assert eps > 0.01
     W = np_cylinder_wrenches(points, normals, 0.8, 8)
     u = np.random.default_rng(5).normal(size=(10, 6))
-    assert all(ray_exit(W, v / np.linalg.norm(v)) >= eps * (1 - 1e-9) for v in u)
+    assert all(ray_exit(W, v / np.linalg.norm(v)) >= eps * (1 - _RTOL_EXIT) for v in u)
     # A finer cone is a larger inscribed pyramid: ε grows with k.
     assert graspjax.ferrari_canny_epsilon(points, normals, np.zeros(3), 0.8, k=16) > eps
 

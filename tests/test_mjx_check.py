@@ -29,9 +29,21 @@ from helpers import dot_precisions
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
 # MJX's closed-form colliders regularize the closest-point parameters (1e-6 added to |ab|^2 and
-# to 1 - cos^2): a second-order error, observed <= 5e-8 m on the hand's capsules.
-_MJ_TOL = 1e-6  # [m] MJX vs C MuJoCo, closed-form pairs (sphere/capsule pairs)
-_ANALYTIC_TOL = 1e-6  # [m] MJX vs graspjax.grasp.clearance, closed-form pairs
+# to 1 - cos^2): a second-order error, observed <= 6.9e-8 m on the hand's capsules (the stored grasp
+# and its three variants below, against C and against the analytic distances). The documented
+# agreement (docs/checks-and-physics.md) is < 1e-7 m.
+_MJ_TOL = 1e-7  # [m] MJX vs C MuJoCo, closed-form pairs (sphere/capsule pairs)
+_ANALYTIC_TOL = 1e-7  # [m] MJX vs graspjax.grasp.clearance, closed-form pairs
+_CROSSED_DEPTH = 5e-3  # [m] index and middle abducted into each other overlap at least this much
+_PALM_DEPTH_TOL = 1e-9  # [m] the analytic palm box holds the 2 cm cylinder radius deep at least
+_MOUNT_DEPTH = 1e-3  # [m] MJX sees the mounts inside the object when the palm is at its centre
+_TIP_GAP = 5e-3  # [m] fingertips 1 cm back along the palm normal are at least this far off
+_REPORT_RANGE_SLACK = 1e-4  # [m] pairs MJX puts this far inside report_range C reports as well
+_ROWS_TOL = 1e-12  # [m] the clearance rows are the report's distances
+_FD_STEP = 1e-6  # [rad] central differences of the rows
+_FD_TOL = 1e-6  # [m/rad] JVP of the rows against central differences
+_MIN_MOTION = 1e-2  # [m/rad] the FD direction moves some pair this fast at least
+_VIOLATED_ROW = 1e-3  # [m] the palm at the object's centre violates a row by at least this
 
 
 def _stored_grasp():
@@ -94,7 +106,7 @@ def test_fingers_through_each_other_flagged(setup):
 
     between = {k: v for k, v in c.items() if finger(k[0]) and finger(k[1]) and finger(k[0]) != finger(k[1])}
     depth_index_middle = -min(v for k, v in between.items() if {finger(k[0]), finger(k[1])} == {"index", "middle"})
-    assert depth_index_middle > 5e-3
+    assert depth_index_middle > _CROSSED_DEPTH
     assert rep.status[1] & mc.ContactStatus.FINGER_FINGER
     assert not rep.passed[1]
     np.testing.assert_allclose(rep.finger_finger_penetration[1], -min(between.values()), atol=_MJ_TOL)
@@ -107,20 +119,20 @@ def test_palm_inside_object_flagged(setup):
     names = list(hm.body_geom_names)
     assert hm.analytic_pairs == (("palm", "object"),)
     # the palm box (analytic, MJX lacks box-cylinder) holds the 2 cm cylinder radius deep at least
-    assert rep.object_penetration[2, names.index("palm")] >= 0.02 - 1e-9
+    assert rep.object_penetration[2, names.index("palm")] >= 0.02 - _PALM_DEPTH_TOL
     # and MJX itself sees the mounts and proximal links inside the object
-    assert max(rep.object_penetration[2, names.index(n)] for n in names if n.endswith("_mount")) > 1e-3
+    assert max(rep.object_penetration[2, names.index(n)] for n in names if n.endswith("_mount")) > _MOUNT_DEPTH
 
 
 def test_fingertips_off_the_surface_flagged(setup):
     _, _, _, _, _, rep = setup
     assert rep.status[3] & mc.ContactStatus.TIP_GAP
-    assert np.max(rep.tip_distance[3]) > 5e-3
+    assert np.max(rep.tip_distance[3]) > _TIP_GAP
 
 
 def test_mjx_distances_agree_with_c_mujoco(setup):
     """Every closed-form pair C's mj_collision reports (within the margins) has MJX's distance to
-    1e-6 m, and every closed-form pair MJX puts within the margin range C reports as well; the
+    1e-7 m, and every closed-form pair MJX puts within the margin range C reports as well; the
     pairs far apart agree with mj_geomDistance."""
     hand, _, hm, qs, wrists, rep = setup
     kinds = np.array(hm.pair_kind)
@@ -136,7 +148,7 @@ def test_mjx_distances_agree_with_c_mujoco(setup):
         for k in closed:
             key = tuple(sorted(hm.pair_names[k]))
             d_mjx = float(rep.pair_distance[b, k])
-            if d_mjx < hm.report_range - 1e-4:
+            if d_mjx < hm.report_range - _REPORT_RANGE_SLACK:
                 assert key in c, (b, key, d_mjx)
             if key in c:
                 worst = max(worst, abs(d_mjx - c[key]))
@@ -148,7 +160,7 @@ def test_mjx_distances_agree_with_c_mujoco(setup):
 
 
 def test_mjx_agrees_with_analytic_clearances(setup):
-    """Finger-finger capsule/sphere pairs: MJX = the optimizer's exact distances to 1e-6 m.
+    """Finger-finger capsule/sphere pairs: MJX = the optimizer's exact distances to 1e-7 m.
 
     The optimizer's ``clearances(...).finger_finger`` is segment_segment_distance of the
     hand_capsules minus the radii (graspjax.grasp.clearance); those two are evaluated here directly
@@ -194,12 +206,12 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     assert rows.shape == (qs.shape[0], clr.n_rows)
     # the report marks separated convex pairs +inf (not measured); the rows read report_range there
     expected = np.where(np.isinf(rep.pair_distance[:, pairs]), hm.report_range, rep.pair_distance[:, pairs])
-    np.testing.assert_allclose(rows[:, :pairs.size], expected, atol=1e-12)
+    np.testing.assert_allclose(rows[:, :pairs.size], expected, atol=_ROWS_TOL)
     body = np.asarray(rows[:, pairs.size:])
-    np.testing.assert_allclose(np.maximum(-body, 0.0), rep.object_penetration, atol=1e-12)
-    assert np.any(body[2] < -1e-3)  # the palm inside the object (posture 2) is a violated row
+    np.testing.assert_allclose(np.maximum(-body, 0.0), rep.object_penetration, atol=_ROWS_TOL)
+    assert np.any(body[2] < -_VIOLATED_ROW)  # the palm inside the object (posture 2) is a violated row
     # central differences at posture 1 through the same program (same shapes: no new compile)
-    eps = 1e-6
+    eps = _FD_STEP
     q_fd = np.array(qs)
     q_fd[0], q_fd[1] = qs[1] + eps * dq, qs[1] - eps * dq
     w_fd = np.array(wrists)
@@ -207,8 +219,8 @@ def test_mjx_clearance_rows_are_the_checks_distances_and_differentiable(setup):
     plus_minus = np.asarray(rows_and_jvp(q_fd, w_fd, dqs)[0])
     fd = (plus_minus[0] - plus_minus[1]) / (2 * eps)
     closed = np.array([hm.pair_kind[k] == "closed_form" for k in pairs])
-    assert np.abs(fd[:pairs.size][closed]).max() > 1e-2  # the direction moves the fingers
-    np.testing.assert_allclose(np.asarray(tangents[1])[:pairs.size][closed], fd[:pairs.size][closed], atol=1e-6)
+    assert np.abs(fd[:pairs.size][closed]).max() > _MIN_MOTION  # the direction moves the fingers
+    np.testing.assert_allclose(np.asarray(tangents[1])[:pairs.size][closed], fd[:pairs.size][closed], atol=_FD_TOL)
 
 
 def test_missing_mjx_pair_raises_at_setup():

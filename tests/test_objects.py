@@ -20,6 +20,19 @@ import graspjax as gj
 _DIST_TOL = 1e-12  # exact distance formulas, float64
 _FD_TOL = 1e-7  # central finite differences with step _FD_STEP
 _FD_STEP = 1e-6
+_TOL_SAME = 1e-15  # exact values, and the same arithmetic (posed vs local, jit vs eager, batching)
+_TOL_UNIT = 1e-14  # unit normals and distances of posed objects (a few roundings)
+_TOL_ORTHONORMAL = 1e-13  # frames: RᵀR = I, det R = 1, n ⟂ t, o = n × t; on-surface ellipsoid points
+_TOL_FORMULA = 1e-12  # normals and coordinate round trips against their closed forms
+_FD_TOL_FRAME = 1e-9  # surface-frame Jacobians against central differences (step 1e-5)
+_TOL_SCIPY = 1e-9  # ellipsoid closest points against SciPy's least squares
+_TOL_SCIPY_NORMAL = 1e-7  # ... and their normals
+_FD_RTOL_HESSIAN = 1e-6  # sd Hessian against central differences of the gradient, relative to its largest entry
+_TOL_SYMMETRIC = 1e-9  # the Hessian is symmetric
+_RTOL_SD = 1e-13  # signed distances of points placed at known distances (relative part)
+_TOL_F32 = 1e-7  # float32 rotations against float64
+_TOL_F32_DIST = 2e-7  # [m] float32 signed distances against float64
+_RTOL_VOLUME = 1e-14  # volumes against their formulas
 
 _ANGLES = np.array([0.3, -0.7, 1.1])  # X-Y-Z fixed angles of the posed objects
 _POSITION = np.array([0.01, -0.02, 0.03])
@@ -112,29 +125,29 @@ def test_surface_frame_on_surface_orthonormal_and_normal(name, rng):
         np.testing.assert_allclose(np.hypot(p_object[:, 0], p_object[:, 2]), float(obj.radius), atol=_DIST_TOL)
         np.testing.assert_allclose(p_object[:, 1], coords[:, 0], atol=_DIST_TOL)
         n_expected = -np.stack([np.cos(coords[:, 1]), 0 * coords[:, 1], -np.sin(coords[:, 1])], -1) @ _R(obj).T
-        np.testing.assert_allclose(t, np.broadcast_to(_R(obj)[:, 1], t.shape), atol=1e-14)  # the axis
+        np.testing.assert_allclose(t, np.broadcast_to(_R(obj)[:, 1], t.shape), atol=_TOL_UNIT)  # the axis
     elif name == "sphere":
         np.testing.assert_allclose(np.linalg.norm(p_object, axis=-1), float(obj.radius), atol=_DIST_TOL)
         n_expected = -p_object @ _R(obj).T / float(obj.radius)
     else:
         a = np.asarray(obj.semi_axes)
-        np.testing.assert_allclose(np.sum((p_object / a) ** 2, -1), 1.0, atol=1e-13)
+        np.testing.assert_allclose(np.sum((p_object / a) ** 2, -1), 1.0, atol=_TOL_ORTHONORMAL)
         g = p_object / a**2
         n_expected = -(g / np.linalg.norm(g, axis=-1, keepdims=True)) @ _R(obj).T
     np.testing.assert_allclose(np.asarray(sd_jit(obj, p_world)), 0.0, atol=_DIST_TOL)
 
     # Frame: orthonormal, right-handed, n̂ the inward normal = -∇sd, t̂ tangent, ô = n̂ × t̂.
     eye = np.broadcast_to(np.eye(3), R_world_contact.shape)
-    np.testing.assert_allclose(np.swapaxes(R_world_contact, -1, -2) @ R_world_contact, eye, atol=1e-13)
-    np.testing.assert_allclose(np.linalg.det(R_world_contact), 1.0, atol=1e-13)
-    np.testing.assert_allclose(n, n_expected, atol=1e-12)
+    np.testing.assert_allclose(np.swapaxes(R_world_contact, -1, -2) @ R_world_contact, eye, atol=_TOL_ORTHONORMAL)
+    np.testing.assert_allclose(np.linalg.det(R_world_contact), 1.0, atol=_TOL_ORTHONORMAL)
+    np.testing.assert_allclose(n, n_expected, atol=_TOL_FORMULA)
     smooth = slice(None) if name != "cylinder" else slice(0, -3)  # the rims are edges of the solid
-    np.testing.assert_allclose(n[smooth], -np.asarray(sd_grad_jit(obj, p_world))[smooth], atol=1e-12)
-    np.testing.assert_allclose(n[smooth], np.asarray(normal_jit(obj, p_world))[smooth], atol=1e-12)
-    np.testing.assert_allclose(np.sum(n * t, -1), 0.0, atol=1e-13)
-    np.testing.assert_allclose(o, np.cross(n, t), atol=1e-13)
+    np.testing.assert_allclose(n[smooth], -np.asarray(sd_grad_jit(obj, p_world))[smooth], atol=_TOL_FORMULA)
+    np.testing.assert_allclose(n[smooth], np.asarray(normal_jit(obj, p_world))[smooth], atol=_TOL_FORMULA)
+    np.testing.assert_allclose(np.sum(n * t, -1), 0.0, atol=_TOL_ORTHONORMAL)
+    np.testing.assert_allclose(o, np.cross(n, t), atol=_TOL_ORTHONORMAL)
     np.testing.assert_allclose(np.asarray(closest_jit(obj, p_world)), p_world, atol=_DIST_TOL)
-    np.testing.assert_allclose(np.asarray(point_jit(obj, coords)), p_world, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(point_jit(obj, coords)), p_world, atol=_TOL_SAME)
 
 
 @pytest.mark.parametrize("name", PARAMETRIZED)
@@ -152,12 +165,12 @@ def test_surface_frame_is_smooth_including_poles(name, rng):
         fd_p = (np.asarray(p_plus) - np.asarray(p_minus)) / (2 * eps)
         fd_R = (np.asarray(R_plus) - np.asarray(R_minus)) / (2 * eps)
         # Truncation error ~eps² (1e-10 for the unit-scale frame), rounding ~1e-16/eps.
-        np.testing.assert_allclose(jac_p[..., k], fd_p, atol=1e-9)
-        np.testing.assert_allclose(jac_R[..., k], fd_R, atol=1e-9)
+        np.testing.assert_allclose(jac_p[..., k], fd_p, atol=_FD_TOL_FRAME)
+        np.testing.assert_allclose(jac_R[..., k], fd_R, atol=_FD_TOL_FRAME)
     # The tangent is the normalized first coordinate derivative, poles included.
     _, R_world_contact = frame_jit(obj, coords)
     d0 = jac_p[..., 0]
-    np.testing.assert_allclose(np.asarray(R_world_contact)[..., :, 1], d0 / np.linalg.norm(d0, axis=-1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(R_world_contact)[..., :, 1], d0 / np.linalg.norm(d0, axis=-1, keepdims=True), atol=_TOL_FORMULA)
 
 
 @pytest.mark.parametrize("name", PARAMETRIZED)
@@ -165,15 +178,15 @@ def test_surface_coordinates_round_trip(name, rng):
     obj = OBJECTS[name]
     coords = _coords_batch(name, rng)[:-3]  # generic coordinates (no poles, φ inside (-π, π))
     back = np.asarray(coords_jit(obj, point_jit(obj, coords)))
-    np.testing.assert_allclose(back, coords, atol=1e-12)
+    np.testing.assert_allclose(back, coords, atol=_TOL_FORMULA)
     # Off the surface: central projection (same height and angle on the cylinder).
     p_off = _to_world(obj, 1.7 * _to_local(obj, np.asarray(point_jit(obj, coords))))
     back = np.asarray(coords_jit(obj, p_off))
     if name == "cylinder":
-        np.testing.assert_allclose(back[:, 0], 1.7 * coords[:, 0], atol=1e-12)
-        np.testing.assert_allclose(back[:, 1], coords[:, 1], atol=1e-12)
+        np.testing.assert_allclose(back[:, 0], 1.7 * coords[:, 0], atol=_TOL_FORMULA)
+        np.testing.assert_allclose(back[:, 1], coords[:, 1], atol=_TOL_FORMULA)
     else:
-        np.testing.assert_allclose(back, coords, atol=1e-12)
+        np.testing.assert_allclose(back, coords, atol=_TOL_FORMULA)
     # Never NaN, value and derivative, at the centre and on the axis.
     p = np.stack([np.asarray(obj.position), _to_world(obj, [0.0, 0.01, 0.0]), _to_world(obj, [0.0, -0.01, 0.0])])
     assert np.all(np.isfinite(np.asarray(coords_jit(obj, p)))) and np.all(np.isfinite(np.asarray(coords_jac_jit(obj, p))))
@@ -194,8 +207,8 @@ def test_sphere_signed_distance_analytic(rng):
     expected = np.linalg.norm(p - _POSITION, axis=-1) - 0.02
     np.testing.assert_allclose(np.asarray(sd_jit(obj, p)), expected, atol=_DIST_TOL)
     n = np.asarray(normal_jit(obj, p))
-    np.testing.assert_allclose(n[1:], -(p[1:] - _POSITION) / np.linalg.norm(p[1:] - _POSITION, axis=-1, keepdims=True), atol=1e-13)
-    np.testing.assert_allclose(n[0], -_R(obj)[:, 0], atol=1e-15)  # documented fallback: local +x
+    np.testing.assert_allclose(n[1:], -(p[1:] - _POSITION) / np.linalg.norm(p[1:] - _POSITION, axis=-1, keepdims=True), atol=_TOL_ORTHONORMAL)
+    np.testing.assert_allclose(n[0], -_R(obj)[:, 0], atol=_TOL_SAME)  # documented fallback: local +x
 
 
 # (point in the object frame, signed distance); box half extents (1, 2, 3).
@@ -237,21 +250,21 @@ def test_box_and_cylinder_hand_picked(name):
     )
     p_object = np.array([c[0] for c in cases])
     expected = np.array([c[1] for c in cases])
-    np.testing.assert_allclose(np.asarray(sd_jit(local, p_object)), expected, atol=1e-14)
-    np.testing.assert_allclose(np.asarray(sd_jit(posed, _to_world(posed, p_object))), expected, atol=1e-14)
+    np.testing.assert_allclose(np.asarray(sd_jit(local, p_object)), expected, atol=_TOL_UNIT)
+    np.testing.assert_allclose(np.asarray(sd_jit(posed, _to_world(posed, p_object))), expected, atol=_TOL_UNIT)
     # Inside the normal is the nearest face's (points 1-3 of each table), outside (p - closest)/sd.
     n = np.asarray(normal_jit(local, p_object))
-    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-14)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=_TOL_UNIT)
     if name == "box":
-        np.testing.assert_allclose(n[1:4], [[-1, 0, 0], [0, 1, 0], [-1, 0, 0]], atol=1e-15)
-        np.testing.assert_allclose(n[4], [-1, 0, 0], atol=1e-15)
-        np.testing.assert_allclose(n[7], -np.array([1, 1, 0]) / np.sqrt(2), atol=1e-15)
+        np.testing.assert_allclose(n[1:4], [[-1, 0, 0], [0, 1, 0], [-1, 0, 0]], atol=_TOL_SAME)
+        np.testing.assert_allclose(n[4], [-1, 0, 0], atol=_TOL_SAME)
+        np.testing.assert_allclose(n[7], -np.array([1, 1, 0]) / np.sqrt(2), atol=_TOL_SAME)
     else:
-        np.testing.assert_allclose(n[1:4], [[-0.6, 0, 0.8], [0, -1, 0], [-0.6, 0, -0.8]], atol=1e-15)
-        np.testing.assert_allclose(n[9], -np.array([1, 1, 0]) / np.sqrt(2), atol=1e-15)
+        np.testing.assert_allclose(n[1:4], [[-0.6, 0, 0.8], [0, -1, 0], [-0.6, 0, -0.8]], atol=_TOL_SAME)
+        np.testing.assert_allclose(n[9], -np.array([1, 1, 0]) / np.sqrt(2), atol=_TOL_SAME)
     closest = np.asarray(closest_jit(local, p_object))
-    np.testing.assert_allclose(np.asarray(sd_jit(local, closest)), 0.0, atol=1e-14)
-    np.testing.assert_allclose(np.linalg.norm(p_object - closest, axis=-1), np.abs(expected), atol=1e-14)
+    np.testing.assert_allclose(np.asarray(sd_jit(local, closest)), 0.0, atol=_TOL_UNIT)
+    np.testing.assert_allclose(np.linalg.norm(p_object - closest, axis=-1), np.abs(expected), atol=_TOL_UNIT)
 
 
 def test_ellipsoid_against_scipy_minimization(rng):
@@ -276,12 +289,12 @@ def test_ellipsoid_against_scipy_minimization(rng):
         assert sd[i] == pytest.approx(sd_ref, abs=_DIST_TOL), (i, p)
         assert np.sign(sd[i]) == np.sign(np.sum((p / a) ** 2) - 1.0)
         if i not in (4, 5, 7):  # medial: two closest points (±y); the +side one is returned
-            np.testing.assert_allclose(closest[i], x_ref, atol=1e-9)
+            np.testing.assert_allclose(closest[i], x_ref, atol=_TOL_SCIPY)
             n_ref = x_ref / a**2
-            np.testing.assert_allclose(normal[i], -n_ref / np.linalg.norm(n_ref), atol=1e-7)
+            np.testing.assert_allclose(normal[i], -n_ref / np.linalg.norm(n_ref), atol=_TOL_SCIPY_NORMAL)
         np.testing.assert_allclose(np.linalg.norm(p - closest[i]), abs(sd_ref), atol=_DIST_TOL)
     # The deterministic choice at the centre: the +side of the smallest axis.
-    np.testing.assert_allclose(closest[4], [0.0, 0.012, 0.0], atol=1e-15)
+    np.testing.assert_allclose(closest[4], [0.0, 0.012, 0.0], atol=_TOL_SAME)
     assert closest[5][1] > 0 and closest[6][1] < 0 and closest[7][1] > 0
 
 
@@ -301,16 +314,16 @@ def test_ellipsoid_exact_along_normals_extreme_shapes(rng):
         s = np.concatenate([rng.uniform(0, 3 * a.max(), 8), -rng.uniform(0, 0.99 * rho_min, 8)])
         s[:2] = [1e-9, 0.0]
         p_world = _to_world(obj, x + s[:, None] * n_out)
-        np.testing.assert_allclose(np.asarray(sd_jit(obj, p_world)), s, atol=1e-15, rtol=1e-13)
-        np.testing.assert_allclose(np.asarray(normal_jit(obj, p_world)), -n_out @ _R(obj).T, atol=1e-12)
-        np.testing.assert_allclose(np.asarray(closest_jit(obj, p_world)), _to_world(obj, x), atol=1e-15)
+        np.testing.assert_allclose(np.asarray(sd_jit(obj, p_world)), s, atol=_TOL_SAME, rtol=_RTOL_SD)
+        np.testing.assert_allclose(np.asarray(normal_jit(obj, p_world)), -n_out @ _R(obj).T, atol=_TOL_FORMULA)
+        np.testing.assert_allclose(np.asarray(closest_jit(obj, p_world)), _to_world(obj, x), atol=_TOL_SAME)
 
 
 def test_ellipsoid_with_equal_axes_is_a_sphere(rng):
     p = _POSITION + rng.normal(size=(12, 3)) * 0.02
     sd_sphere = np.asarray(sd_jit(OBJECTS["sphere"], p))
     sd_ell = np.asarray(sd_jit(gj.ellipsoid((0.02, 0.02, 0.02), position=_POSITION, orientation=_ANGLES), p))
-    np.testing.assert_allclose(sd_ell, sd_sphere, atol=1e-15)
+    np.testing.assert_allclose(sd_ell, sd_sphere, atol=_TOL_SAME)
 
 
 # --- derivatives ----------------------------------------------------------------------------
@@ -327,8 +340,8 @@ def test_gradient_matches_finite_differences_and_normal(name, rng):
         step[k] = _FD_STEP
         fd[:, k] = (np.asarray(sd_jit(obj, p + step)) - np.asarray(sd_jit(obj, p - step))) / (2 * _FD_STEP)
     np.testing.assert_allclose(grad, fd, atol=_FD_TOL)
-    np.testing.assert_allclose(grad, -np.asarray(normal_jit(obj, p)), atol=1e-13)
-    np.testing.assert_allclose(np.linalg.norm(grad, axis=-1), 1.0, atol=1e-13)
+    np.testing.assert_allclose(grad, -np.asarray(normal_jit(obj, p)), atol=_TOL_ORTHONORMAL)
+    np.testing.assert_allclose(np.linalg.norm(grad, axis=-1), 1.0, atol=_TOL_ORTHONORMAL)
 
 
 @pytest.mark.parametrize("name", list(OBJECTS))
@@ -350,7 +363,7 @@ def test_gradient_wrt_object_sizes_and_position(name, rng):
             fd = (float(sd_jit(plus, p)) - float(sd_jit(minus, p))) / (2 * _FD_STEP)
             assert analytic[k] == pytest.approx(fd, abs=_FD_TOL), (field, k)
     # Translating the object by dc moves the distance by -∇_p sd · dc.
-    np.testing.assert_allclose(np.asarray(grad_obj.position), -np.asarray(sd_grad_jit(obj, p[None]))[0], atol=1e-13)
+    np.testing.assert_allclose(np.asarray(grad_obj.position), -np.asarray(sd_grad_jit(obj, p[None]))[0], atol=_TOL_ORTHONORMAL)
 
 
 def test_medial_points_are_finite_and_deterministic():
@@ -362,10 +375,10 @@ def test_medial_points_are_finite_and_deterministic():
         g = np.asarray(sd_grad_jit(obj, p))
         hess = np.asarray(sd_hess_jit(obj, p))
         assert np.all(np.isfinite(n)) and np.all(np.isfinite(g)) and np.all(np.isfinite(hess)), name
-        np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-14, err_msg=name)
-        np.testing.assert_allclose(g, -n, atol=1e-14, err_msg=name)
+        np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=_TOL_UNIT, err_msg=name)
+        np.testing.assert_allclose(g, -n, atol=_TOL_UNIT, err_msg=name)
         expected = {"sphere": -R[:, 0], "cylinder": -R[:, 0], "box": -R[:, 0], "ellipsoid": -R[:, 1]}[name]
-        np.testing.assert_allclose(n[0], expected, atol=1e-14, err_msg=name)
+        np.testing.assert_allclose(n[0], expected, atol=_TOL_UNIT, err_msg=name)
 
 
 def test_ellipsoid_hessian_matches_finite_differences(rng):
@@ -380,8 +393,8 @@ def test_ellipsoid_hessian_matches_finite_differences(rng):
         step = np.zeros(3)
         step[k] = eps
         fd[..., k] = (np.asarray(sd_grad_jit(obj, p + step)) - np.asarray(sd_grad_jit(obj, p - step))) / (2 * eps)
-    np.testing.assert_allclose(hess, fd, atol=1e-6 * np.abs(fd).max())
-    np.testing.assert_allclose(hess, np.swapaxes(hess, -1, -2), atol=1e-9)
+    np.testing.assert_allclose(hess, fd, atol=_FD_RTOL_HESSIAN * np.abs(fd).max())
+    np.testing.assert_allclose(hess, np.swapaxes(hess, -1, -2), atol=_TOL_SYMMETRIC)
 
 
 # --- poses, batching, pytrees ---------------------------------------------------------------
@@ -393,16 +406,16 @@ def test_posed_object_equals_transformed_query(name, rng):
     local = dataclasses.replace(posed, position=jnp.zeros(3), rotation=jnp.eye(3))
     p_world = np.asarray(posed.position) + rng.normal(size=(8, 3)) * 0.03
     p_object = _to_local(posed, p_world)
-    np.testing.assert_allclose(np.asarray(sd_jit(posed, p_world)), np.asarray(sd_jit(local, p_object)), atol=1e-15)
+    np.testing.assert_allclose(np.asarray(sd_jit(posed, p_world)), np.asarray(sd_jit(local, p_object)), atol=_TOL_SAME)
     np.testing.assert_allclose(
-        np.asarray(normal_jit(posed, p_world)), np.asarray(normal_jit(local, p_object)) @ _R(posed).T, atol=1e-13
+        np.asarray(normal_jit(posed, p_world)), np.asarray(normal_jit(local, p_object)) @ _R(posed).T, atol=_TOL_ORTHONORMAL
     )
     if name in PARAMETRIZED:
         coords = _coords_batch(name, rng, n=3)
         p_l, R_l = frame_jit(local, coords)
         p_w, R_w = frame_jit(posed, coords)
-        np.testing.assert_allclose(np.asarray(p_w), _to_world(posed, np.asarray(p_l)), atol=1e-15)
-        np.testing.assert_allclose(np.asarray(R_w), _R(posed) @ np.asarray(R_l), atol=1e-15)
+        np.testing.assert_allclose(np.asarray(p_w), _to_world(posed, np.asarray(p_l)), atol=_TOL_SAME)
+        np.testing.assert_allclose(np.asarray(R_w), _R(posed) @ np.asarray(R_l), atol=_TOL_SAME)
 
 
 def test_orientation_keyword_and_rotation_agree():
@@ -410,21 +423,21 @@ def test_orientation_keyword_and_rotation_agree():
     a = gj.cylinder(0.02, 0.15, orientation=_ANGLES)
     b = gj.cylinder(0.02, 0.15, rotation=R)
     c = gj.cylinder(0.02, 0.15, rotation=R + 1e-8)  # slightly off: accepted, re-orthonormalized
-    np.testing.assert_allclose(np.asarray(a.rotation), np.asarray(b.rotation), atol=1e-15)
+    np.testing.assert_allclose(np.asarray(a.rotation), np.asarray(b.rotation), atol=_TOL_SAME)
     # concrete angles take a NumPy path; traced ones (and float32) the jnp one
     traced = jax.jit(lambda ang: gj.cylinder(0.02, 0.15, orientation=ang).rotation)(jnp.asarray(_ANGLES))
-    np.testing.assert_allclose(np.asarray(traced), R, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(traced), R, atol=_TOL_SAME)
     a32 = gj.cylinder(0.02, 0.15, orientation=_ANGLES, dtype=jnp.float32).rotation
     assert a32.dtype == jnp.float32
-    np.testing.assert_allclose(np.asarray(a32), R, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(a32), R, atol=_TOL_F32)
     Rc = np.asarray(c.rotation)
-    np.testing.assert_allclose(Rc.T @ Rc, np.eye(3), atol=1e-15)
-    np.testing.assert_allclose(Rc, R, atol=1e-7)
+    np.testing.assert_allclose(Rc.T @ Rc, np.eye(3), atol=_TOL_SAME)
+    np.testing.assert_allclose(Rc, R, atol=_TOL_F32)
     np.testing.assert_array_equal(np.asarray(gj.sphere(0.02).rotation), np.eye(3))
     # The thesis' convention: the cylinder axis is local y (here rotated to world z by α = 90°).
     d = gj.cylinder(0.02, 0.15, orientation=(np.pi / 2, 0.0, 0.0))
-    assert float(gj.signed_distance(d, [0.0, 0.0, 0.075])) == pytest.approx(0.0, abs=1e-15)
-    assert float(gj.signed_distance(d, [0.0, 0.075, 0.0])) == pytest.approx(0.075 - 0.02, abs=1e-15)
+    assert float(gj.signed_distance(d, [0.0, 0.0, 0.075])) == pytest.approx(0.0, abs=_TOL_SAME)
+    assert float(gj.signed_distance(d, [0.0, 0.075, 0.0])) == pytest.approx(0.075 - 0.02, abs=_TOL_SAME)
 
 
 @pytest.mark.parametrize("name", list(OBJECTS))
@@ -436,9 +449,9 @@ def test_jit_vmap_loop_agree(name, rng):
     vmapped = np.asarray(jax.jit(jax.vmap(gj.signed_distance, in_axes=(None, 0)))(obj, p))
     loop = np.array([float(sd_jit(obj, pi)) for pi in p])
     for other in (jitted, vmapped, loop):
-        np.testing.assert_allclose(other, eager, atol=1e-15)
+        np.testing.assert_allclose(other, eager, atol=_TOL_SAME)
     # Leading batch axes of any rank.
-    np.testing.assert_allclose(np.asarray(sd_jit(obj, p.reshape(2, 2, 3))).ravel(), eager, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(sd_jit(obj, p.reshape(2, 2, 3))).ravel(), eager, atol=_TOL_SAME)
     if name in PARAMETRIZED:
         coords = _coords_batch(name, rng, n=2)
         p_e, R_e = gj.surface_frame(obj, coords)
@@ -447,8 +460,8 @@ def test_jit_vmap_loop_agree(name, rng):
         loop = [frame_jit(obj, c) for c in coords]
         p_l, R_l = np.stack([np.asarray(x[0]) for x in loop]), np.stack([np.asarray(x[1]) for x in loop])
         for p_o, R_o in ((p_j, R_j), (p_v, R_v), (p_l, R_l)):
-            np.testing.assert_allclose(np.asarray(p_o), np.asarray(p_e), atol=1e-15)
-            np.testing.assert_allclose(np.asarray(R_o), np.asarray(R_e), atol=1e-15)
+            np.testing.assert_allclose(np.asarray(p_o), np.asarray(p_e), atol=_TOL_SAME)
+            np.testing.assert_allclose(np.asarray(R_o), np.asarray(R_e), atol=_TOL_SAME)
 
 
 def test_objects_are_pytrees_and_vmap_over_a_batch_of_objects():
@@ -462,7 +475,7 @@ def test_objects_are_pytrees_and_vmap_over_a_batch_of_objects():
     batch = dataclasses.replace(batch, radius=radii)
     p = np.asarray(obj.position)
     sd = jax.vmap(gj.signed_distance, in_axes=(0, None))(batch, p)
-    np.testing.assert_allclose(np.asarray(sd), -np.asarray(radii), atol=1e-15)
+    np.testing.assert_allclose(np.asarray(sd), -np.asarray(radii), atol=_TOL_SAME)
     # Constructors accept traced values (shape checks only) -> differentiate through them.
     d_sd_d_radius = jax.jit(jax.grad(lambda r: gj.signed_distance(gj.cylinder(r, 0.15), jnp.array([0.05, 0.0, 0.0]))))(0.02)
     assert float(d_sd_d_radius) == pytest.approx(-1.0)
@@ -479,7 +492,7 @@ def test_float32_objects():
         assert all(x.dtype == jnp.float32 for x in jax.tree_util.tree_leaves(f32))
         for x in (sd_jit(f32, p32), normal_jit(f32, p32), sd_grad_jit(f32, p32)):
             assert x.dtype == jnp.float32 and np.all(np.isfinite(np.asarray(x)))
-        np.testing.assert_allclose(np.asarray(sd_jit(f32, p32)), np.asarray(sd_jit(f64, p64)), atol=2e-7)
+        np.testing.assert_allclose(np.asarray(sd_jit(f32, p32)), np.asarray(sd_jit(f64, p64)), atol=_TOL_F32_DIST)
 
 
 # --- mass properties ------------------------------------------------------------------------
@@ -487,19 +500,19 @@ def test_float32_objects():
 
 def test_weight_wrench():
     obj = OBJECTS["cylinder"]  # default mass: the thesis' 200 g
-    np.testing.assert_allclose(np.asarray(gj.weight_wrench(obj)), [0.0, -0.2 * 9.81, 0.0, 0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(np.asarray(gj.weight_wrench(obj)), [0.0, -0.2 * 9.81, 0.0, 0.0, 0.0, 0.0], atol=_TOL_SAME)
     heavy = gj.sphere(0.02, mass=0.5)
     w = np.asarray(jax.jit(gj.weight_wrench)(heavy, jnp.array([0.0, 0.0, -9.80665])))
-    np.testing.assert_allclose(w, [0.0, 0.0, -0.5 * 9.80665, 0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(w, [0.0, 0.0, -0.5 * 9.80665, 0.0, 0.0, 0.0], atol=_TOL_SAME)
     dw_dm = jax.jacfwd(lambda m: gj.weight_wrench(gj.box((0.01, 0.01, 0.01), mass=m)))(0.3)
-    np.testing.assert_allclose(np.asarray(dw_dm), [0.0, -9.81, 0.0, 0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(np.asarray(dw_dm), [0.0, -9.81, 0.0, 0.0, 0.0, 0.0], atol=_TOL_SAME)
 
 
 def test_volume():
-    assert float(gj.model.objects.volume(gj.cylinder(0.02, 0.15))) == pytest.approx(np.pi * 0.02**2 * 0.15, rel=1e-14)
-    assert float(gj.model.objects.volume(gj.sphere(0.02))) == pytest.approx(4 / 3 * np.pi * 0.02**3, rel=1e-14)
-    assert float(gj.model.objects.volume(gj.box((0.01, 0.02, 0.03)))) == pytest.approx(8 * 0.01 * 0.02 * 0.03, rel=1e-14)
-    assert float(gj.model.objects.volume(gj.ellipsoid((0.01, 0.02, 0.03)))) == pytest.approx(4 / 3 * np.pi * 6e-6, rel=1e-14)
+    assert float(gj.model.objects.volume(gj.cylinder(0.02, 0.15))) == pytest.approx(np.pi * 0.02**2 * 0.15, rel=_RTOL_VOLUME)
+    assert float(gj.model.objects.volume(gj.sphere(0.02))) == pytest.approx(4 / 3 * np.pi * 0.02**3, rel=_RTOL_VOLUME)
+    assert float(gj.model.objects.volume(gj.box((0.01, 0.02, 0.03)))) == pytest.approx(8 * 0.01 * 0.02 * 0.03, rel=_RTOL_VOLUME)
+    assert float(gj.model.objects.volume(gj.ellipsoid((0.01, 0.02, 0.03)))) == pytest.approx(4 / 3 * np.pi * 6e-6, rel=_RTOL_VOLUME)
 
 
 # --- validation -----------------------------------------------------------------------------

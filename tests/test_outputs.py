@@ -19,6 +19,13 @@ from graspjax.verify import mjcf
 from helpers import random_postures
 
 _TOLERANCE = 1e-9  # m, MuJoCo's FK against graspjax's (docs/model.md §3)
+_TOL_SAME = 1e-15  # values written into the model and read back (qpos, ctrl, sizes, positions)
+_CONSTRAINT_TOL = 1e-12  # [m] the equality constraints of the scene hold at the keyframe
+_NORMAL_TOL = 1e-9  # MuJoCo's outward normal against graspjax's
+_POINTS_TOL = 1e-12  # [m] the 3D plot's points against the kinematics
+_DRIFT_WRIST_M = 2e-4  # [m] the simulated scene holds still: wrist position drift in 0.4 s
+_DRIFT_WRIST_RAD = 5e-3  # [rad] ... wrist rotation drift
+_DRIFT_FINGERS_RAD = 0.03  # [rad] ... fingers (the servos sag a little under gravity)
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 tips_fn = jax.jit(graspjax.fingertip_positions)
@@ -60,7 +67,7 @@ def test_scene_opens_in_the_grasp_posture(hand, rng, kind):
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)  # at qpos0: what the viewer shows on load
         qpos = mjcf.qpos_from_q(model, hand, q[k], wrist[k])
-        np.testing.assert_allclose(data.qpos, qpos, rtol=0, atol=1e-15)  # qpos0 holds the true joint values
+        np.testing.assert_allclose(data.qpos, qpos, rtol=0, atol=_TOL_SAME)  # qpos0 holds the true joint values
         np.testing.assert_allclose(_site_tips(model, data, hand), tips, rtol=0, atol=_TOLERANCE)
         T = np.asarray(frames_fn(hand, q[k], wrist[k]))
         for i, f in enumerate(hand.finger_names):
@@ -69,24 +76,24 @@ def test_scene_opens_in_the_grasp_posture(hand, rng, kind):
                 np.testing.assert_allclose(body.xpos, T[i, 1 + j, :3, 3], rtol=0, atol=_TOLERANCE)
                 np.testing.assert_allclose(body.xmat.reshape(3, 3), T[i, 1 + j, :3, :3], rtol=0, atol=_TOLERANCE)
         # coupling (q3 = q2) and the wrist weld are satisfied at qpos0
-        assert data.ne == 5 + 6 and np.abs(data.efc_pos[: data.ne]).max() < 1e-12
+        assert data.ne == 5 + 6 and np.abs(data.efc_pos[: data.ne]).max() < _CONSTRAINT_TOL
         # keyframe "grasp" is the same posture, with the servo targets at q
         mujoco.mj_resetDataKeyframe(model, data, model.key("grasp").id)
         mujoco.mj_forward(model, data)
-        np.testing.assert_allclose(data.qpos, qpos, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(data.ctrl, q[k], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(data.qpos, qpos, rtol=0, atol=_TOL_SAME)
+        np.testing.assert_allclose(data.ctrl, q[k], rtol=0, atol=_TOL_SAME)
         np.testing.assert_allclose(_site_tips(model, data, hand), tips, rtol=0, atol=_TOLERANCE)
         # keyframe "initial": another qpos, so this checks that joints apply qpos - qpos0
         mujoco.mj_resetDataKeyframe(model, data, model.key("initial").id)
         mujoco.mj_forward(model, data)
-        np.testing.assert_allclose(data.qpos, mjcf.qpos_from_q(model, hand, q_init[k], wrist_init[k]), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(data.qpos, mjcf.qpos_from_q(model, hand, q_init[k], wrist_init[k]), rtol=0, atol=_TOL_SAME)
         np.testing.assert_allclose(_site_tips(model, data, hand), tips_fn(hand, q_init[k], wrist_init[k]),
                                    rtol=0, atol=_TOLERANCE)
         # the contact markers are visual only
         for i, f in enumerate(hand.finger_names):
             g = model.geom(f"{f}_contact")
             assert g.contype[0] == 0 and g.conaffinity[0] == 0
-            np.testing.assert_allclose(data.geom(f"{f}_contact").xpos, tips[i], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(data.geom(f"{f}_contact").xpos, tips[i], rtol=0, atol=_TOL_SAME)
 
 
 def _exterior_points(obj, rng, n=24):
@@ -123,8 +130,8 @@ def test_scene_object_is_the_graspjax_object(hand, rng, kind):
         expected_size = [float(obj.radius), 0.0, 0.0]
     else:  # half extents, semi-axes
         expected_size = np.asarray(obj.half_extents if kind == "box" else obj.semi_axes)
-    np.testing.assert_allclose(g.size, expected_size, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(data.geom("object").xpos, obj.position, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(g.size, expected_size, rtol=0, atol=_TOL_SAME)
+    np.testing.assert_allclose(data.geom("object").xpos, obj.position, rtol=0, atol=_TOL_SAME)
     assert model.body("object").jntnum[0] == 0  # static
     # graspjax surface points lie on the MuJoCo geom: a ray from delta outside along the inward
     # direction hits the geom after exactly delta (MuJoCo's own ray-primitive intersection)
@@ -138,7 +145,7 @@ def test_scene_object_is_the_graspjax_object(hand, rng, kind):
         n_mujoco = np.zeros(3)
         dist = mujoco.mju_rayGeom(xpos, xmat, g.size, start, -n_out, g.type[0], n_mujoco)
         assert dist == pytest.approx(delta, abs=_TOLERANCE)
-        np.testing.assert_allclose(n_mujoco, n_out, atol=1e-9)  # same outward normal there
+        np.testing.assert_allclose(n_mujoco, n_out, atol=_NORMAL_TOL)  # same outward normal there
 
 
 def test_scene_options_and_errors(hand, rng, tmp_path):
@@ -185,9 +192,9 @@ def test_scene_holds_still_when_simulated(hand):
     assert data.ncon == 0
     mujoco.mj_step(model, data, nstep=200)  # 0.4 s under gravity
     drift = np.abs(data.qpos - model.qpos0)
-    assert drift[:3].max() < 2e-4  # m, wrist position
-    assert drift[3:6].max() < 5e-3  # rad, wrist rotation
-    assert drift[6:].max() < 0.03  # rad, fingers (the servos sag a little under gravity)
+    assert drift[:3].max() < _DRIFT_WRIST_M
+    assert drift[3:6].max() < _DRIFT_WRIST_RAD
+    assert drift[6:].max() < _DRIFT_FINGERS_RAD
 
 
 # --- atomic writers ---------------------------------------------------------------------------
@@ -333,10 +340,10 @@ def test_hand_points_follow_the_kinematics(hand, rng):
     pts = plots._hand_points(hand, q[0], wrist[0])
     T = np.asarray(frames_fn(hand, q[0], wrist[0]))
     assert pts["chain"].shape == (hand.n_fingers, 4, 3)
-    np.testing.assert_allclose(pts["chain"][:, 0], T[:, 0, :3, 3], atol=1e-12)  # base
-    np.testing.assert_allclose(pts["chain"][:, 1], T[:, 3, :3, 3], atol=1e-12)  # joint 2
-    np.testing.assert_allclose(pts["chain"][:, 3], tips_fn(hand, q[0], wrist[0]), atol=1e-12)
-    np.testing.assert_allclose(pts["mounts"][:, 1], T[:, 0, :3, 3], atol=1e-12)
+    np.testing.assert_allclose(pts["chain"][:, 0], T[:, 0, :3, 3], atol=_POINTS_TOL)  # base
+    np.testing.assert_allclose(pts["chain"][:, 1], T[:, 3, :3, 3], atol=_POINTS_TOL)  # joint 2
+    np.testing.assert_allclose(pts["chain"][:, 3], tips_fn(hand, q[0], wrist[0]), atol=_POINTS_TOL)
+    np.testing.assert_allclose(pts["mounts"][:, 1], T[:, 0, :3, 3], atol=_POINTS_TOL)
 
 
 @pytest.mark.parametrize("kind", ["cylinder", "sphere"])

@@ -1,5 +1,9 @@
 """Restarts over several devices (issue 8): 4 fake CPU devices in a subprocess (the device
-count is fixed before JAX starts), results compared bit for bit with a one-device run."""
+count is fixed before JAX starts, tests/_sharding_driver.py), against a one-device run in the
+same process: replicas on 2, 3 and 4 devices bit for bit; SPMD on 2, 3 and 4 devices bit for bit
+against each other and within ``_SPMD_RTOL`` of the one-device run, with the same statuses and
+iteration counts; interrupted on 2 and on 4 devices, resumed on 1 and on 2: the one-device
+result bit for bit. These are the claims of docs/sweeps.md, "Several devices and hosts"."""
 
 import json
 import os
@@ -13,13 +17,19 @@ import graspjax as gj
 
 HERE = pathlib.Path(__file__).parent
 
+# SPMD against the one-device program: XLA partitions and fuses it differently, so results round
+# differently; with the driver's short solver budget (2 x 12 steps, every lane runs to it) the
+# differences stay at rounding level (3.6e-11 observed, relative to max(1, |value|))
+_SPMD_RTOL = 1e-8
+_SPMD_FIELDS = ("x", "objective", "violation", "q", "wrist", "f")
+
 
 @pytest.fixture(scope="module")
 def driver():
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=4").strip()
     proc = subprocess.run([sys.executable, str(HERE / "_sharding_driver.py")], env=env, capture_output=True,
-                          text=True, timeout=900)
+                          text=True, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout)
 
@@ -27,27 +37,44 @@ def driver():
 def test_fake_devices_seen(driver):
     assert driver["n_devices_seen"] == 4
     assert driver["devices_ref"] == ["cpu:0"]
+    assert driver["ref_x_finite"] is True
 
 
-def test_replicas_bit_identical_to_one_device(driver):
-    # 5 restarts in chunks of 2: 3 chunks, the last padded; 2 devices leave an idle slot
+def test_replicas_bit_identical_to_one_device_on_2_3_and_4_devices(driver):
+    # 15 restarts in 8 chunks of 2 (the last padded) over 2, 3 and 4 devices, each device used
+    assert driver["replicas_devices"] == {"2": 2, "3": 3, "4": 4}
+    assert driver["replicas_equal"] == {"2": True, "3": True, "4": True}
+    # 5 restarts in 3 chunks on 2 devices: the second step has an idle slot
     assert driver["restarts"] == 5
-    assert driver["replicas_2_devices"] == 2
-    assert driver["replicas_2_equal"] is True
+    assert driver["replicas_5_on_2_equal"] is True
 
 
-def test_spmd_same_for_every_device_count(driver):
-    assert driver["spmd_finite"] is True
-    assert driver["spmd_2_vs_4_equal"] is True
+def test_spmd_same_for_every_device_count_and_near_the_one_device_result(driver):
+    # 15 restarts in 8 chunks on 2, 3 (the last step with an idle slot) and 4 devices
+    assert driver["spmd_devices"] == {"2": 2, "3": 3, "4": 4}
+    assert driver["spmd_x_finite"] is True
+    assert driver["spmd_equal_to_2"] == {"3": True, "4": True}
+    assert set(driver["spmd_vs_1"]) == {"2", "3", "4"}
+    for D, diff in driver["spmd_vs_1"].items():
+        for k in ("status", "outer_iterations", "inner_iterations", "feasible", "best"):
+            assert diff[k + "_equal"] is True, (D, k)
+        for k in _SPMD_FIELDS:
+            assert diff[k + "_nan_equal"] is True, (D, k)
+            assert diff[k] <= _SPMD_RTOL, (D, k, diff[k])
 
 
 def test_stop_and_resume_across_device_counts(driver):
-    # 15 restarts in 8 chunks, stopped after the first step of 2 devices (2 chunks = 4 restarts),
-    # resumed from the checkpoint on 1 device: the one-device result, bit for bit
-    assert driver["stopped_complete"] is False
-    assert driver["stopped_restarts"] == 4
-    assert driver["stopped_prefix_equal"] is True
-    assert driver["resumed_equal"] is True
+    # 15 restarts in 8 chunks, stopped after the first step of 2 devices (2 chunks = 4 restarts)
+    # or of 4 devices (4 chunks = 8 restarts), resumed from the checkpoint on 1 and on 2 devices:
+    # the one-device result, bit for bit
+    expected = {"2->1": 4, "4->2": 8}
+    assert set(driver["stop_resume"]) == set(expected)
+    for case, run in driver["stop_resume"].items():
+        assert run["stopped_complete"] is False, case
+        assert run["stopped_restarts"] == expected[case], case
+        assert run["stopped_prefix_equal"] is True, case
+        assert run["resumed_complete"] is True, case
+        assert run["resumed_equal"] is True, case
 
 
 @pytest.mark.parametrize("bad", [0, -1, "x", 10**6, 2.5, [object()]])

@@ -45,6 +45,7 @@ __all__ = [
     "k_weighted_pinv",
     "postural_synergies",
     "synergy_force_basis",
+    "synergy_force_terms",
     "synergy_forces",
     "synergy_jacobian",
 ]
@@ -140,6 +141,33 @@ def k_weighted_pinv(G, K=1e5):
 
 
 @full_precision
+def synergy_force_terms(G, J, W, K=1e5):
+    """(G_K^R, F_s) of the synergy force model, eqs. 5.4-5.5: f = G_K^R (-w_ext) + F_s δσ.
+
+    The one implementation of the model: :func:`synergy_force_basis`, :func:`synergy_forces` and
+    the sweep's "synergy" formulation use it. For a scalar k (K = k I, the sweep's case) F_s is
+    formed as (I - G_K^R G)(k J Wᵀ), without the (3 nc)² matrix product by K.
+
+    Args:
+      G: (..., 6, 3 nc) grasp matrix; J: (..., 3 nc, nq) hand Jacobian (same contacts, contact
+        frames); W: (..., ns, nq) synergy matrix; K: stiffness as in :func:`k_weighted_pinv`.
+    Returns:
+      (G_K^R (..., 3 nc, 6), F_s (..., 3 nc, ns)), with G G_K^R = I and G F_s = 0.
+    """
+    G = as_array("G", G, (6, None))
+    m = G.shape[-1]
+    J = as_array("J", J, (m, None), dtype=G.dtype)
+    W = as_array("W", W, (None, J.shape[-1]), dtype=G.dtype)
+    K = jnp.asarray(K, G.dtype)
+    Km = _check_K(K, m, G.dtype)
+    GR = k_weighted_pinv(G, Km)
+    JWt = J @ jnp.swapaxes(W, -1, -2)
+    KJWt = K * JWt if K.ndim == 0 else Km @ JWt
+    P = jnp.eye(m, dtype=G.dtype) - GR @ G
+    return GR, P @ KJWt
+
+
+@full_precision
 def synergy_force_basis(G, J, W, K=1e5):
     """F_s = (I - G_K^R G) K J Wᵀ (eq. 5.5, docs/model.md §4): internal forces per unit δσ [N].
 
@@ -149,14 +177,7 @@ def synergy_force_basis(G, J, W, K=1e5):
     Returns:
       (..., 3 nc, ns), with G F_s = 0.
     """
-    G = as_array("G", G, (6, None))
-    m = G.shape[-1]
-    J = as_array("J", J, (m, None), dtype=G.dtype)
-    W = as_array("W", W, (None, J.shape[-1]), dtype=G.dtype)
-    Km = _check_K(K, m, G.dtype)
-    GR = k_weighted_pinv(G, Km)
-    P = jnp.eye(m, dtype=G.dtype) - GR @ G
-    return P @ Km @ J @ jnp.swapaxes(W, -1, -2)
+    return synergy_force_terms(G, J, W, K)[1]
 
 
 @full_precision
@@ -174,9 +195,7 @@ def synergy_forces(G, J, W, w_ext, dsigma, K=1e5):
     w_ext = as_array("w_ext", w_ext, (6,), dtype=G.dtype)
     W = as_array("W", W, (None, None), dtype=G.dtype)
     dsigma = as_array("dsigma", dsigma, (W.shape[-2],), dtype=G.dtype)
-    Km = _check_K(K, G.shape[-1], G.dtype)
-    GR = k_weighted_pinv(G, Km)
-    Fs = synergy_force_basis(G, J, W, Km)
+    GR, Fs = synergy_force_terms(G, J, W, K)
     f_weight = (GR @ (-w_ext)[..., None])[..., 0]
     f_internal = (Fs @ dsigma[..., None])[..., 0]
     shape = jnp.broadcast_shapes(f_weight.shape, f_internal.shape)

@@ -70,7 +70,7 @@ from graspjax.model.objects import (
     surface_frame,
     surface_normal,
 )
-from graspjax.model.synergies import k_weighted_pinv
+from graspjax.model.synergies import synergy_force_terms
 from graspjax.optimize.problem import (
     _CONE_SMOOTHING,
     _NEIGHBOURS,
@@ -191,9 +191,7 @@ def _pinv_force_map(prob: GraspProblem, G, J):
 
 def _synergy_force_map(prob: GraspProblem, G, J):
     """f(w, δσ) = G_K^R(-w) + F_s δσ with F_s = (I - G_K^R G) K J Wᵀ (eqs. 5.3-5.5, 6.12-6.14)."""
-    K = prob.stiffness
-    GR = k_weighted_pinv(G, K)
-    Fs = (jnp.eye(G.shape[1], dtype=G.dtype) - GR @ G) @ (K * (J @ prob.W.T))
+    GR, Fs = synergy_force_terms(G, J, prob.W, prob.stiffness)
 
     def forces(w, ds):
         return GR @ (-w) + Fs @ ds

@@ -52,11 +52,12 @@ from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import hand_jacobian, inverse_kinematics
 from graspjax.model.objects import Cylinder, surface_frame, weight_wrench
 from graspjax.solvers.linalg import full_precision
-from graspjax.status import StatusFlags
+from graspjax.status import Status, StatusFlags
 
 __all__ = [
     "GraspState",
     "SGIResult",
+    "SGIStatus",
     "SensitivityStatus",
     "Sensitivities",
     "grasp_state",
@@ -297,6 +298,25 @@ def kkt_sensitivities(hand: HandModel, obj, p, *, mu=0.8, weights=(1.0, 1.0, 1.0
 # --- Algorithm 1 (SGI) -------------------------------------------------------------------------
 
 
+class SGIStatus(Status):
+    """Why :func:`improve` stopped (``SGIResult.status``); ``SGIStatus.ok`` = it stopped by one of
+    Algorithm 1's rules: no significant improvement is left, or the next step would violate a
+    constraint (the returned grasp satisfies them all). MAX_ITERATIONS (still improving when the
+    cap was reached) and SENSITIVITIES_UNAVAILABLE are not ok."""
+
+    MAX_ITERATIONS = 0, "max iterations"
+    INSIGNIFICANT_PREDICTED_IMPROVEMENT = 1, "insignificant predicted improvement"
+    NO_IMPROVEMENT = 2, "no improvement of the re-solved z in `patience` steps"
+    INSIGNIFICANT_IMPROVEMENT = 3, "insignificant improvement"
+    NO_ACCEPTABLE_STEP = 4, "no acceptable step (line search)"
+    JOINT_LIMIT = 5, "joint limit"
+    FORCE_CLOSURE_LOST = 6, "force closure lost"
+    FINGER_COLLISION = 7, "finger collision"
+    SENSITIVITIES_UNAVAILABLE = 8, "sensitivities unavailable (GFO unsolved)"
+
+    OK = enum.nonmember((1, 2, 3, 4, 5, 6, 7))
+
+
 class SGIResult(NamedTuple):
     """Result of :func:`improve` (host arrays).
 
@@ -305,7 +325,7 @@ class SGIResult(NamedTuple):
       p: (2 nc + 6,) the best grasp found that satisfies every stopping constraint.
       q: (nq,) its joint angles (IK).
       iterations: steps taken (accepted).
-      stop_reason: why the loop ended.
+      status: why the loop ended, an :class:`SGIStatus` (``stop_reason`` is its message).
       history: per iterate (the initial one first), arrays "p", "z", "F", "inv_M" (M_ref/M),
         "Q", "predicted_dz" (first-order prediction D_z·dp of the step that led there; NaN for
         the start), "step" (max |dp_i| / ε_i).
@@ -316,9 +336,14 @@ class SGIResult(NamedTuple):
     p: np.ndarray
     q: np.ndarray
     iterations: int
-    stop_reason: str
+    status: int
     history: dict
     log_m_ref: float
+
+    @property
+    def stop_reason(self) -> str:
+        """Why the loop ended, in words: the message of :attr:`status` (what ``improve.json`` records)."""
+        return SGIStatus(int(self.status)).message
 
 
 def default_steps(obj, nc: int = 5) -> np.ndarray:
@@ -430,19 +455,19 @@ def improve(hand: HandModel, obj, p0, *, mu=0.8, weights=(1.0, 1.0, 1.0), method
     hist["p"], hist["predicted_dz"], hist["step"] = [p0.copy()], [np.nan], [0.0]
     p, cur = p0.copy(), start
     best_p, best_z, since_best = p0.copy(), start["z"], 0
-    alpha, stop = 1.0, "max iterations"
+    alpha, stop = 1.0, SGIStatus.MAX_ITERATIONS
     it = 0
     while it < max_iterations:
         sens = sens_fn(jnp.asarray(p))
         grad = np.asarray(sens.D)[-1]
         if not np.all(np.isfinite(grad)):
-            stop = "sensitivities unavailable (GFO unsolved)"
+            stop = SGIStatus.SENSITIVITIES_UNAVAILABLE
             break
         if method == "sign":
             dp = np.where(grad > 0, -eps_steps, eps_steps)  # Algorithm 2
             predicted = float(grad @ dp)
             if predicted >= -delta:
-                stop = "insignificant predicted improvement"
+                stop = SGIStatus.INSIGNIFICANT_PREDICTED_IMPROVEMENT
                 break
             p_new = p + dp
             new, valid, c_new, within, _ = evaluate(p_new)
@@ -465,7 +490,7 @@ def improve(hand: HandModel, obj, p0, *, mu=0.8, weights=(1.0, 1.0, 1.0), method
                     break
                 alpha *= 0.5
             if not accepted:
-                stop = reason or "no acceptable step (line search)"
+                stop = reason or SGIStatus.NO_ACCEPTABLE_STEP
                 break
             dp = p_new - p
             predicted = float(grad @ dp)
@@ -481,25 +506,26 @@ def improve(hand: HandModel, obj, p0, *, mu=0.8, weights=(1.0, 1.0, 1.0), method
         else:
             since_best += 1
         if method == "sign" and since_best >= patience:
-            stop = f"no improvement of the re-solved z in {patience} steps"
+            stop = SGIStatus.NO_IMPROVEMENT
             break
         if method == "line_search" and hist["z"][-2] - cur["z"] < delta:
-            stop = "insignificant improvement"
+            stop = SGIStatus.INSIGNIFICANT_IMPROVEMENT
             break
     if method == "line_search":
         best_p = p
     q_best = np.asarray(grasp_state(hand, obj, jnp.asarray(best_p)).q)
-    return SGIResult(method=method, p=best_p, q=q_best, iterations=it, stop_reason=stop,
+    return SGIResult(method=method, p=best_p, q=q_best, iterations=it, status=stop,
                      history={k: np.asarray(v) for k, v in hist.items()}, log_m_ref=float(log_m_ref))
 
 
 def _violation(valid_gfo_and_limits, within, hand, c_new, c_ref, d_min):
+    """The stopping constraint a trial grasp violates (:class:`SGIStatus`), checked in this order, or None."""
     if not bool(within):
-        return "joint limit"
+        return SGIStatus.JOINT_LIMIT
     if not valid_gfo_and_limits:
-        return "force closure lost"
+        return SGIStatus.FORCE_CLOSURE_LOST
     if fingertip_collision(hand, c_new, c_ref, d_min):
-        return "finger collision"
+        return SGIStatus.FINGER_COLLISION
     return None
 
 
