@@ -123,7 +123,8 @@ def test_cli_sweep_writes_every_output(default_sweep_dir, capsys):
     for key in ("config", "versions", "device", "timings_s", "best", "feasible_fraction", "iterations"):
         assert key in summary
     assert summary["restarts"] == 6 and summary["config"]["problem"]["non_penetration"] is True
-    assert not list(out.glob("*.tmp*")) and not list(out.glob(".*"))
+    # nothing half-written; the one hidden file is the directory's lock (docs/sweeps.md)
+    assert not list(out.glob("*.tmp*")) and [p.name for p in out.glob(".*")] == [".graspjax.lock"]
     z = np.load(out / "grasps.npz")
     for key in ("x", "q", "wrist", "p_world_contact", "f", "f_world", "status", "objective", "components",
                 "history_objective", "history_F", "history_violation"):
