@@ -379,7 +379,7 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:
     if front + lo_standoff > max_x:
         fail("sweep.standoff", f"every start puts the object's surface {lo_standoff} m or more in front of the palm, "
              f"beyond every fingertip (they reach {max_x - front:.3f} m in front of it)")
-    # finger succession (eq. 4.5): index-middle, middle-ring and ring-pinky contacts at least
+    # finger succession (eqs. 4.7, 4.14): index-middle, middle-ring and ring-pinky contacts at least
     # finger_gap apart along the wrist's y axis; no two contacts on the object are farther apart
     # than its largest extent, so a smaller object admits no grasp at all (e.g. the ⌀4 cm sphere
     # with the default 16 mm: 48 mm > 40 mm)
@@ -387,7 +387,7 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:
               "box": 2 * math.sqrt(math.fsum(v * v for v in o.half_extents)), "ellipsoid": 2 * max(o.semi_axes)}[o.type]
     gap = cfg.constraints.finger_gap
     if 3 * gap > extent:
-        fail("constraints.finger_gap", f"the finger succession (thesis eq. 4.5) puts index, middle, ring and pinky "
+        fail("constraints.finger_gap", f"the finger succession (thesis eqs. 4.7, 4.14) puts index, middle, ring and pinky "
              f"3 x {gap:g} m = {3 * gap:.4g} m apart, more than the {o.type}'s largest extent ({extent:.4g} m): "
              "no grasp satisfies it; use a smaller finger_gap or a larger object")
     size = width / 2 if o.type in ("cylinder", "sphere") else \

@@ -25,8 +25,8 @@ G f = -w_ext holds identically; "synergy" uses f = G_K^R(-w_ext) + F_s δσ (eqs
 6.12-6.14); "bilevel" solves the exact second-order-cone GFO (:func:`graspjax.solve_gfo`) as
 the inner problem and differentiates it implicitly (no λ in x).
 
-Common constraints: Coulomb cones √(ft² + fo²) <= μ fn (eq. 4.3, smoothed by 1e-8 N under the
-root, which only tightens them); the thesis' finger succession (eq. 4.5): neighbouring contacts
+Common constraints: Coulomb cones √(ft² + fo²) <= μ fn (eqs. 4.5, 4.11, smoothed by 1e-8 N under the
+root, which only tightens them); the thesis' finger succession (the set S of eqs. 4.7, 4.14): neighbouring contacts
 of index, middle, ring, pinky ordered along the hand's spread axis (wrist y) at least
 ``finger_gap`` apart, the thumb's contact at least ``finger_gap`` from every other; and, when
 ``non_penetration`` is on (the default), the clearances of :mod:`graspjax.clearance`: every link
@@ -221,8 +221,8 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     """The grasp, objective terms and constraints of one decision vector x (no batch axes).
 
     The formulation's decode function (:data:`FORMULATIONS`) gives the grasp and its own rows;
-    the rows every formulation shares follow: the cylinder's rim rows, the cones (eq. 4.3), the
-    disturbances, the finger succession (eq. 4.5) and the non-penetration clearances.
+    the rows every formulation shares follow: the cylinder's rim rows, the cones (eqs. 4.5, 4.11), the
+    disturbances, the finger succession (eqs. 4.7, 4.14) and the non-penetration clearances.
     """
     hand, obj = prob.hand, prob.obj
     nc = hand.n_fingers
@@ -270,7 +270,7 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
         g_parts.append(F_k - t)
         F_push = t
 
-    # finger succession (eq. 4.5): order along the wrist's y axis (index at +y) and spacing
+    # finger succession (eqs. 4.7, 4.14): order along the wrist's y axis (index at +y) and spacing
     y_world_wrist = rotation_xyz_fixed(wrist[3:])[:, 1]
     for i, j in _NEIGHBOURS:
         g_parts.append(jnp.reshape((prob.finger_gap - (p_c[i] - p_c[j]) @ y_world_wrist) / LENGTH_SCALE, (1,)))
@@ -313,7 +313,7 @@ def face_excess(obj: Box, tips, margin):
 
 
 def _cone_rows(f, mu):
-    """Coulomb cones √(ft² + fo²) - μ fn <= 0 per contact (eq. 4.3, smoothed by 1e-8 N)."""
+    """Coulomb cones √(ft² + fo²) - μ fn <= 0 per contact (eqs. 4.5, 4.11, smoothed by 1e-8 N)."""
     return jnp.sqrt(f[:, 1] ** 2 + f[:, 2] ** 2 + _CONE_SMOOTHING**2) - mu * f[:, 0]
 
 
