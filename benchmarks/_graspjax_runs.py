@@ -35,7 +35,8 @@ from graspjax.optimize.solve import (  # noqa: E402
     settings_from_config,
 )
 from graspjax.optimize.starts import initial_guesses  # noqa: E402
-from graspjax.solvers.augmented_lagrangian import ALStatus, al_solve  # noqa: E402
+from graspjax.solvers.augmented_lagrangian import al_solve
+from graspjax.solvers.al_types import ALStatus
 
 
 def run_graspjax(prob64, cfg, x0_all: np.ndarray, batch: int, dtype, repeats: int, min_time: float,

@@ -85,12 +85,8 @@ from graspjax.optimize.sharding import initialize_distributed, resolve_devices  
 from graspjax.optimize.solve import compiled_solver, solve_grasps  # noqa: E402
 from graspjax.optimize.starts import initial_guesses  # noqa: E402
 from graspjax.optimize.sweep import SweepResult, sweep  # noqa: E402
-from graspjax.solvers.augmented_lagrangian import (  # noqa: E402
-    ALResult,
-    ALSettings,
-    ALStatus,
-    al_solve,
-)
+from graspjax.solvers.augmented_lagrangian import al_solve
+from graspjax.solvers.al_types import ALResult, ALSettings, ALStatus
 from graspjax.status import Status  # noqa: E402
 from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
 from graspjax.verify.mjcf import scene_mjcf, write_hand_mjcf, write_scene_mjcf  # noqa: E402

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from graspjax.solvers.augmented_lagrangian import ALSettings, ALStatus, al_solve
+from graspjax.solvers.augmented_lagrangian import al_solve
+from graspjax.solvers.al_types import ALSettings, ALStatus
 
 SETTINGS = ALSettings(outer_iterations=10, inner_iterations=80, history=True)
 
@@ -202,7 +203,7 @@ def test_lbfgs_direction_matches_optax():
     negative curvature; some directions are capped."""
     import optax
 
-    from graspjax.solvers.augmented_lagrangian import _lbfgs_direction, _lbfgs_init
+    from graspjax.solvers.lbfgs import _lbfgs_direction, _lbfgs_init
 
     n, memory, max_step = 7, 4, 0.3
     rng = np.random.default_rng(0)

@@ -24,7 +24,7 @@ import graspjax.cli.compile_cache
 import graspjax.cli.grasp
 import graspjax.cli.sweep
 from graspjax import cli
-from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.solvers.al_types import ALStatus
 from graspjax.grasp.forces import GFOStatus
 from graspjax.io.config import config_from_dict, load_config
 from graspjax.optimize.improvement import SGIStatus

@@ -24,7 +24,7 @@ import graspjax.cli.grasp
 import graspjax.cli.sweep
 from graspjax import cli
 from graspjax.optimize import sweep as go
-from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.solvers.al_types import ALStatus
 from graspjax.io.config import load_config
 from graspjax.io.results import load_sweep_outputs, sweep_summary, write_sweep_outputs
 

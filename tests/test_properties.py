@@ -12,7 +12,8 @@ from hypothesis import assume, event, given
 from hypothesis import strategies as st
 
 import graspjax as gj
-from graspjax.solvers.augmented_lagrangian import ALSettings, ALStatus, al_solve
+from graspjax.solvers.augmented_lagrangian import al_solve
+from graspjax.solvers.al_types import ALSettings, ALStatus
 from graspjax.io.config import config_from_dict, config_to_dict, config_to_toml, load_config
 
 HAND = gj.dlr_hit2(0.01)

@@ -25,7 +25,7 @@ from graspjax.io.plots import plot_convergence, plot_grasp_3d
 from graspjax.optimize.checks import CHECK_TOL, CHECK_UNITS
 from graspjax.optimize.problem import COMPONENTS, build_problem
 from graspjax.optimize.sweep import GraspStatus
-from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.solvers.al_types import ALStatus
 from graspjax.verify.mjcf import write_scene_mjcf
 from graspjax.verify.mjx_check import ContactStatus
 

@@ -29,7 +29,8 @@ from graspjax.optimize.problem import (
     variable_bounds_and_scale,
 )
 from graspjax.solvers import linalg as _linalg
-from graspjax.solvers.augmented_lagrangian import ALResult, ALSettings, al_solve
+from graspjax.solvers.augmented_lagrangian import al_solve
+from graspjax.solvers.al_types import ALResult, ALSettings
 
 __all__ = ["settings_from_config", "solve_grasps", "compiled_solver", "solve_and_check", "optimal_forces",
            "kkt_residual", "GraspForces", "KKTResidual", "ChunkOutput", "float64"]

@@ -31,7 +31,7 @@ from graspjax.optimize.solve import (
     settings_from_config,
 )
 from graspjax.optimize.starts import initial_guesses
-from graspjax.solvers.augmented_lagrangian import ALStatus
+from graspjax.solvers.al_types import ALStatus
 from graspjax.status import Status
 
 
