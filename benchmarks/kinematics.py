@@ -79,7 +79,7 @@ def main(argv=None) -> dict:
         def evaluate(q, w, obj=gj.cylinder(0.02, 0.15, dtype=dtype)):
             """Whole grasp evaluation: tips, normals, frames, G, J, H, M, Q, F of f = G†(-w)."""
             p_tip = gj.fingertip_positions(hand, q, w)
-            R_c = gj.contact_frames(gj.model.objects.surface_normal(obj, p_tip))
+            R_c = gj.contact_frames(gj.model.surfaces.surface_normal(obj, p_tip))
             G = gj.grasp_matrix(p_tip, None, obj.position, frames=R_c)
             J = gj.hand_jacobian(hand, q, w, R_c, p_tip)
             H = gj.hand_object_jacobian(G, J)

@@ -31,7 +31,7 @@ def load(name: str):
     o = cfg["object"]
     obj = gj.cylinder(o["radius"], o["height"], mass=o["mass"]) if o["type"] == "cylinder" else gj.sphere(o["radius"], mass=o["mass"])
     q, wrist = np.array(cfg["grasp"]["q"]), np.array(cfg["grasp"]["wrist"])
-    coords = np.asarray(gj.model.objects.surface_coordinates(obj, gj.fingertip_positions(gj.dlr_hit2(), q, wrist)))
+    coords = np.asarray(gj.model.surfaces.surface_coordinates(obj, gj.fingertip_positions(gj.dlr_hit2(), q, wrist)))
     return obj, np.concatenate([coords[:, 0], coords[:, 1], wrist]), cfg["contact"]["mu"]
 
 

@@ -57,19 +57,8 @@ from graspjax.model.kinematics import (  # noqa: E402
     inverse_kinematics,
     rotation_xyz_fixed,
 )
-from graspjax.model.objects import (  # noqa: E402
-    Box,
-    Cylinder,
-    Ellipsoid,
-    Sphere,
-    box,
-    cylinder,
-    ellipsoid,
-    signed_distance,
-    sphere,
-    surface_frame,
-    weight_wrench,
-)
+from graspjax.model.objects import Box, Cylinder, Ellipsoid, Sphere, box, cylinder, ellipsoid, sphere, weight_wrench
+from graspjax.model.surfaces import signed_distance, surface_frame
 from graspjax.model.synergies import load_synergies  # noqa: E402
 from graspjax.optimize.checks import GraspChecks, check_grasps  # noqa: E402
 from graspjax.optimize.formulations import evaluate_grasp  # noqa: E402

@@ -77,8 +77,8 @@ def test_sphere_grasp_with_an_unloaded_contact():
 
 def test_box_grasp_jacobians_in_G_w_and_mu_and_grad_F_wrt_w_is_the_multiplier():
     rng = np.random.default_rng(5)
-    cp = gj.model.objects.closest_surface_point(BOX, rng.normal(size=(5, 3)) * 0.05)
-    G = np.asarray(gj.grasp_matrix(cp, gj.model.objects.surface_normal(BOX, cp), BOX.position))
+    cp = gj.model.surfaces.closest_surface_point(BOX, rng.normal(size=(5, 3)) * 0.05)
+    G = np.asarray(gj.grasp_matrix(cp, gj.model.surfaces.surface_normal(BOX, cp), BOX.position))
     assert flat(G)[1] == GFOStatus.CONVERGED
     dG, dw, dmu = rng.normal(size=G.shape) * 0.01, rng.normal(size=6) * 0.1, 0.05
     fd = central_fd(lambda t: flat(G + t[0] * dG, W_EXT + t[0] * dw, MU + t[0] * dmu)[0], np.zeros(1))[:, 0]

@@ -32,7 +32,7 @@ _FRICTION_MARGIN = 0.01  # μ this fraction above the least friction that holds 
 def default_p():
     """p = (h, φ, wrist) of the built-in ⌀4 cm cylinder grasp."""
     q, wrist = np.array(DEFAULT_GRASP["grasp"]["q"]), np.array(DEFAULT_GRASP["grasp"]["wrist"])
-    h_phi = np.asarray(gj.model.objects.surface_coordinates(CYL, gj.fingertip_positions(HAND, q, wrist)))
+    h_phi = np.asarray(gj.model.surfaces.surface_coordinates(CYL, gj.fingertip_positions(HAND, q, wrist)))
     return np.concatenate([h_phi[:, 0], h_phi[:, 1], wrist])
 
 

@@ -48,15 +48,15 @@ PARAMETRIZED = ("cylinder", "sphere", "ellipsoid")
 
 # Jit once, reuse everywhere (objects of one type and inputs of one shape share a compile).
 sd_jit = jax.jit(gj.signed_distance)
-normal_jit = jax.jit(gj.model.objects.surface_normal)
-closest_jit = jax.jit(gj.model.objects.closest_surface_point)
+normal_jit = jax.jit(gj.model.surfaces.surface_normal)
+closest_jit = jax.jit(gj.model.surfaces.closest_surface_point)
 frame_jit = jax.jit(gj.surface_frame)
 sd_grad_jit = jax.jit(jax.vmap(jax.grad(gj.signed_distance, argnums=1), in_axes=(None, 0)))
 sd_grad_obj_jit = jax.jit(jax.grad(gj.signed_distance, argnums=0))
 frame_jac_jit = jax.jit(jax.vmap(jax.jacfwd(gj.surface_frame, argnums=1), in_axes=(None, 0)))
-point_jit = jax.jit(gj.model.objects.surface_point)
-coords_jit = jax.jit(gj.model.objects.surface_coordinates)
-coords_jac_jit = jax.jit(jax.vmap(jax.jacfwd(gj.model.objects.surface_coordinates, argnums=1), in_axes=(None, 0)))
+point_jit = jax.jit(gj.model.surfaces.surface_point)
+coords_jit = jax.jit(gj.model.surfaces.surface_coordinates)
+coords_jac_jit = jax.jit(jax.vmap(jax.jacfwd(gj.model.surfaces.surface_coordinates, argnums=1), in_axes=(None, 0)))
 sd_hess_jit = jax.jit(jax.vmap(jax.hessian(gj.signed_distance, argnums=1), in_axes=(None, 0)))
 
 
@@ -542,7 +542,7 @@ _BAD_INPUTS = [
     (lambda: gj.sphere(0.02, rotation=np.eye(3), orientation=(0.0, 0.0, 0.0)), "rotation, orientation"),
     (lambda: gj.sphere(0.02, dtype=jnp.int32), "dtype"),
     (lambda: gj.signed_distance(OBJECTS["box"], np.zeros(2)), "p_world"),
-    (lambda: gj.model.objects.surface_normal(OBJECTS["box"], [0.0, np.nan, 0.0]), "p_world"),
+    (lambda: gj.model.surfaces.surface_normal(OBJECTS["box"], [0.0, np.nan, 0.0]), "p_world"),
     (lambda: gj.surface_frame(OBJECTS["cylinder"], np.zeros(3)), "coords"),
     (lambda: gj.weight_wrench(OBJECTS["cylinder"], (0.0, -9.81)), "gravity"),
 ]

@@ -136,7 +136,7 @@ def test_scene_object_is_the_graspjax_object(hand, rng, kind):
     # graspjax surface points lie on the MuJoCo geom: a ray from delta outside along the inward
     # direction hits the geom after exactly delta (MuJoCo's own ray-primitive intersection)
     p_world_out = np.asarray(obj.position) + _exterior_points(obj, rng) @ np.asarray(obj.rotation).T
-    p_world_surface = np.asarray(graspjax.model.objects.closest_surface_point(obj, p_world_out))
+    p_world_surface = np.asarray(graspjax.model.surfaces.closest_surface_point(obj, p_world_out))
     xpos, xmat = data.geom("object").xpos.copy(), data.geom("object").xmat.copy()
     delta = 2e-3
     for p_out, p_surf in zip(p_world_out, p_world_surface):
@@ -351,7 +351,7 @@ def test_plot_grasp_3d(tmp_path, hand, rng, kind):
     obj = OBJECTS[kind]
     q, wrist = random_postures(hand, rng, 2)
     tips = np.asarray(tips_fn(hand, q[0], wrist[0]))
-    forces = np.asarray(graspjax.model.objects.surface_normal(obj, tips)) * rng.uniform(0.5, 2.0, (5, 1))
+    forces = np.asarray(graspjax.model.surfaces.surface_normal(obj, tips)) * rng.uniform(0.5, 2.0, (5, 1))
     path = plots.plot_grasp_3d(tmp_path / f"{kind}.png", hand, obj, q[0], wrist[0], q_initial=q[1], wrist_initial=wrist[1],
                                  contacts=tips, forces=forces, title=kind)
     _check_png(path)

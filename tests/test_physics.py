@@ -104,7 +104,7 @@ def test_a_diverging_simulation_is_unstable_not_a_drop(grasp):
 
 def _contacts(hand, obj, q, wrist):
     """Contacts of the fingertip spheres, computed here without graspjax.verify: c_i = E_i + r n̂_i."""
-    from graspjax.model.objects import surface_normal
+    from graspjax.model.surfaces import surface_normal
 
     tips = np.asarray(gj.fingertip_positions(hand, q, wrist))
     n = np.asarray(surface_normal(obj, tips))

@@ -32,7 +32,7 @@ _N_GRASPS = 4  # random grasps per test
 
 def grasp():
     q, wrist = np.array(DEFAULT_GRASP["grasp"]["q"]), np.array(DEFAULT_GRASP["grasp"]["wrist"])
-    p, R = gj.surface_frame(CYL, gj.model.objects.surface_coordinates(CYL, gj.fingertip_positions(HAND, q, wrist)))
+    p, R = gj.surface_frame(CYL, gj.model.surfaces.surface_coordinates(CYL, gj.fingertip_positions(HAND, q, wrist)))
     G = np.asarray(gj.grasp_matrix(p, None, CYL.position, frames=R))
     J = np.asarray(gj.hand_jacobian(HAND, q, wrist, R, p))
     return G, J

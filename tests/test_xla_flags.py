@@ -20,7 +20,7 @@ PROGRAM = textwrap.dedent(
     @jax.jit
     def evaluate(q, w):  # a determinant and QR factorizations in one program: hung without the flag
         p = gj.fingertip_positions(hand, q, w)
-        R = gj.contact_frames(gj.model.objects.surface_normal(obj, p))
+        R = gj.contact_frames(gj.model.surfaces.surface_normal(obj, p))
         G = gj.grasp_matrix(p, None, obj.position, frames=R)
         J = gj.hand_jacobian(hand, q, w, R, p)
         return gj.manipulability(J), gj.hand_object_jacobian(G, J)

@@ -29,15 +29,8 @@ from graspjax.model.kinematics import (
     hand_jacobian,
     inverse_kinematics,
 )
-from graspjax.model.objects import (
-    box,
-    cylinder,
-    ellipsoid,
-    signed_distance,
-    sphere,
-    surface_normal,
-    weight_wrench,
-)
+from graspjax.model.objects import box, cylinder, ellipsoid, sphere, weight_wrench
+from graspjax.model.surfaces import signed_distance, surface_normal
 from graspjax.verify import mjcf
 
 # A grasp of the thesis' cylinder (⌀4 cm x 15 cm, 200 g, axis along y, μ = 0.8) with the point

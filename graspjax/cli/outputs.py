@@ -17,7 +17,7 @@ from graspjax.io.files import savez_atomic, to_jsonable, write_json_atomic
 from graspjax.io.plots import render_scene_png
 from graspjax.io.results import load_sweep_outputs
 from graspjax.model.hand import FINGER_NAMES
-from graspjax.model.objects import surface_coordinates
+from graspjax.model.surfaces import surface_coordinates
 from graspjax.optimize.improvement import default_steps, grasp_state, improve
 from graspjax.optimize.problem import build_problem
 from graspjax.verify import mjx_check, physics

@@ -14,6 +14,7 @@ import numpy as np
 
 from graspjax._validation import as_array, check_positive, check_rotations, vectorize
 from graspjax.model import objects as _objects
+from graspjax.model import surfaces as _surfaces
 from graspjax.model.objects import AnalyticObject, Box, Cylinder, Ellipsoid, Sphere
 
 __all__ = ["segment_object_distance", "segment_segment_distance", "segment_box_distance", "box_object_distance"]
@@ -161,7 +162,7 @@ _SLOPE = {Box: (_box_slope, 0, 0), Cylinder: (_cylinder_slope, 0, 0), Ellipsoid:
 def _object_sd_local(obj, p_world: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(signed distance (k,), outward unit normal in the object frame (3, k)) of world points
     (3, k), from graspjax.model.objects' exact distance cores; differentiable in the points and the object."""
-    local = _objects._dispatch(_objects._LOCAL_DISTANCE, obj)
+    local = _surfaces._dispatch(_surfaces._LOCAL_DISTANCE, obj)
     p_object = _rotate_inv(obj.rotation, p_world - obj.position[:, None])
     return jax.vmap(lambda x: local(obj, x), in_axes=1, out_axes=(0, 1))(p_object)
 
@@ -175,7 +176,7 @@ def _minimizing_param(obj, a: jax.Array, b: jax.Array) -> jax.Array:
     obj, a, b = _sg_tree(obj), jax.lax.stop_gradient(a), jax.lax.stop_gradient(b)
     a_object = _rotate_inv(obj.rotation, a - obj.position[:, None])
     d_object = _rotate_inv(obj.rotation, b - a)
-    slope, n_first, n_step = _objects._dispatch(_SLOPE, obj)
+    slope, n_first, n_step = _surfaces._dispatch(_SLOPE, obj)
     k = a.shape[1]
     _, state = slope(obj, a_object + 0.5 * d_object, d_object, jnp.full(k, jnp.inf, a.dtype), n_first)
 

@@ -15,11 +15,8 @@ from graspjax.model.kinematics import (
     fingertip_positions,
     rotation_xyz_fixed,
 )
-from graspjax.model.objects import (
-    Box,
-    signed_distance,
-    surface_normal,
-)
+from graspjax.model.objects import Box
+from graspjax.model.surfaces import signed_distance, surface_normal
 from graspjax.optimize.formulations import _safe_norm
 from graspjax.optimize.problem import _NEIGHBOURS, GraspProblem
 from graspjax.solvers.linalg import full_precision

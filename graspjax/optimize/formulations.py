@@ -63,13 +63,8 @@ from graspjax.model.kinematics import (
     inverse_kinematics,
     rotation_xyz_fixed,
 )
-from graspjax.model.objects import (
-    Box,
-    Cylinder,
-    signed_distance,
-    surface_frame,
-    surface_normal,
-)
+from graspjax.model.objects import Box, Cylinder
+from graspjax.model.surfaces import signed_distance, surface_frame, surface_normal
 from graspjax.model.synergies import synergy_force_terms
 from graspjax.optimize.problem import (
     _CONE_SMOOTHING,

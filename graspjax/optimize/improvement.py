@@ -50,7 +50,8 @@ from graspjax.grasp.forces import GFOStatus, solve_gfo
 from graspjax.grasp.metrics import joint_limit_distance, log_manipulability
 from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import hand_jacobian, inverse_kinematics
-from graspjax.model.objects import Cylinder, surface_frame, weight_wrench
+from graspjax.model.objects import Cylinder, weight_wrench
+from graspjax.model.surfaces import surface_frame
 from graspjax.solvers.linalg import full_precision
 from graspjax.status import Status, StatusFlags
 

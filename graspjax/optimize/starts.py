@@ -16,12 +16,8 @@ from graspjax.io.config import SweepConfig
 from graspjax.model.kinematics import (
     fingertip_positions,
 )
-from graspjax.model.objects import (
-    Cylinder,
-    closest_surface_point,
-    surface_coordinates,
-    surface_frame,
-)
+from graspjax.model.objects import Cylinder
+from graspjax.model.surfaces import closest_surface_point, surface_coordinates, surface_frame
 from graspjax.optimize.formulations import _split_coords
 from graspjax.optimize.problem import RIM_MARGIN, GraspProblem
 from graspjax.solvers.linalg import full_precision

@@ -91,7 +91,8 @@ import numpy as np
 from graspjax.io.config import PhysicsConfig
 from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import fingertip_positions, rotation_xyz_fixed
-from graspjax.model.objects import PUSH_DIRECTIONS, surface_normal
+from graspjax.model.objects import PUSH_DIRECTIONS
+from graspjax.model.surfaces import surface_normal
 from graspjax.verify.mjcf import finger_joint_names, hand_mjcf, object_geom_attributes
 
 __all__ = ["PhysicsParams", "PhysicsReport", "InternalSqueeze", "DIRECTIONS", "physics_model_xml", "squeeze_targets",
