@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import graspjax as gj
-from graspjax.verify import physics
+from graspjax.verify import physics, squeeze
 from graspjax.io.config import ConfigError, config_from_dict
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
@@ -120,7 +120,7 @@ def test_internal_squeeze_is_balanced_inside_the_cones_and_commanded_exactly(gra
     hand, o, q, wrist = grasp
     obj = gj.cylinder(o["radius"], o["height"], mass=o["mass"])
     mu, kp = 0.8, 20.0
-    sq = physics.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, force_accel=10.0, factor=2.0)
+    sq = squeeze.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, force_accel=10.0, factor=2.0)
     p, R = _contacts(hand, obj, q, wrist)
     assert np.allclose(sq.p_world_contact[0], p, atol=1e-12) and np.allclose(sq.R_world_contact[0], R, atol=1e-12)
     f = sq.f_int[0].reshape(-1, 3)
@@ -154,11 +154,11 @@ def test_internal_squeeze_is_balanced_inside_the_cones_and_commanded_exactly(gra
     assert np.allclose(kp * (sq.targets[0] - q), sq.torque[0], atol=1e-9)
     assert np.allclose(np.linalg.solve(J.T, sq.torque[0]), sq.f_int[0], atol=1e-8)
     # the factor scales the grip linearly; given contacts are used as given
-    sq1 = physics.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, factor=1.0,
+    sq1 = squeeze.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, factor=1.0,
                                    p_world_contact=p[None], R_world_contact=R[None])
     assert np.allclose(2.0 * sq1.f_int, sq.f_int, atol=1e-8)
     with pytest.raises(ValueError, match="R_world_contact"):
-        physics.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, R_world_contact=R)
+        squeeze.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, R_world_contact=R)
 
 
 def test_internal_squeeze_barely_moves_the_object(grasp):
