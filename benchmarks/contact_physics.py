@@ -31,7 +31,8 @@ import numpy as np  # noqa: E402
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
 from graspjax.io.files import write_json_atomic  # noqa: E402
 from graspjax.verify import mjx_check, physics  # noqa: E402
-from graspjax.io.config import MAX_RESTARTS, ConfigError, load_config  # noqa: E402
+from graspjax.io.config import load_config
+from graspjax.io.config_checks import MAX_RESTARTS, ConfigError
 from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
 from graspjax.optimize.problem import build_problem  # noqa: E402
 from graspjax.optimize.sweep import sweep  # noqa: E402

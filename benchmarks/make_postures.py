@@ -34,7 +34,8 @@ import numpy as np  # noqa: E402
 
 import graspjax  # noqa: E402
 from graspjax.verify import physics  # noqa: E402
-from graspjax.io.config import ConfigError, SweepConfig  # noqa: E402
+from graspjax.io.config import SweepConfig
+from graspjax.io.config_checks import ConfigError
 from graspjax.optimize.problem import build_problem  # noqa: E402
 from graspjax.io.files import write_text_atomic  # noqa: E402
 

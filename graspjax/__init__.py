@@ -40,13 +40,8 @@ from graspjax.grasp.metrics import (  # noqa: E402
     task_compatibility,
 )
 from graspjax.io.checkpoint import StopOnSignals  # noqa: E402
-from graspjax.io.config import (  # noqa: E402
-    ConfigError,
-    SweepConfig,
-    config_from_dict,
-    config_to_toml,
-    load_config,
-)
+from graspjax.io.config import SweepConfig, config_from_dict, config_to_toml, load_config
+from graspjax.io.config_checks import ConfigError
 from graspjax.io.files import CheckpointError  # noqa: E402
 from graspjax.io.results import load_sweep_outputs, write_sweep_outputs  # noqa: E402
 from graspjax.model.hand import FINGER_NAMES, HandModel, dlr_hit2, make_hand  # noqa: E402

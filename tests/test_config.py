@@ -5,7 +5,8 @@ import sys
 
 import pytest
 
-from graspjax.io.config import ConfigError, SweepConfig, config_from_dict, config_to_dict, load_config
+from graspjax.io.config import SweepConfig, config_from_dict, config_to_dict, load_config
+from graspjax.io.config_checks import ConfigError
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 

@@ -25,7 +25,8 @@ import pytest
 
 
 from graspjax import cli
-from graspjax.io.config import ConfigError, SweepConfig, _TABLE_TYPES, config_to_dict, load_config
+from graspjax.io.config import SweepConfig, _TABLE_TYPES, config_to_dict, load_config
+from graspjax.io.config_checks import ConfigError
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
 SEED = 20240607

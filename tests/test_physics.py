@@ -13,7 +13,8 @@ import pytest
 
 import graspjax as gj
 from graspjax.verify import physics, squeeze
-from graspjax.io.config import ConfigError, config_from_dict
+from graspjax.io.config import config_from_dict
+from graspjax.io.config_checks import ConfigError
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
 

@@ -9,7 +9,8 @@ import graspjax.cli.compile_cache
 import graspjax.cli.grasp
 import graspjax.cli.sweep
 from graspjax import cli
-from graspjax.io.config import ConfigError, load_config
+from graspjax.io.config import load_config
+from graspjax.io.config_checks import ConfigError
 
 THESIS = dict(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
 

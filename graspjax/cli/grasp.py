@@ -20,7 +20,7 @@ from graspjax.grasp.metrics import (
     joint_limit_distance,
     manipulability,
 )
-from graspjax.io.config import MAX_MU
+from graspjax.io.config_checks import MAX_MU
 from graspjax.model import kinematics
 from graspjax.model.hand import dlr_hit2, finger_reach
 from graspjax.model.kinematics import (

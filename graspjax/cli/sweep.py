@@ -15,13 +15,8 @@ import numpy as np
 from graspjax.cli.grasp import UsageError
 from graspjax.cli.outdir import OutputLock, prepare_output_dir
 from graspjax.io.checkpoint import Abandoned, ChunkStore, StopOnSignals, call_stoppable
-from graspjax.io.config import (
-    MAX_RESTARTS,
-    config_from_dict,
-    config_to_dict,
-    config_to_toml,
-    load_config,
-)
+from graspjax.io.config import config_from_dict, config_to_dict, config_to_toml, load_config
+from graspjax.io.config_checks import MAX_RESTARTS
 from graspjax.io.files import (
     CheckpointError,
     write_json_atomic,
