@@ -30,7 +30,7 @@ import numpy as np  # noqa: E402
 
 from benchmarks._common import RESULTS, machine_info  # noqa: E402
 from graspjax.io.files import write_json_atomic  # noqa: E402
-from graspjax.verify import mjx_check, physics  # noqa: E402
+from graspjax.verify import mjx_model, physics  # noqa: E402
 from graspjax.io.config import load_config
 from graspjax.io.config_checks import MAX_RESTARTS, ConfigError
 from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
@@ -76,7 +76,7 @@ def run_one(key: str, mode: str, restarts: int, seed: int, chunk: int | None, ph
     t_sweep = time.perf_counter() - t0
     ccfg = cfg.contact_check
     prob = build_problem(cfg)
-    hm = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=ccfg.unsupported, report_range=ccfg.report_range,
+    hm = mjx_model.make_hand_mjx(prob.hand, prob.obj, unsupported=ccfg.unsupported, report_range=ccfg.report_range,
                                  penetration_tol=ccfg.penetration_tol, tip_gap_tol=ccfg.tip_gap_tol)
     t0 = time.perf_counter()
     apply_contact_check(res, hand_mjx=hm)

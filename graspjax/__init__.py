@@ -74,13 +74,8 @@ from graspjax.solvers.al_types import ALResult, ALSettings, ALStatus
 from graspjax.status import Status  # noqa: E402
 from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
 from graspjax.verify.mjcf import scene_mjcf, write_hand_mjcf, write_scene_mjcf  # noqa: E402
-from graspjax.verify.mjx_check import (  # noqa: E402
-    ContactReport,
-    ContactStatus,
-    HandMJX,
-    check_contacts,
-    make_hand_mjx,
-)
+from graspjax.verify.mjx_check import ContactReport, ContactStatus, check_contacts
+from graspjax.verify.mjx_model import HandMJX, make_hand_mjx
 from graspjax.verify.physics import PhysicsReport, validate_grasps  # noqa: E402
 
 __all__ = [

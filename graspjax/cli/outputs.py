@@ -20,7 +20,7 @@ from graspjax.model.hand import FINGER_NAMES
 from graspjax.model.surfaces import surface_coordinates
 from graspjax.optimize.improvement import default_steps, grasp_state, improve
 from graspjax.optimize.problem import build_problem
-from graspjax.verify import mjx_check, physics
+from graspjax.verify import mjx_check, mjx_model, physics
 
 
 def _joints_near_limits(hand, obj, p0) -> list[tuple[int, float, float]]:
@@ -137,7 +137,7 @@ def _evaluate(args, d: pathlib.Path) -> int:
     passed = grasps.get("contact_passed")
     if passed is None and cfg.hand.fingertip_radius > 0:
         cc = cfg.contact_check
-        hm = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported, report_range=cc.report_range,
+        hm = mjx_model.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported, report_range=cc.report_range,
                                      penetration_tol=cc.penetration_tol, tip_gap_tol=cc.tip_gap_tol)
         passed = np.asarray(mjx_check.check_contacts(hm, prob.obj, grasps["q"], grasps["wrist"]).passed)
     selected = np.arange(len(feasible_analytic)) if args.all else np.flatnonzero(feasible_analytic)

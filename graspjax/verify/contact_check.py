@@ -13,7 +13,7 @@ import numpy as np
 from graspjax.optimize.problem import build_problem
 from graspjax.optimize.solve import float64
 from graspjax.optimize.sweep import GraspStatus, SweepResult
-from graspjax.verify import mjx_check
+from graspjax.verify import mjx_check, mjx_model
 
 
 @float64
@@ -28,7 +28,7 @@ def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
 
     Args:
       result: a :class:`SweepResult` with non-penetration on and fingertip spheres (> 0).
-      hand_mjx: optional prebuilt :class:`graspjax.verify.mjx_check.HandMJX` for this hand and object.
+      hand_mjx: optional prebuilt :class:`graspjax.verify.mjx_model.HandMJX` for this hand and object.
     Returns:
       a new :class:`SweepResult`.
     Raises:
@@ -42,7 +42,7 @@ def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
     t0 = time.perf_counter()
     prob = build_problem(cfg)
     if hand_mjx is None:
-        hand_mjx = mjx_check.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported,
+        hand_mjx = mjx_model.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported,
                                            report_range=cc.report_range, penetration_tol=cc.penetration_tol,
                                            tip_gap_tol=cc.tip_gap_tol)
     report = jax.device_get(mjx_check.check_contacts(hand_mjx, prob.obj, result.q, result.wrist))
