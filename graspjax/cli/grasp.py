@@ -5,7 +5,6 @@ built-in default and print its metrics, checks and MuJoCo penetration table.
 from __future__ import annotations
 
 import json
-import tomllib
 from typing import Any
 
 from graspjax.grasp.contacts import (
@@ -20,6 +19,7 @@ from graspjax.grasp.metrics import (
     joint_limit_distance,
     manipulability,
 )
+from graspjax.io.config import read_toml
 from graspjax.io.config_checks import MAX_MU
 from graspjax.model import kinematics
 from graspjax.model.hand import dlr_hit2, finger_reach
@@ -113,24 +113,6 @@ def _merge(source: str, user: dict, base: dict | None = None) -> dict:
                 if k not in values:
                     out["object"].pop(k, None)
     return out
-
-
-def read_toml(path, error=ValueError) -> dict:
-    """The tables of a TOML file, every failure an ``error`` naming the file in one line: missing,
-    a directory, unreadable, not UTF-8 text (a binary file), not valid TOML."""
-    try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except FileNotFoundError:
-        raise error(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise error(f"{path}: is a directory, not a TOML file") from None
-    except UnicodeDecodeError as exc:
-        raise error(f"{path}: not a text file (byte {exc.start} is not UTF-8; a TOML file is UTF-8 text)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{path}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise error(f"{path}: unreadable ({exc.strerror or exc})") from None
 
 
 def _load(path: str | None, base: dict | None = None) -> dict:

@@ -419,25 +419,30 @@ def config_from_dict(user: dict, source: str = "config") -> SweepConfig:
     return cfg
 
 
+def read_toml(path, error=ConfigError) -> dict:
+    """The tables of a TOML file, every failure an ``error`` naming the file in one line: missing,
+    a directory, unreadable, not UTF-8 text (a binary file), not valid TOML."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a directory, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: not a text file (byte {exc.start} is not UTF-8; a TOML file is UTF-8 text)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise error(f"{path}: unreadable ({exc.strerror or exc})") from None
+
+
 def load_config(path: str | pathlib.Path | None) -> SweepConfig:
     """Read and validate a TOML configuration (``None``: the built-in default sweep)."""
     if path is None:
         return SweepConfig()
     path = str(path)
-    try:
-        with open(path, "rb") as fh:
-            user = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, not a TOML file") from None
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"{path}: not a text file (byte {exc.start} is not UTF-8; a TOML file is UTF-8 text)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise ConfigError(f"{path}: unreadable ({exc.strerror or exc})") from None
-    return config_from_dict(user, path)
+    return config_from_dict(read_toml(path), path)
 
 
 def _plain(v: Any):
