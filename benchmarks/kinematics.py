@@ -82,7 +82,7 @@ def main(argv=None) -> dict:
             R_c = gj.contact_frames(gj.model.surfaces.surface_normal(obj, p_tip))
             G = gj.grasp_matrix(p_tip, None, obj.position, frames=R_c)
             J = gj.hand_jacobian(hand, q, w, R_c, p_tip)
-            H = gj.hand_object_jacobian(G, J)
+            H = gj.grasp.contacts.hand_object_jacobian(G, J)
             f0 = jnp.einsum("...ij,j->...i", gj.grasp.contacts.grasp_pinv(G), -gj.weight_wrench(obj))
             return gj.force_norm(f0), gj.manipulability(J), gj.grasp.metrics.joint_limit_distance(q, hand.q_min, hand.q_max), H
 

@@ -1,6 +1,6 @@
 """What one solver tick costs on problem 4b, and which part of it the non-penetration rows take.
 
-One tick of :func:`graspjax.al_solve` evaluates the augmented Lagrangian and its gradient once
+One tick of :func:`graspjax.solvers.augmented_lagrangian.al_solve` evaluates the augmented Lagrangian and its gradient once
 per lane. This script times, under ``jit(vmap(value_and_grad(...)))`` over a batch of the
 sweep's own random starts (⌀4 cm cylinder, 10 mm fingertips, the ``contact_physics`` set-up):
 

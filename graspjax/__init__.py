@@ -30,7 +30,7 @@ _xla_flags.apply()  # must run before JAX compiles anything; see the module
 
 from graspjax._version import __version__  # noqa: E402
 from graspjax.grasp.clearance import Clearances, clearances  # noqa: E402
-from graspjax.grasp.contacts import contact_frames, grasp_matrix, hand_object_jacobian  # noqa: E402
+from graspjax.grasp.contacts import contact_frames, grasp_matrix  # noqa: E402
 from graspjax.grasp.forces import GFOResult, GFOStatus, solve_gfo  # noqa: E402
 from graspjax.grasp.metrics import (  # noqa: E402
     ferrari_canny_epsilon,
@@ -39,21 +39,29 @@ from graspjax.grasp.metrics import (  # noqa: E402
     manipulability,
     task_compatibility,
 )
-from graspjax.io.checkpoint import StopOnSignals  # noqa: E402
-from graspjax.io.config import SweepConfig, config_from_dict, config_to_toml, load_config
-from graspjax.io.config_checks import ConfigError
+from graspjax.io.config import SweepConfig, load_config  # noqa: E402
+from graspjax.io.config_checks import ConfigError  # noqa: E402
 from graspjax.io.files import CheckpointError  # noqa: E402
-from graspjax.io.results import load_sweep_outputs, write_sweep_outputs  # noqa: E402
-from graspjax.model.hand import FINGER_NAMES, HandModel, dlr_hit2, make_hand  # noqa: E402
+from graspjax.io.results import load_sweep_outputs  # noqa: E402
+from graspjax.model.hand import HandModel, dlr_hit2, make_hand  # noqa: E402
 from graspjax.model.kinematics import (  # noqa: E402
     IKSolution,
     fingertip_positions,
     hand_jacobian,
     inverse_kinematics,
-    rotation_xyz_fixed,
 )
-from graspjax.model.objects import Box, Cylinder, Ellipsoid, Sphere, box, cylinder, ellipsoid, sphere, weight_wrench
-from graspjax.model.surfaces import signed_distance, surface_frame
+from graspjax.model.objects import (  # noqa: E402
+    Box,
+    Cylinder,
+    Ellipsoid,
+    Sphere,
+    box,
+    cylinder,
+    ellipsoid,
+    sphere,
+    weight_wrench,
+)
+from graspjax.model.surfaces import signed_distance, surface_frame  # noqa: E402
 from graspjax.model.synergies import load_synergies  # noqa: E402
 from graspjax.optimize.checks import GraspChecks, check_grasps  # noqa: E402
 from graspjax.optimize.formulations import evaluate_grasp  # noqa: E402
@@ -65,41 +73,33 @@ from graspjax.optimize.improvement import (  # noqa: E402
     kkt_sensitivities,
 )
 from graspjax.optimize.problem import GraspEvaluation, GraspProblem, build_problem  # noqa: E402
-from graspjax.optimize.sharding import initialize_distributed, resolve_devices  # noqa: E402
 from graspjax.optimize.solve import compiled_solver, solve_grasps  # noqa: E402
 from graspjax.optimize.starts import initial_guesses  # noqa: E402
 from graspjax.optimize.sweep import SweepResult, sweep  # noqa: E402
-from graspjax.solvers.augmented_lagrangian import al_solve
-from graspjax.solvers.al_types import ALResult, ALSettings, ALStatus
-from graspjax.status import Status  # noqa: E402
+from graspjax.solvers.al_types import ALResult, ALSettings, ALStatus  # noqa: E402
 from graspjax.verify.contact_check import apply_contact_check  # noqa: E402
-from graspjax.verify.mjcf import scene_mjcf, write_hand_mjcf, write_scene_mjcf  # noqa: E402
-from graspjax.verify.mjx_check import ContactReport, ContactStatus, check_contacts
-from graspjax.verify.mjx_model import HandMJX, make_hand_mjx
+from graspjax.verify.mjcf import write_scene_mjcf  # noqa: E402
+from graspjax.verify.mjx_check import ContactReport, ContactStatus  # noqa: E402
 from graspjax.verify.physics import PhysicsReport, validate_grasps  # noqa: E402
 
 __all__ = [
     # model
-    "HandModel", "dlr_hit2", "make_hand", "FINGER_NAMES",
-    "fingertip_positions", "hand_jacobian", "inverse_kinematics", "IKSolution", "rotation_xyz_fixed",
+    "HandModel", "dlr_hit2", "make_hand",
+    "fingertip_positions", "hand_jacobian", "inverse_kinematics", "IKSolution",
     "Cylinder", "Sphere", "Box", "Ellipsoid", "cylinder", "sphere", "box", "ellipsoid",
     "signed_distance", "surface_frame", "weight_wrench", "load_synergies",
     # grasp geometry, metrics, forces
-    "contact_frames", "grasp_matrix", "hand_object_jacobian",
+    "contact_frames", "grasp_matrix",
     "force_norm", "manipulability", "task_compatibility", "ferrari_canny_epsilon", "is_force_closure",
     "clearances", "Clearances", "solve_gfo", "GFOResult", "GFOStatus",
-    # solvers
-    "al_solve", "ALSettings", "ALResult", "ALStatus", "Status",
-    # whole-grasp optimization
-    "SweepConfig", "load_config", "config_from_dict", "config_to_toml", "ConfigError",
+    # whole-grasp optimization (solve_grasps takes ALSettings and returns ALResult)
+    "SweepConfig", "load_config", "ConfigError",
     "GraspProblem", "GraspEvaluation", "GraspChecks", "SweepResult", "build_problem", "evaluate_grasp",
-    "initial_guesses", "solve_grasps", "compiled_solver", "check_grasps", "sweep",
+    "initial_guesses", "solve_grasps", "compiled_solver", "ALSettings", "ALResult", "ALStatus",
+    "check_grasps", "sweep", "CheckpointError",
     "improve", "SGIResult", "SGIStatus", "kkt_sensitivities", "Sensitivities",
-    "resolve_devices", "initialize_distributed",
-    # verification
-    "apply_contact_check", "check_contacts", "make_hand_mjx", "HandMJX", "ContactReport", "ContactStatus",
-    "validate_grasps", "PhysicsReport", "scene_mjcf", "write_hand_mjcf", "write_scene_mjcf",
-    # results
-    "write_sweep_outputs", "load_sweep_outputs", "StopOnSignals", "CheckpointError",
+    # verification and results
+    "apply_contact_check", "ContactReport", "ContactStatus", "validate_grasps", "PhysicsReport",
+    "write_scene_mjcf", "load_sweep_outputs",
     "__version__",
 ]

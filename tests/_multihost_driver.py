@@ -15,7 +15,7 @@ import graspjax as gj  # noqa: E402
 
 if pid >= 0:
     os.environ.update(JAX_COORDINATOR_ADDRESS=f"127.0.0.1:{port}", JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(pid))
-    gj.initialize_distributed()
+    gj.optimize.sharding.initialize_distributed()
     assert jax.device_count() == 4 and len(jax.local_devices()) == 2
 cfg = gj.SweepConfig().replace(solver={"outer_iterations": 2, "inner_iterations": 12, "polish_steps": 0},
                                problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})

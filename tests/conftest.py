@@ -74,7 +74,8 @@ _SHARED_WORKER = {"test_readme.py": "test_grasp_optimization.py", "test_evaluate
 # variants and jit/vmap-against-loop checks. One list here rather than decorators spread over files.
 # Whole files, except the named quick tests in them:
 _SLOW_FILES = {
-    "test_grasp_optimization.py": {"test_grasp_status_classes", "test_face_excess_is_the_projects_into_a_face_predicate"},
+    "test_grasp_optimization.py": {"test_grasp_status_classes", "test_face_excess_is_the_projects_into_a_face_predicate",
+                                   "test_rank_grasps_puts_holding_grasps_first"},
     "test_hardening.py": set(),  # interrupted and resumed sweeps, a real SIGINT to a subprocess
     "test_evaluate.py": {"test_a_bug_exits_1_with_one_line", "test_bad_input_exits_2_not_1"},
     # the KKT sensitivities and SGI: one compilation of ~20-70 s that every SGI test needs

@@ -128,6 +128,7 @@ def test_stages_import_only_earlier_stages():
 def test_public_api_is_explicit():
     names = graspjax.__all__
     assert len(names) == len(set(names))
+    assert 40 <= len(names) <= 62, len(names)  # issue 34: the names a user needs, about 40-60
     for n in names:
         assert hasattr(graspjax, n), n
     src = (PACKAGE / "__init__.py").read_text()
@@ -135,7 +136,7 @@ def test_public_api_is_explicit():
     assert "cli" not in {n.split(".")[0] for n in names}
     # every result type a public function returns is public too
     for t in ("SweepResult", "GraspEvaluation", "GraspChecks", "ALResult", "GFOResult", "SGIResult",
-              "ContactReport", "PhysicsReport", "Clearances", "IKSolution", "Sensitivities", "HandMJX"):
+              "ContactReport", "PhysicsReport", "Clearances", "IKSolution", "Sensitivities"):
         assert t in names
 
 

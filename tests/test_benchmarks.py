@@ -19,6 +19,11 @@ from benchmarks._regress import compare, report
 
 BENCHMARKS = pathlib.Path(__file__).parents[1] / "benchmarks"
 
+# tolerances
+_RTOL_SAME_F = 1e-12  # the SciPy baseline's best F against evaluate_grasp at its own x
+_RTOL_FLOOR = 1e-6  # a feasible grasp's F >= FLOOR, to the checks' tolerance (relative)
+_ONE_ULP = 1e-15  # one ulp of a standard-normal x (|x| < 4) is below this, and above 0
+
 
 def _payload(ratio=100.0, feasible=0.9, best_F=1.118034, slsqp_feasible=0.5, device="cpu", restarts=None):
     return {
@@ -136,8 +141,8 @@ def test_scipy_baseline_one_restart():
     chk = check_grasps(prob, ev.q[None], ev.wrist[None], ev.R_world_contact[None], ev.f[None])
     assert one["feasible"] == bool(chk.feasible[0]) and r["feasible"] == int(one["feasible"])
     if one["feasible"]:
-        assert r["best_F_N"] == pytest.approx(float(ev.components[0]), rel=1e-12)
-        assert r["best_F_N"] >= FLOOR * (1 - 1e-6)
+        assert r["best_F_N"] == pytest.approx(float(ev.components[0]), rel=_RTOL_SAME_F)
+        assert r["best_F_N"] >= FLOOR * (1 - _RTOL_FLOOR)
     assert np.isfinite(r["time_per_restart_median_s"])
     again = retime_scipy(sp, x0, "SLSQP", 100, 0.0, r)  # deterministic: the same iterates
     assert again["same_iterates"] and again["solve_s_total"] > 0
@@ -161,7 +166,7 @@ def test_reproducibility_comparison_counts_bitwise_differences():
     assert not out["bit_identical"]
     r = out["runs"][2]
     assert r["restarts_differing_from_run0"] == 1 and r["feasibility_flips_from_run0"] == 1
-    assert 0 < r["max_abs_dx_from_run0"] < 1e-15
+    assert 0 < r["max_abs_dx_from_run0"] < _ONE_ULP
     assert r["feasible"] == 2 and r["best_objective"] == 1.1
     with pytest.raises(SystemExit):
         from benchmarks.reproducibility import main

@@ -391,7 +391,7 @@ def test_box_object_distance_against_mujoco(kind):
         return mujoco.mj_geomDistance(model, data, g_palm, g_obj, 10.0, fromto)
 
     n = 16
-    R = np.asarray(gj.rotation_xyz_fixed(rng.uniform(-np.pi, np.pi, (n, 3))))
+    R = np.asarray(gj.model.kinematics.rotation_xyz_fixed(rng.uniform(-np.pi, np.pi, (n, 3))))
     direction = rng.normal(size=(n, 3))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     gap = rng.uniform(-0.002, 0.008, n)

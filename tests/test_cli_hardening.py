@@ -31,6 +31,10 @@ from graspjax.io.files import CheckpointError, file_digest, savez_atomic, write_
 ROOT = pathlib.Path(__file__).parents[1]
 DATA = pathlib.Path(__file__).parent / "data"
 
+# tolerances [m]
+_SURFACE_TOL_M = 1e-9  # the stored collision-free grasp's fingertip spheres on the surface, as `grasp` reports
+_MJ_PENETRATION_M = 1e-4  # MuJoCo's deepest link-object and hand-hand penetration of that grasp (0.1 mm)
+
 SMALL_TOML = """\
 [problem]
 non_penetration = false
@@ -369,9 +373,10 @@ def test_the_bare_command_shows_a_collision_free_grasp_and_the_reproduction_on_r
     data = json.loads((DATA / "grasp_cylinder_4cm_collision_free.json").read_text())
     assert rep["builtin"] == "collision-free" and rep["fingertip_radius_m"] == data["fingertip_radius"] > 0
     assert [x for f in rep["fingers"] for x in f["q_rad"]] == data["q"]
-    assert all(abs(f["surface_distance_m"]) < 1e-9 and f["within_limits"] for f in rep["fingers"])
+    assert all(abs(f["surface_distance_m"]) < _SURFACE_TOL_M and f["within_limits"] for f in rep["fingers"])
     mj = rep["mujoco"]
-    assert mj["deepest_link_object_penetration_m"] <= 1e-4 and mj["deepest_hand_hand_penetration_m"] <= 1e-4
+    assert mj["deepest_link_object_penetration_m"] <= _MJ_PENETRATION_M and \
+        mj["deepest_hand_hand_penetration_m"] <= _MJ_PENETRATION_M
     assert rep["metrics"]["force_closure"] and rep["metrics"]["rank_G"] == 6
     assert cli.main(["grasp", "--reproduction", "--json"]) == 0
     rep = json.loads(capsys.readouterr().out)

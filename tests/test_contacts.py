@@ -11,7 +11,7 @@ from helpers import central_fd, random_postures
 frames_fn = jax.jit(graspjax.contact_frames)
 gm = jax.jit(graspjax.grasp_matrix, static_argnames="contact")
 pinv = jax.jit(graspjax.grasp.contacts.grasp_pinv)
-hoj = jax.jit(graspjax.hand_object_jacobian)
+hoj = jax.jit(graspjax.grasp.contacts.hand_object_jacobian)
 jac = jax.jit(graspjax.hand_jacobian, static_argnames="contact")
 
 RADIUS = 0.02  # cylinder of radius 2 cm, axis along world y (the thesis' object)
@@ -205,9 +205,9 @@ def test_hand_object_jacobian_batches_like_a_loop(hand, rng):
     grasps = [hand_grasp(hand, rng) for _ in range(3)]
     G = np.stack([gm(p, n, c) for _, _, p, n, c in grasps])
     J = np.stack([jac(hand, q, w, frames_fn(n), p) for q, w, p, n, _ in grasps])
-    loop = np.stack([graspjax.hand_object_jacobian(g, j) for g, j in zip(G, J)])
+    loop = np.stack([graspjax.grasp.contacts.hand_object_jacobian(g, j) for g, j in zip(G, J)])
     np.testing.assert_allclose(hoj(G, J), loop, atol=_TOL_ROUNDING)
-    np.testing.assert_allclose(jax.vmap(graspjax.hand_object_jacobian)(G, J), loop, atol=_TOL_ROUNDING)
+    np.testing.assert_allclose(jax.vmap(graspjax.grasp.contacts.hand_object_jacobian)(G, J), loop, atol=_TOL_ROUNDING)
     np.testing.assert_allclose(pinv(G), np.stack([graspjax.grasp.contacts.grasp_pinv(g) for g in G]), atol=_TOL_ROUNDING)
 
 
@@ -243,7 +243,7 @@ def test_bad_input_raises_naming_the_field(rng):
     with pytest.raises(ValueError, match=r"^G:"):
         graspjax.grasp.contacts.grasp_pinv(G[:, :5])
     with pytest.raises(ValueError, match=r"^J:"):
-        graspjax.hand_object_jacobian(G, np.ones((12, 15)))
+        graspjax.grasp.contacts.hand_object_jacobian(G, np.ones((12, 15)))
 
 
 def test_pinv_and_grasp_matrix_derivatives_match_finite_differences(rng):
@@ -266,4 +266,4 @@ def test_rank_deficient_grasp_gives_nan_not_garbage():
     G = graspjax.grasp_matrix(points, normals, np.zeros(3))
     assert np.linalg.matrix_rank(np.asarray(G)) == 3
     assert bool(jnp.all(jnp.isnan(graspjax.grasp.contacts.grasp_pinv(G))))
-    assert bool(jnp.all(jnp.isnan(graspjax.hand_object_jacobian(G, np.eye(15)))))
+    assert bool(jnp.all(jnp.isnan(graspjax.grasp.contacts.hand_object_jacobian(G, np.eye(15)))))

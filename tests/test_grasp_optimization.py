@@ -37,8 +37,28 @@ from helpers import central_fd
 from helpers import clarabel_gfo as reference_gfo
 
 CONFIGS = pathlib.Path(__file__).parents[1] / "configs"
-TOL = 1e-6
 FLOOR = 2.0 / (0.8 * np.sqrt(5.0))  # docs/model.md §5: F >= 2 N / (μ √5) for lateral contacts
+
+# tolerances, float64 [m, N, N m] unless named
+TOL = 1e-6  # a feasible grasp's constraints, rechecked here and by MuJoCo: graspjax's own CHECK_TOL
+_JOINT_LIMIT_TOL_RAD = 1e-9  # [rad] joint limits of a returned posture, up to rounding
+_ATOL_F_REPORTED_N = 1e-9  # F rechecked from the reported world forces against the summary's F
+_FLOOR_SLACK_N = 1e-9  # a feasible grasp's F >= FLOOR (docs/model.md §5), up to rounding
+_RTOL_F_CHECKED = 1e-6  # F rechecked from the sweep's world forces against the solver's F (checks to TOL)
+_RTOL_FLOOR_REACHED = 1e-3  # the best 4a restart reaches the floor to 0.1 %
+_RTOL_PUBLIC = 1e-9  # C and 1/M inside the formulation against the public functions (other jit, other order)
+_RTOL_ROUNDING = 1e-12  # identities up to float64 rounding: z = F + terms, |pushes| = m g, F = ‖fn‖
+_ATOL_BILEVEL_N = 1e-7  # the exact GFO's F at a 4a optimum: <= the 4a F and >= the floor (GFO accuracy)
+_ATOL_SAME_IK_RAD = 1e-10  # [rad] the bilevel and the 4a evaluation of the same contacts: the same IK
+_ATOL_SYNERGY_RAD = 1e-12  # [rad] a synergy posture against its projection onto the synergies' span
+_ATOL_PUSH_N = 1e-6  # the epigraph t below the worst push's Clarabel optimum (the feasibility tolerance)
+_RTOL_PUSH = 1e-3  # the epigraph t above the worst push's Clarabel optimum: the worst λ_k is optimal to 0.1 %
+_FD_STEP = 1e-7  # central differences of the penalty merit (not helpers.FD_STEP)
+_FD_TOL = 1e-5  # |∇ merit - central FD|, relative to the FD gradient (and its largest entry + 1)
+_ATOL_JSON = 1e-12  # improve.json's p_initial, p_final against its own history of p
+_RTOL_CLARABEL = 1e-6  # the reported F against Clarabel's optimum at the same contacts (docstring: "to 1e-6")
+_RTOL_SUMMARY = 1e-15  # summary.json's best F against grasps.npz (the same number, through JSON)
+_ATOL_FACE_EXCESS_M = 1e-15  # [m] face_excess against the brute-force second largest excess
 
 
 def _rotation_xyz(a):
@@ -53,7 +73,8 @@ def independent_check(cfg, q, wrist, f_world, gap):
     """Checks of one grasp of a y-axis cylinder at the origin, from (q, wrist, world forces)."""
     hand = graspjax.dlr_hit2(cfg.hand.fingertip_radius)
     R, H, r = cfg.object.radius, cfg.object.height, cfg.hand.fingertip_radius
-    assert np.all(q >= np.asarray(hand.q_min) - 1e-9) and np.all(q <= np.asarray(hand.q_max) + 1e-9), "joint limits"
+    assert np.all(q >= np.asarray(hand.q_min) - _JOINT_LIMIT_TOL_RAD) and \
+        np.all(q <= np.asarray(hand.q_max) + _JOINT_LIMIT_TOL_RAD), "joint limits"
     tips = np.asarray(graspjax.fingertip_positions(hand, q, wrist))
     rho = np.hypot(tips[:, 0], tips[:, 2])
     np.testing.assert_allclose(rho - R, r, atol=TOL, err_msg="fingertip spheres on the lateral surface")
@@ -82,7 +103,7 @@ def mujoco_clearances(scene_xml: str):
     obj = names.index("object")
     fromto = np.zeros(6)
     link_object, finger_finger = np.inf, np.inf
-    fingers = graspjax.FINGER_NAMES
+    fingers = graspjax.model.hand.FINGER_NAMES
     links = [i for i, nm in enumerate(names) if nm.split("_")[0] in fingers and nm.split("_")[-1]
              in ("proximal", "medial", "distal", "mount")]
     tips = [i for i, nm in enumerate(names) if nm.endswith("_tip")]
@@ -139,10 +160,10 @@ def test_default_sweep_best_grasp_is_physically_possible(default_sweep_dir):
     assert best is not None, "no feasible grasp in 6 restarts of the default sweep"
     F = independent_check(cfg, np.array(best["q_rad"]), np.array(best["wrist"]), np.array(best["f_world_N"]),
                           cfg.constraints.finger_gap)
-    assert abs(F - best["components"]["F"]) < 1e-9 and F >= FLOOR - 1e-9
+    assert abs(F - best["components"]["F"]) < _ATOL_F_REPORTED_N and F >= FLOOR - _FLOOR_SLACK_N
     link_object, finger_finger = mujoco_clearances((out / "best.xml").read_text())
-    assert link_object >= -1e-6, f"a link enters the object by {-link_object:.2e} m (MuJoCo)"
-    assert finger_finger >= -1e-6, f"two fingers overlap by {-finger_finger:.2e} m (MuJoCo)"
+    assert link_object >= -TOL, f"a link enters the object by {-link_object:.2e} m (MuJoCo)"
+    assert finger_finger >= -TOL, f"two fingers overlap by {-finger_finger:.2e} m (MuJoCo)"
     z = np.load(out / "grasps.npz")
     assert np.all(z["inner_iterations"] <= cfg.solver.outer_iterations * cfg.solver.inner_iterations)
 
@@ -193,9 +214,9 @@ def test_surface_formulation_reaches_the_floor(surface_sweep):
     assert res.feasible.sum() >= 2
     for b in np.flatnonzero(res.feasible):
         F = independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
-        assert F >= FLOOR - 1e-9
-        assert F == pytest.approx(res.components[b, 0], rel=1e-6)  # the solver's F is the checked one
-    assert np.min(res.components[res.feasible, 0]) <= FLOOR * 1.001
+        assert F >= FLOOR - _FLOOR_SLACK_N
+        assert F == pytest.approx(res.components[b, 0], rel=_RTOL_F_CHECKED)  # the solver's F is the checked one
+    assert np.min(res.components[res.feasible, 0]) <= FLOOR * (1 + _RTOL_FLOOR_REACHED)
 
 
 def test_surface_formulation_status_matches_checks(surface_sweep):
@@ -219,13 +240,13 @@ def test_task_term_is_the_public_compatibility_index():
     ev = jax.jit(evaluate_grasp)(prob, jnp.asarray(x))
     G = graspjax.grasp_matrix(ev.p_world_contact, None, np.zeros(3), frames=ev.R_world_contact)
     J = graspjax.hand_jacobian(prob.hand, ev.q, ev.wrist, ev.R_world_contact, ev.p_world_contact)
-    C = graspjax.task_compatibility(graspjax.hand_object_jacobian(G, J), *prob.task)
+    C = graspjax.task_compatibility(graspjax.grasp.contacts.hand_object_jacobian(G, J), *prob.task)
     inv_M = np.exp(float(graspjax.optimize.problem.reference_log_manipulability(prob.hand)))
     inv_M /= float(graspjax.manipulability(J))
-    np.testing.assert_allclose(float(ev.components[2]), float(C), rtol=1e-9)
-    np.testing.assert_allclose(float(ev.components[1]), inv_M, rtol=1e-9)
+    np.testing.assert_allclose(float(ev.components[2]), float(C), rtol=_RTOL_PUBLIC)
+    np.testing.assert_allclose(float(ev.components[1]), inv_M, rtol=_RTOL_PUBLIC)
     F = float(np.sqrt(np.sum(np.asarray(ev.f)[:, 0] ** 2)))
-    np.testing.assert_allclose(float(ev.objective), F + 0.2 * inv_M + 0.1 * float(C), rtol=1e-12)
+    np.testing.assert_allclose(float(ev.objective), F + 0.2 * inv_M + 0.1 * float(C), rtol=_RTOL_ROUNDING)
 
 
 def test_bilevel_objective_is_the_exact_gfo_at_the_surface_optimum(surface_sweep):
@@ -236,9 +257,9 @@ def test_bilevel_objective_is_the_exact_gfo_at_the_surface_optimum(surface_sweep
     for b in np.flatnonzero(res.feasible)[:2]:
         ev = jax.jit(evaluate_grasp)(prob, jnp.asarray(res.x[b, 15:]))
         F_single = res.components[b, 0]
-        assert float(ev.components[0]) <= F_single + 1e-7
-        assert float(ev.components[0]) >= FLOOR - 1e-7  # the lateral-contact floor holds for the exact optimum
-        np.testing.assert_allclose(np.asarray(ev.q), res.q[b], atol=1e-10)  # same contacts, same IK
+        assert float(ev.components[0]) <= F_single + _ATOL_BILEVEL_N
+        assert float(ev.components[0]) >= FLOOR - _ATOL_BILEVEL_N  # the lateral-contact floor holds for the exact optimum
+        np.testing.assert_allclose(np.asarray(ev.q), res.q[b], atol=_ATOL_SAME_IK_RAD)  # same contacts, same IK
 
 
 @pytest.fixture(scope="module")
@@ -254,7 +275,7 @@ def test_synergy_formulation(synergy_sweep):
     for b in np.flatnonzero(res.feasible):
         independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
         sigma = W @ (res.q[b] - q_mean)  # the posture lies in the span of the synergies
-        np.testing.assert_allclose(q_mean + W.T @ sigma, res.q[b], atol=1e-12)
+        np.testing.assert_allclose(q_mean + W.T @ sigma, res.q[b], atol=_ATOL_SYNERGY_RAD)
 
 
 def test_push_objective_is_the_worst_push_gfo():
@@ -274,14 +295,14 @@ def test_push_objective_is_the_worst_push_gfo():
     assert res.feasible.sum() >= 2
     obj = build_problem(cfg).obj
     pushes = np.asarray(graspjax.model.objects.push_wrenches(obj, cfg.objective.disturbance_accel))
-    np.testing.assert_allclose(np.abs(pushes[:, :3]).sum(axis=1), cfg.object.mass * 10.0, rtol=1e-12)
+    np.testing.assert_allclose(np.abs(pushes[:, :3]).sum(axis=1), cfg.object.mass * 10.0, rtol=_RTOL_ROUNDING)
     for b in np.flatnonzero(res.feasible):
         independent_check(cfg, res.q[b], res.wrist[b], res.f_world[b], cfg.constraints.finger_gap)
         G = np.asarray(graspjax.grasp_matrix(res.p_world_contact[b], None, obj.position, frames=res.R_world_contact[b]))
         refs = [reference_gfo(G, w, cfg.contact.mu) for w in pushes]
         assert all(r[0].startswith("optimal") for r in refs), [r[0] for r in refs]
         worst = max(r[1] for r in refs)
-        assert worst - 1e-6 <= res.components[b, 3] <= worst * (1 + 1e-3)
+        assert worst - _ATOL_PUSH_N <= res.components[b, 3] <= worst * (1 + _RTOL_PUSH)
 
 
 @pytest.mark.parametrize("formulation", ["surface", "joint", "synergy"])
@@ -310,8 +331,8 @@ def test_penalty_gradient_matches_finite_differences(formulation):
     f = jax.jit(merit)
     assert np.isfinite(float(f(jnp.asarray(x))))
     g = np.asarray(jax.jit(jax.grad(merit))(jnp.asarray(x)))
-    fd = central_fd(lambda x: f(jnp.asarray(x)), x, eps=1e-7)
-    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-5 * (1 + np.max(np.abs(fd))))
+    fd = central_fd(lambda x: f(jnp.asarray(x)), x, eps=_FD_STEP)
+    np.testing.assert_allclose(g, fd, rtol=_FD_TOL, atol=_FD_TOL * (1 + np.max(np.abs(fd))))
 
 
 def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
@@ -322,9 +343,9 @@ def test_cli_improve_runs_sgi_from_the_sweep(default_sweep_dir, capsys):
     assert len(z) == rep["iterations"] + 1 and np.all(np.isfinite(z))
     assert rep["stop_reason"] in {m.message for m in SGIStatus}
     assert (rep["stop_reason"] == SGIStatus.MAX_ITERATIONS.message) == (rep["iterations"] == 3)
-    np.testing.assert_allclose(rep["p_initial"], p_hist[0], atol=1e-12)
+    np.testing.assert_allclose(rep["p_initial"], p_hist[0], atol=_ATOL_JSON)
     # the returned grasp is the best iterate of the history (SGI never returns a worse grasp)
-    np.testing.assert_allclose(rep["p_final"], p_hist[int(np.argmin(z))], atol=1e-12)
+    np.testing.assert_allclose(rep["p_final"], p_hist[int(np.argmin(z))], atol=_ATOL_JSON)
     assert cli.main(["improve", str(default_sweep_dir / "nothing_here")]) == 2
 
 
@@ -383,10 +404,84 @@ def test_reported_forces_are_clarabels_optimum_at_the_returned_contacts(default_
         status, F_ref, _ = reference_gfo(G, w, cfg.contact.mu)
         assert status in ("optimal", "optimal_inaccurate")  # at its 1e-13 tolerances Clarabel may say "inaccurate"
         F = float(g["components"][b, 0])
-        assert abs(F - F_ref) <= 1e-6 * F_ref, (b, F, F_ref)
-        assert F == pytest.approx(np.sqrt(np.sum(g["f"][b, :, 0] ** 2)), rel=1e-12)
-        assert float(np.sqrt(np.sum(g["f_al"][b, :, 0] ** 2))) >= F_ref * (1 - 1e-6)
-    assert summary["F"]["best"] == pytest.approx(float(np.min(g["components"][feasible, 0])), rel=1e-15)
+        assert abs(F - F_ref) <= _RTOL_CLARABEL * F_ref, (b, F, F_ref)
+        assert F == pytest.approx(np.sqrt(np.sum(g["f"][b, :, 0] ** 2)), rel=_RTOL_ROUNDING)
+        assert float(np.sqrt(np.sum(g["f_al"][b, :, 0] ** 2))) >= F_ref * (1 - _RTOL_CLARABEL)
+    assert summary["F"]["best"] == pytest.approx(float(np.min(g["components"][feasible, 0])), rel=_RTOL_SUMMARY)
+
+
+def _clarabel_unresisted(G, pushes, mu):
+    """How many of the pushes no forces in the exact cones resist (Clarabel: infeasible)."""
+    n = 0
+    for w in pushes:
+        status, _, _ = reference_gfo(G, w, mu)
+        assert status in ("optimal", "optimal_inaccurate", "infeasible", "infeasible_inaccurate"), status
+        n += status.startswith("infeasible")
+    return n
+
+
+def test_unresisted_test_pushes_agree_with_clarabel(default_sweep_dir):
+    """grasps.npz's ``unresisted`` (how many of the physics test's six pushes the contacts cannot
+    resist) equals Clarabel's count of infeasible push problems at the same contacts, for every
+    restart; ``best`` is the lowest objective among the feasible restarts that resist all six."""
+    from graspjax.io.results import load_sweep_outputs
+    from graspjax.model.objects import push_wrenches
+
+    summary, g = load_sweep_outputs(default_sweep_dir)
+    cfg = config_from_dict(summary["config"])
+    prob = build_problem(cfg)
+    pushes = np.asarray(push_wrenches(prob.obj, cfg.physics.force_accel))
+    c = np.asarray(prob.obj.position)
+    for b in range(g["objective"].shape[0]):
+        G = np.asarray(graspjax.grasp_matrix(g["p_world_contact"][b], None, c, frames=g["R_world_contact"][b]))
+        assert int(g["unresisted"][b]) == _clarabel_unresisted(G, pushes, cfg.contact.mu), b
+    feas = g["feasible"].astype(bool)
+    holding = feas & (g["unresisted"] == 0)
+    pool = holding if holding.any() else feas
+    assert summary["best"]["restart"] == int(np.flatnonzero(pool)[np.argmin(g["objective"][pool])])
+    assert summary["test_pushes"]["feasible_resisting_all"] == int(holding.sum())
+
+
+def test_contacts_on_one_face_resist_one_push_only():
+    """Five contacts on the bottom face of a box (normals +z into it) resist the push down only:
+    ``push_resistance`` says 5 unresisted and an infinite worst F, as Clarabel does; one more
+    contact on the top face makes the grasp resist all six, with the worst push's optimal F."""
+    from graspjax.model.objects import push_wrenches
+    from graspjax.optimize.solve import push_resistance
+
+    cfg = load_config(CONFIGS / "box_4x6x8cm.toml")
+    prob = build_problem(cfg)
+    h, c = np.asarray(prob.obj.half_extents), np.asarray(prob.obj.position)
+    R = np.asarray(prob.obj.rotation)  # box frame -> world
+    local = np.array([[x, y, -h[2]] for x, y in ((0, 0), (0.01, 0.01), (-0.01, 0.01), (0.01, -0.01), (-0.01, -0.01))])
+    bottom = c + local @ R.T
+    n_up = R[:, 2]
+    frames = np.asarray(graspjax.contact_frames(np.tile(n_up, (5, 1))))
+    pushes = np.asarray(push_wrenches(prob.obj, cfg.physics.force_accel))
+    n, F = push_resistance(prob, jnp.asarray(bottom), jnp.asarray(frames))
+    G = np.asarray(graspjax.grasp_matrix(bottom, None, c, frames=frames))
+    assert int(n) == 5 == _clarabel_unresisted(G, pushes, float(prob.mu))
+    assert np.isinf(float(F))
+    pts = bottom.copy()
+    pts[4] = c + R[:, 2] * h[2]  # the fifth finger on the top face, pressing down
+    normals = np.tile(n_up, (5, 1))
+    normals[4] = -n_up
+    frames = np.asarray(graspjax.contact_frames(normals))
+    n, F = push_resistance(prob, jnp.asarray(pts), jnp.asarray(frames))
+    G = np.asarray(graspjax.grasp_matrix(pts, None, c, frames=frames))
+    assert int(n) == 0 == _clarabel_unresisted(G, pushes, float(prob.mu))
+    F_ref = max(reference_gfo(G, w, float(prob.mu))[1] for w in pushes)
+    assert float(F) == pytest.approx(F_ref, rel=_RTOL_CLARABEL)
+
+
+def test_rank_grasps_puts_holding_grasps_first():
+    from graspjax.optimize.sweep import rank_grasps
+
+    feasible = np.array([True, True, False, True, True])
+    objective = np.array([1.0, 0.5, 0.1, 2.0, 0.7])
+    unresisted = np.array([0, 3, 0, 0, 1])
+    assert rank_grasps(feasible, objective, unresisted).tolist() == [0, 3, 1, 4]
+    assert rank_grasps(np.zeros(3, bool), objective[:3], unresisted[:3]).tolist() == []
 
 
 def test_statuses_partition_the_restarts(default_sweep_dir, capsys):
@@ -409,7 +504,7 @@ def test_statuses_partition_the_restarts(default_sweep_dir, capsys):
     assert float(g["kkt_tol"]) == summary["kkt"]["tol"] == 1e-6
     # every check is a violation: satisfied at <= tolerance, named with its unit
     for name, value in summary["best"]["checks"].items():
-        assert value is None or value <= 1e-6, name  # None: -inf in strict JSON, a check that does not apply
+        assert value is None or value <= TOL, name  # None: -inf in strict JSON, a check that does not apply
     assert summary["best"]["checks"]["face_m"] is None  # a cylinder: no face rows
     assert set(summary["best"]["checks"]) == {"joint_limits_rad", "surface_m", "cone_N", "equilibrium_N_N_m",
                                               "finger_order_m", "clearance_m", "face_m"}
@@ -447,7 +542,7 @@ def test_face_excess_is_the_projects_into_a_face_predicate():
     assert np.array_equal(got <= 0, expected_inside)
     # its value is the second largest excess
     e = np.sort(np.abs(u) - h + margin, axis=1)
-    np.testing.assert_allclose(got, e[:, 1], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(got, e[:, 1], rtol=0, atol=_ATOL_FACE_EXCESS_M)
 
 
 @pytest.mark.slow
@@ -463,11 +558,11 @@ def test_box_grasps_touch_faces_not_edges(tmp_path):
     margin = cfg.constraints.face_margin
     for b in np.flatnonzero(res.feasible):
         u = (res.p_world_contact[b] - c) @ R  # (nc, 3) contact points in the box frame
-        on_face = np.isclose(np.abs(u), h, rtol=0, atol=1e-6)
+        on_face = np.isclose(np.abs(u), h, rtol=0, atol=TOL)
         assert np.all(on_face.sum(axis=1) == 1), u
         inner = np.where(on_face, -np.inf, np.abs(u) - h)
-        assert np.all(inner.max(axis=1) <= -margin + 1e-6), inner
-    assert np.all(res.checks.face[res.feasible] <= 1e-6)
+        assert np.all(inner.max(axis=1) <= -margin + TOL), inner
+    assert np.all(res.checks.face[res.feasible] <= TOL)
     edges = build_problem(cfg.replace(constraints={"edge_contacts": True}))
     assert not edges.face_contacts
     assert np.isneginf(np.asarray(graspjax.check_grasps(edges, res.q[:1], res.wrist[:1], res.R_world_contact[:1],

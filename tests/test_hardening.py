@@ -44,6 +44,9 @@ seed = 5
 """
 FLAGS = ["--chunk", "4", "--no-history", "--no-plots"]
 
+# tolerances
+_RTOL_SCALING = 3e-16  # a lane frozen at its start: x = (x0 / scale) * scale, one rounding of each
+
 
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
@@ -250,7 +253,7 @@ def test_a_bad_lane_is_frozen_and_the_others_are_bit_identical(small_cfg, monkey
     assert list(bad.status[1:]) == [ALStatus.NAN] * 3
     assert not bad.feasible[1:].any()
     # frozen where they started (x = (x0 / scale) * scale: the solver's variable scaling, to rounding)
-    np.testing.assert_allclose(bad.x[1:], bad.x0[1:], rtol=3e-16, atol=0)
+    np.testing.assert_allclose(bad.x[1:], bad.x0[1:], rtol=_RTOL_SCALING, atol=0)
     assert np.all(bad.inner_iterations[1:] == 0)
     for name in ("x", "q", "wrist", "f", "objective", "components", "violation", "status", "inner_iterations"):
         a, b = getattr(good, name)[0], getattr(bad, name)[0]

@@ -93,7 +93,7 @@ def _world_to_contact_rows(R, J_world):
 def test_hand_jacobian_equals_autodiff_and_finite_differences_of_fk(hand, rng):
     q, wrist = random_postures(hand, rng, 3)
     for k in range(3):
-        R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(5, 3))))
+        R = np.asarray(graspjax.model.kinematics.rotation_xyz_fixed(rng.normal(size=(5, 3))))
         J = np.asarray(jac(hand, q[k], wrist[k], R))
         assert J.shape == (15, 15)
         J_ad = np.asarray(jax.jacfwd(lambda qq: fk(hand, qq, wrist[k]).reshape(-1))(q[k]))
@@ -110,7 +110,7 @@ def test_hand_jacobian_at_offset_contact_points_and_other_contact_models(hand, r
     and frictionless rows, against autodiff of the rigidly attached point and frame."""
     q, wrist = random_postures(hand, rng, 1)
     q, wrist = q[0], wrist[0]
-    R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(5, 3))))
+    R = np.asarray(graspjax.model.kinematics.rotation_xyz_fixed(rng.normal(size=(5, 3))))
     T_tip = np.asarray(graspjax.model.kinematics.fingertip_frames(hand, q, wrist))
     offset_local = rng.normal(size=(5, 3)) * 0.01  # points fixed in {E}
     c = np.einsum("fij,fj->fi", T_tip[:, :3, :3], offset_local) + T_tip[:, :3, 3]
@@ -142,14 +142,14 @@ def test_hand_jacobian_at_offset_contact_points_and_other_contact_models(hand, r
 def test_default_contact_point_uses_the_fingertip_radius(rng):
     h = graspjax.dlr_hit2(fingertip_radius=0.01)
     q, wrist = random_postures(h, rng, 1)
-    R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(5, 3))))
+    R = np.asarray(graspjax.model.kinematics.rotation_xyz_fixed(rng.normal(size=(5, 3))))
     c = np.asarray(fk(h, q[0], wrist[0])) + 0.01 * R[:, :, 0]
     np.testing.assert_allclose(jac(h, q[0], wrist[0], R), jac(h, q[0], wrist[0], R, c), atol=_TOL_SAME)
 
 
 def test_jit_vmap_and_loop_agree(hand, rng):
     q, wrist = random_postures(hand, rng, 6)
-    R = np.asarray(graspjax.rotation_xyz_fixed(rng.normal(size=(6, 5, 3))))
+    R = np.asarray(graspjax.model.kinematics.rotation_xyz_fixed(rng.normal(size=(6, 5, 3))))
     eager_p = [graspjax.fingertip_positions(hand, q[i], wrist[i]) for i in range(6)]
     vmap_p = jax.vmap(graspjax.fingertip_positions, in_axes=(None, 0, 0))(hand, q, wrist)
     np.testing.assert_allclose(vmap_p, np.stack(eager_p), atol=_TOL_SAME)
@@ -236,5 +236,5 @@ def test_hand_jacobian_rejects_frames_that_are_not_rotations(hand):
     with pytest.raises(ValueError, match="R_world_contact: not proper rotations"):
         graspjax.hand_jacobian(hand, hand.q_mid, np.zeros(6), 3 * np.broadcast_to(np.eye(3), (5, 3, 3)))
     with pytest.raises(ValueError, match="angles"):
-        graspjax.rotation_xyz_fixed([0.1, 0.2])
-    np.testing.assert_allclose(graspjax.rotation_xyz_fixed([0.0, 0.0, 0.0]), np.eye(3))
+        graspjax.model.kinematics.rotation_xyz_fixed([0.1, 0.2])
+    np.testing.assert_allclose(graspjax.model.kinematics.rotation_xyz_fixed([0.0, 0.0, 0.0]), np.eye(3))

@@ -143,7 +143,7 @@ def _metric_vector(hand, q, wrist, p_world_contact, R_world_contact, com):
     """(1e20 M, log M, Q, α_1, α_2, β_1, β_2, C) of one hand grasp."""
     G = graspjax.grasp_matrix(p_world_contact, None, com, frames=R_world_contact)
     J = graspjax.hand_jacobian(hand, q, wrist, R_world_contact, p_world_contact)
-    H = graspjax.hand_object_jacobian(G, J)
+    H = graspjax.grasp.contacts.hand_object_jacobian(G, J)
     alpha, _ = graspjax.grasp.metrics.transmission_ratios(H, FORCE_DIRS)
     _, beta = graspjax.grasp.metrics.transmission_ratios(H, VEL_DIRS)
     scalars = [

@@ -108,7 +108,7 @@ def test_mujoco_kinematics_equals_jax_fk(model, hand, rng):
 
 def test_fingertip_sphere_and_file_round_trip(tmp_path, hand):
     h = graspjax.dlr_hit2(fingertip_radius=0.01)
-    path = graspjax.write_hand_mjcf(tmp_path / "hand.xml", h)
+    path = graspjax.verify.mjcf.write_hand_mjcf(tmp_path / "hand.xml", h)
     m = mujoco.MjModel.from_xml_path(str(path))
     d = mujoco.MjData(m)
     tip = m.geom("index_tip")

@@ -57,7 +57,7 @@ def _stored_grasp():
 def setup():
     hand, obj, q, wrist = _stored_grasp()
     hm = mc.make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)
-    R_world_wrist = np.asarray(gj.rotation_xyz_fixed(wrist[3:]))
+    R_world_wrist = np.asarray(gj.model.kinematics.rotation_xyz_fixed(wrist[3:]))
     # 1: index (q0 index 3) and middle (q0 index 6) abducted towards each other (index at +y)
     q_cross = q.copy()
     q_cross[3], q_cross[6] = 0.26, -0.26

@@ -419,7 +419,7 @@ def test_posed_object_equals_transformed_query(name, rng):
 
 
 def test_orientation_keyword_and_rotation_agree():
-    R = np.asarray(gj.rotation_xyz_fixed(jnp.asarray(_ANGLES)))
+    R = np.asarray(gj.model.kinematics.rotation_xyz_fixed(jnp.asarray(_ANGLES)))
     a = gj.cylinder(0.02, 0.15, orientation=_ANGLES)
     b = gj.cylinder(0.02, 0.15, rotation=R)
     c = gj.cylinder(0.02, 0.15, rotation=R + 1e-8)  # slightly off: accepted, re-orthonormalized

@@ -62,7 +62,7 @@ def test_scene_opens_in_the_grasp_posture(hand, rng, kind):
     q_init, wrist_init = random_postures(hand, rng, 6)
     for k in range(3):
         tips = np.asarray(tips_fn(hand, q[k], wrist[k]))
-        xml = graspjax.scene_mjcf(hand, obj, q[k], wrist[k], q_initial=q_init[k], wrist_initial=wrist_init[k], contacts=tips)
+        xml = graspjax.verify.mjcf.scene_mjcf(hand, obj, q[k], wrist[k], q_initial=q_init[k], wrist_initial=wrist_init[k], contacts=tips)
         model = mujoco.MjModel.from_xml_string(xml)
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)  # at qpos0: what the viewer shows on load
@@ -119,7 +119,7 @@ def _exterior_points(obj, rng, n=24):
 def test_scene_object_is_the_graspjax_object(hand, rng, kind):
     obj = OBJECTS[kind]
     q, wrist = random_postures(hand, rng, 1)
-    model = mujoco.MjModel.from_xml_string(graspjax.scene_mjcf(hand, obj, q[0], wrist[0]))
+    model = mujoco.MjModel.from_xml_string(graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0], wrist[0]))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     g = model.geom("object")
@@ -151,24 +151,24 @@ def test_scene_object_is_the_graspjax_object(hand, rng, kind):
 def test_scene_options_and_errors(hand, rng, tmp_path):
     obj = OBJECTS["cylinder"]
     q, wrist = random_postures(hand, rng, 1)
-    model = mujoco.MjModel.from_xml_string(graspjax.scene_mjcf(hand, obj, q[0], wrist[0], name="best"))
+    model = mujoco.MjModel.from_xml_string(graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0], wrist[0], name="best"))
     assert model.nkey == 1 and model.key("grasp").id == 0
     with pytest.raises(KeyError):
         model.geom("thumb_contact")
     assert model.nu == hand.n_q and model.nq == 6 + 4 * hand.n_fingers
     # a number of contacts other than one per finger: contact_k
-    m3 = mujoco.MjModel.from_xml_string(graspjax.scene_mjcf(hand, obj, q[0], wrist[0], contacts=np.zeros((3, 3))))
+    m3 = mujoco.MjModel.from_xml_string(graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0], wrist[0], contacts=np.zeros((3, 3))))
     assert m3.geom("contact_2").id >= 0
     with pytest.raises(ValueError, match="q_initial, wrist_initial"):
-        graspjax.scene_mjcf(hand, obj, q[0], wrist[0], q_initial=q[0])
+        graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0], wrist[0], q_initial=q[0])
     with pytest.raises(ValueError, match="q:"):
-        graspjax.scene_mjcf(hand, obj, q[0][:-1], wrist[0])
+        graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0][:-1], wrist[0])
     with pytest.raises(ValueError, match="wrist:"):
-        graspjax.scene_mjcf(hand, obj, q[0], np.full(6, np.nan))
+        graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0], np.full(6, np.nan))
     with pytest.raises(ValueError, match="contacts:"):
-        graspjax.scene_mjcf(hand, obj, q[0], wrist[0], contacts=np.zeros((5, 2)))
+        graspjax.verify.mjcf.scene_mjcf(hand, obj, q[0], wrist[0], contacts=np.zeros((5, 2)))
     with pytest.raises(TypeError, match="obj:"):
-        graspjax.scene_mjcf(hand, "cylinder", q[0], wrist[0])
+        graspjax.verify.mjcf.scene_mjcf(hand, "cylinder", q[0], wrist[0])
     # the file round trip, with a fingertip-sphere hand
     h = graspjax.dlr_hit2(fingertip_radius=0.01)
     path = graspjax.write_scene_mjcf(tmp_path / "best.xml", h, obj, q[0], wrist[0])
@@ -185,7 +185,7 @@ def test_scene_holds_still_when_simulated(hand):
     obj = graspjax.sphere(0.02, position=(0.5, 0.5, 0.5))
     q = np.asarray(hand.q_min) + 0.1
     wrist = np.array([0.01, -0.02, 0.03, 0.3, -0.2, 0.5])
-    model = mujoco.MjModel.from_xml_string(graspjax.scene_mjcf(hand, obj, q, wrist))
+    model = mujoco.MjModel.from_xml_string(graspjax.verify.mjcf.scene_mjcf(hand, obj, q, wrist))
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key("grasp").id)
     mujoco.mj_forward(model, data)

@@ -18,6 +18,19 @@ from graspjax.io.config_checks import ConfigError
 
 _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_free.json"
 
+# tolerances, float64 [m, N, N m] unless named
+_SURFACE_TOL_M = 1e-6  # [m] the stored grasp's fingertips on the surface (the optimizer's check tolerance)
+_FREE_FLIGHT = (0.9, 1.01)  # a dropped object's top speed, as fractions of the push's a t (free flight)
+_TOL_SAME = 1e-12  # the same formulas computed here: contact points and frames, τ = Jᵀ f_int
+_NET_FORCE_N = 1e-9  # [N] the internal squeeze's net force on the object, and its wrench residual
+_NET_MOMENT_N_M = 1e-10  # [N m] its net moment about the centre of mass
+_PUSH_TOL = 1e-8  # the push forces f_k* and the c = 1 grips: G f = -w_k and the cones
+_TOL_TARGETS_N_M = 1e-9  # [N m] the servo targets: kp (q_target - q) against the commanded torques
+_TOL_SOLVE_N = 1e-8  # [N] J⁻ᵀ τ against f_int (a linear solve with the hand Jacobian)
+_TOL_LINEAR_N = 1e-8  # [N] f_int at factor 2 against twice f_int at factor 1 (the given contacts)
+_SQUEEZE_DISPLACEMENT_M = 0.5e-3  # [m] the internal squeeze moves the object well under a millimetre
+_RTOL_SQUEEZE_FORCE = 0.2  # MuJoCo's summed fingertip forces against the commanded ones (soft contacts)
+
 
 @pytest.fixture(scope="module")
 def grasp():
@@ -31,12 +44,12 @@ def test_good_grasp_holds_and_missed_grasp_fails(grasp):
     good = physics.validate_grasps(hand, gj.cylinder(o["radius"], o["height"]), o["mass"], q, wrist, params)
     assert good.success.tolist() == [True], (good.displacement, good.rotation)
     assert np.all(good.displacement < params.max_displacement)
-    assert good.initial_penetration[0] < 1e-6  # the optimizer's grasp touches, no overlap
+    assert good.initial_penetration[0] < _SURFACE_TOL_M  # the optimizer's grasp touches, no overlap
 
     # the fingertips 1 cm from the surface: ⌀2 cm instead of ⌀4 cm, same posture
     thin = gj.cylinder(o["radius"] - 0.01, o["height"])
     tips = np.asarray(gj.fingertip_positions(hand, q, wrist))
-    assert np.allclose(np.asarray(gj.signed_distance(thin, tips)) - float(hand.fingertip_radius), 0.01, atol=1e-6)
+    assert np.allclose(np.asarray(gj.signed_distance(thin, tips)) - float(hand.fingertip_radius), 0.01, atol=_SURFACE_TOL_M)
     miss = physics.validate_grasps(hand, thin, o["mass"], q, wrist, params)
     assert miss.success.tolist() == [False]
     assert np.sum(~miss.direction_ok) >= 4  # nothing holds it: most pushes carry it away
@@ -94,7 +107,7 @@ def test_a_diverging_simulation_is_unstable_not_a_drop(grasp):
     drop = physics.validate_grasps(hand, thin, o["mass"], q, wrist, params)
     assert drop.unstable.tolist() == [False] and drop.success.tolist() == [False]
     a_t = params.force_accel * params.force_time
-    assert a_t * 0.9 < drop.max_speed.max() <= a_t * 1.01  # free flight under the push
+    assert a_t * _FREE_FLIGHT[0] < drop.max_speed.max() <= a_t * _FREE_FLIGHT[1]  # free flight under the push
     assert physics.physics_summary(drop, params)["outcomes"] == {"held": 0, "dropped": 1, "unstable": 0}
     held = physics.validate_grasps(hand, obj, o["mass"], q, wrist, params)
     assert physics.physics_summary(held, params)["outcomes"] == {"held": 1, "dropped": 0, "unstable": 0}
@@ -123,13 +136,13 @@ def test_internal_squeeze_is_balanced_inside_the_cones_and_commanded_exactly(gra
     mu, kp = 0.8, 20.0
     sq = squeeze.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, force_accel=10.0, factor=2.0)
     p, R = _contacts(hand, obj, q, wrist)
-    assert np.allclose(sq.p_world_contact[0], p, atol=1e-12) and np.allclose(sq.R_world_contact[0], R, atol=1e-12)
+    assert np.allclose(sq.p_world_contact[0], p, atol=_TOL_SAME) and np.allclose(sq.R_world_contact[0], R, atol=_TOL_SAME)
     f = sq.f_int[0].reshape(-1, 3)
     f_world = np.einsum("cij,cj->ci", R, f)
     com = np.asarray(obj.position)
-    assert np.abs(f_world.sum(0)).max() < 1e-9  # net force [N]
-    assert np.abs(np.cross(p - com, f_world).sum(0)).max() < 1e-10  # net moment [N m]
-    assert sq.wrench_residual[0] < 1e-9
+    assert np.abs(f_world.sum(0)).max() < _NET_FORCE_N  # net force [N]
+    assert np.abs(np.cross(p - com, f_world).sum(0)).max() < _NET_MOMENT_N_M  # net moment [N m]
+    assert sq.wrench_residual[0] < _NET_FORCE_N
     # inside the cones, with margin, and a real grip (every finger presses)
     assert np.all(mu * f[:, 0] - np.linalg.norm(f[:, 1:], axis=1) > 0.05)
     assert sq.cone_margin[0] > 0.05 and np.all(f[:, 0] > 0.5) and not sq.unresisted.any()
@@ -138,26 +151,26 @@ def test_internal_squeeze_is_balanced_inside_the_cones_and_commanded_exactly(gra
     from graspjax.model.objects import push_wrenches
 
     W = np.asarray(push_wrenches(obj, 10.0))
-    assert np.abs(np.einsum("ij,kj->ki", G, sq.push_forces[0]) + W).max() < 1e-8
+    assert np.abs(np.einsum("ij,kj->ki", G, sq.push_forces[0]) + W).max() < _PUSH_TOL
     fk = sq.push_forces[0].reshape(6, -1, 3)
-    assert np.all(mu * fk[..., 0] - np.linalg.norm(fk[..., 1:], axis=-1) > -1e-8)
+    assert np.all(mu * fk[..., 0] - np.linalg.norm(fk[..., 1:], axis=-1) > -_PUSH_TOL)
     # c = 1 is the least grip of this form: f_int/2 + (f_k* - f_kbar*)/2 resists push k inside the cones
     for k in range(6):
         kbar = k + 1 if k % 2 == 0 else k - 1
         g = 0.5 * sq.f_int[0] + 0.5 * (sq.push_forces[0, k] - sq.push_forces[0, kbar])
-        assert np.abs(G @ g + W[k]).max() < 1e-8
+        assert np.abs(G @ g + W[k]).max() < _PUSH_TOL
         gc = g.reshape(-1, 3)
-        assert np.all(mu * gc[:, 0] - np.linalg.norm(gc[:, 1:], axis=1) > -1e-8)
+        assert np.all(mu * gc[:, 0] - np.linalg.norm(gc[:, 1:], axis=1) > -_PUSH_TOL)
     # the servo targets command exactly these torques, and the torques exactly these forces
     J = np.asarray(gj.hand_jacobian(hand, q, wrist, R, p))
-    assert np.allclose(sq.torque[0], J.T @ sq.f_int[0], atol=1e-12)
+    assert np.allclose(sq.torque[0], J.T @ sq.f_int[0], atol=_TOL_SAME)
     assert not sq.clipped[0]
-    assert np.allclose(kp * (sq.targets[0] - q), sq.torque[0], atol=1e-9)
-    assert np.allclose(np.linalg.solve(J.T, sq.torque[0]), sq.f_int[0], atol=1e-8)
+    assert np.allclose(kp * (sq.targets[0] - q), sq.torque[0], atol=_TOL_TARGETS_N_M)
+    assert np.allclose(np.linalg.solve(J.T, sq.torque[0]), sq.f_int[0], atol=_TOL_SOLVE_N)
     # the factor scales the grip linearly; given contacts are used as given
     sq1 = squeeze.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, factor=1.0,
                                    p_world_contact=p[None], R_world_contact=R[None])
-    assert np.allclose(2.0 * sq1.f_int, sq.f_int, atol=1e-8)
+    assert np.allclose(2.0 * sq1.f_int, sq.f_int, atol=_TOL_LINEAR_N)
     with pytest.raises(ValueError, match="R_world_contact"):
         squeeze.internal_squeeze(hand, obj, o["mass"], q, wrist, mu=mu, kp=kp, R_world_contact=R)
 
@@ -174,10 +187,10 @@ def test_internal_squeeze_barely_moves_the_object(grasp):
     assert params.squeeze_mode == "internal"
     rep = physics.validate_grasps(hand, obj, o["mass"], q, wrist, params)
     assert rep.success.tolist() == [True] and rep.unstable.tolist() == [False]
-    assert rep.squeeze_displacement[0] < 0.5e-3, rep.squeeze_displacement
+    assert rep.squeeze_displacement[0] < _SQUEEZE_DISPLACEMENT_M, rep.squeeze_displacement
     commanded = rep.internal_force[0, 0::3]  # [N] 2.2, 1.1, 1.3, 2.6, 2.1 here; MuJoCo: 2.2, 1.0, 1.1, 1.6, 2.1
     assert np.all(rep.squeeze_force[0] > 0.5) and np.all(commanded > 0.5)  # every finger presses
-    assert abs(rep.squeeze_force[0].sum() / commanded.sum() - 1.0) < 0.2, (rep.squeeze_force, commanded)
+    assert abs(rep.squeeze_force[0].sum() / commanded.sum() - 1.0) < _RTOL_SQUEEZE_FORCE, (rep.squeeze_force, commanded)
     assert rep.squeeze_friction_use[0] < 1.0 and not rep.unresisted.any() and not rep.squeeze_clipped.any()
     summary = physics.physics_summary(rep, params)
     assert summary["squeeze"]["mode"] == "internal" and "internal" in summary["protocol"]

@@ -80,18 +80,18 @@ def test_stop_and_resume_across_device_counts(driver):
 @pytest.mark.parametrize("bad", [0, -1, "x", 10**6, 2.5, [object()]])
 def test_bad_devices_rejected(bad):
     with pytest.raises(ValueError, match="devices"):
-        gj.resolve_devices(bad)
+        gj.optimize.sharding.resolve_devices(bad)
 
 
 def test_resolve_devices_forms():
     import jax
 
-    assert gj.resolve_devices(None) == [jax.devices()[0]]
-    assert gj.resolve_devices("all") == list(jax.devices())
-    assert gj.resolve_devices(1) == [jax.devices()[0]]
-    assert gj.resolve_devices("1") == [jax.devices()[0]]
+    assert gj.optimize.sharding.resolve_devices(None) == [jax.devices()[0]]
+    assert gj.optimize.sharding.resolve_devices("all") == list(jax.devices())
+    assert gj.optimize.sharding.resolve_devices(1) == [jax.devices()[0]]
+    assert gj.optimize.sharding.resolve_devices("1") == [jax.devices()[0]]
     with pytest.raises(ValueError, match="twice"):
-        gj.resolve_devices([jax.devices()[0]] * 2)
+        gj.optimize.sharding.resolve_devices([jax.devices()[0]] * 2)
 
 
 @pytest.mark.parametrize("bad", [0, -1, "x", True, None, 2.5])

@@ -14,6 +14,9 @@ from graspjax.io.config_checks import ConfigError
 
 THESIS = dict(problem={"non_penetration": False}, hand={"fingertip_radius": 0.0})
 
+# tolerances
+_REACH_TOL_M = 1e-12  # [m] a contact's distance from its finger base against finger_reach, up to rounding
+
 
 @pytest.mark.parametrize(
     "call, match",
@@ -109,7 +112,7 @@ def test_reach_bound_is_conservative(rng):
 
     tips = np.asarray(jax.jit(gj.fingertip_positions)(hand, q, np.zeros(6)))  # wrist frame = world
     dist = np.linalg.norm(tips - p_base[None], axis=-1) + float(hand.fingertip_radius)
-    assert np.all(dist <= reach[None] + 1e-12)
+    assert np.all(dist <= reach[None] + _REACH_TOL_M)
     assert dist.max() > 0.9 * reach.max()  # and not vacuous
     span = np.linalg.norm(tips[:, 1:] - tips[:, :1], axis=-1).max() + 2 * float(hand.fingertip_radius)
     assert span <= gj.model.hand.largest_span(hand)

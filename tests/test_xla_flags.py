@@ -23,7 +23,7 @@ PROGRAM = textwrap.dedent(
         R = gj.contact_frames(gj.model.surfaces.surface_normal(obj, p))
         G = gj.grasp_matrix(p, None, obj.position, frames=R)
         J = gj.hand_jacobian(hand, q, w, R, p)
-        return gj.manipulability(J), gj.hand_object_jacobian(G, J)
+        return gj.manipulability(J), gj.grasp.contacts.hand_object_jacobian(G, J)
 
     for _ in range(40):
         jax.block_until_ready(evaluate(q, w))

@@ -20,6 +20,7 @@ from graspjax.model.hand import FINGER_NAMES
 from graspjax.model.surfaces import surface_coordinates
 from graspjax.optimize.improvement import default_steps, grasp_state, improve
 from graspjax.optimize.problem import build_problem
+from graspjax.optimize.sweep import rank_grasps
 from graspjax.verify import mjx_check, mjx_model, physics
 
 
@@ -146,7 +147,10 @@ def _evaluate(args, d: pathlib.Path) -> int:
     print(f"graspjax evaluate: simulating {selected.size} grasps x 6 pushes in C MuJoCo", file=sys.stderr)
     rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, grasps["q"][selected], grasps["wrist"][selected],
                                   cfg.physics)
-    order = np.argsort(grasps["objective"][selected], kind="stable")  # best first, positions in `selected`
+    # best first, positions in `selected`: as the sweep ranks (graspjax.optimize.sweep.rank_grasps); an
+    # output written before grasps.npz had "unresisted" ranks by objective alone
+    unresisted = grasps["unresisted"][selected] if "unresisted" in grasps else np.zeros(selected.size, int)
+    order = rank_grasps(np.ones(selected.size, bool), grasps["objective"][selected], unresisted)
     block = physics.physics_summary(rep, cfg.physics, order=order)
     block["selection"] = "every restart" if args.all else "analytically feasible restarts"
     block["restarts"] = selected
@@ -171,7 +175,7 @@ def _evaluate(args, d: pathlib.Path) -> int:
           + ", ".join(f"{k} {v}" for k, v in block["failures_per_direction"].items()))
     if "mjx_and_physics_pass" in block:
         bk = block["best_k"]
-        print(f"  MJX check and physics: {block['mjx_and_physics_pass']} of {selected.size}; best {bk['k']} by objective: "
+        print(f"  MJX check and physics: {block['mjx_and_physics_pass']} of {selected.size}; best {bk['k']} (ranked as the sweep ranks): "
               f"{bk['mjx_and_physics_success']} pass both")
     pen = block["penetration_m"]
     print(f"  deepest penetration: initial {1e3 * pen['initial_max']:.3f} mm, after the squeeze "

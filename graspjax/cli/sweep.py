@@ -68,7 +68,8 @@ def _print_sweep_table(result, paths) -> None:
         zf = result.objective[feas]
         Ff = result.components[feas, 0]
         rows += [("best objective z", f"{zf.min():.6f}"), ("median objective z (feasible)", f"{np.median(zf):.6f}"),
-                 ("best F [N]", f"{result.components[result.best, 0]:.6f}"), ("median F [N] (feasible)", f"{np.median(Ff):.6f}")]
+                 ("lowest F [N] (feasible)", f"{Ff.min():.6f}"), ("median F [N] (feasible)", f"{np.median(Ff):.6f}"),
+                 ("resist all six test pushes", f"{int(np.sum(feas & (result.unresisted == 0)))} of the feasible")]
     rows += [("iterations (median / max / bound)", f"{int(np.median(result.inner_iterations))} / "
               f"{int(result.inner_iterations.max())} / {cfg.solver.outer_iterations * cfg.solver.inner_iterations}"),
              ("time [s] (setup / compile / solve / total)",
@@ -80,6 +81,12 @@ def _print_sweep_table(result, paths) -> None:
         b = result.best
         print(f"\nbest grasp (restart {b}): " + ", ".join(f"{name} {result.components[b, i]:.5g}"
                                                         for i, name in enumerate(COMPONENTS)))
+        if result.unresisted[b]:
+            print(f"  no feasible grasp resists all six test pushes: this one leaves {int(result.unresisted[b])} "
+                  "unresisted (it cannot pass the physics test)")
+        else:
+            print(f"  resists all six test pushes (worst push's optimal F {result.F_worst_push[b]:.4f} N); "
+                  "ranked first among those that do")
         print(f"  {'finger':8s} {'q0':>8s} {'q1':>8s} {'q2':>8s}   {'contact x':>9s} {'y':>9s} {'z':>9s}   {'fn [N]':>7s} {'|ft| [N]':>8s}")
 
         for i, name in enumerate(FINGER_NAMES):

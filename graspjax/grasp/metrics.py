@@ -192,7 +192,7 @@ def transmission_ratios(H: jax.Array, eta: jax.Array) -> tuple[jax.Array, jax.Ar
     depend on the length unit.
 
     Args:
-      H: (..., 6, nq) hand-object Jacobian (:func:`graspjax.hand_object_jacobian`), rank 6.
+      H: (..., 6, nq) hand-object Jacobian (:func:`graspjax.grasp.contacts.hand_object_jacobian`), rank 6.
       eta: (..., k, 6) task directions (non-zero).
     Returns:
       (alpha, beta): each (..., k).

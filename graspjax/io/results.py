@@ -111,6 +111,12 @@ def sweep_summary(result) -> dict:
                       "median_feasible": float(np.median(obj_feas)) if obj_feas.size else None},
         "F": {"best": float(np.min(result.components[feas, 0])) if feas.any() else None,
               "median_feasible": float(np.median(result.components[feas, 0])) if feas.any() else None},
+        "test_pushes": {
+            "rule": "whether forces in the exact cones at a grasp's contacts resist each of the physics test's six "
+                    "pushes m a (+-x, +-y, +-z), a = [physics] force_accel; 'best' is the lowest objective among the "
+                    "feasible restarts that resist all six, else among all feasible",
+            "feasible_resisting_all": int(np.sum(feas & (np.asarray(result.unresisted) == 0))),
+            "feasible": int(feas.sum())},
         "best": None,
     }
     b = result.best
@@ -129,6 +135,8 @@ def sweep_summary(result) -> dict:
             "solver_status": ALStatus.names()[int(result.status[b])],
             "kkt_stationarity": float(result.kkt_stationarity[b]),
             "F_al": float(result.components_al[b, 0]),
+            "unresisted_test_pushes": int(result.unresisted[b]),
+            "F_worst_test_push_N": float(result.F_worst_push[b]),
             "outer_iterations": int(result.outer_iterations[b]), "inner_iterations": int(result.inner_iterations[b]),
         }
     if getattr(result, "contact_check", None) is not None:
@@ -184,7 +192,8 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
     arrays = {k: np.asarray(getattr(result, k)) for k in (
         "x", "x0", "q", "wrist", "q0", "wrist0", "p_world_contact", "R_world_contact", "f", "f_world", "objective",
         "components", "violation", "status", "outer_iterations", "inner_iterations", "feasible", "grasp_status",
-        "f_al", "objective_al", "components_al", "gfo_status", "kkt_stationarity", "kkt_complementarity")}
+        "f_al", "objective_al", "components_al", "gfo_status", "kkt_stationarity", "kkt_complementarity",
+        "unresisted", "F_worst_push")}
     arrays["kkt_tol"] = np.asarray(result.kkt_tol)
     arrays["grasp_status_names"] = np.asarray(GraspStatus.names())
     arrays.update({f"check_{k}": np.asarray(getattr(result.checks, k)) for k in result.checks._fields})

@@ -313,6 +313,6 @@ def _cone_rows(f, mu):
 
 
 def al_objective(x, prob):
-    """(z, components, h, g) of one decision vector: the function :func:`graspjax.al_solve` minimizes."""
+    """(z, components, h, g) of one decision vector: the function :func:`graspjax.solvers.augmented_lagrangian.al_solve` minimizes."""
     ev = evaluate_grasp(prob, x)
     return ev.objective, ev.components, ev.h, ev.g

@@ -47,7 +47,7 @@ import numpy as np
 from graspjax._validation import as_array, check_choice, check_positive
 from graspjax.grasp.contacts import grasp_matrix
 from graspjax.grasp.forces import GFOStatus, solve_gfo
-from graspjax.grasp.metrics import joint_limit_distance, log_manipulability
+from graspjax.grasp.metrics import force_norm, joint_limit_distance, log_manipulability
 from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import hand_jacobian, inverse_kinematics
 from graspjax.model.objects import Cylinder, weight_wrench
@@ -178,10 +178,6 @@ def _cone_g(f, mu):
     return fb[:, 1] ** 2 + fb[:, 2] ** 2 - mu**2 * fb[:, 0] ** 2
 
 
-def _force_norm(f):
-    return jnp.sqrt(jnp.sum(f[0::3] ** 2))
-
-
 @full_precision
 def kkt_sensitivities(hand: HandModel, obj, p, *, mu=0.8, weights=(1.0, 1.0, 1.0), log_m_ref=0.0,
                       gravity=(0.0, -9.81, 0.0)) -> Sensitivities:
@@ -222,7 +218,7 @@ def kkt_sensitivities(hand: HandModel, obj, p, *, mu=0.8, weights=(1.0, 1.0, 1.0
     solved = GFOStatus.ok(res.status)
     f = jax.lax.stop_gradient(jnp.where(solved, res.f, 0.0))
     fn = f[0::3]
-    F = _force_norm(f)
+    F = force_norm(f)
     lam = jax.lax.stop_gradient(jnp.where(solved, wF * res.eq_multipliers, 0.0))
     z0 = jnp.where(solved, res.cone_duals[:, 0], 0.0)
     f_scale = jnp.maximum(F, jnp.finfo(dtype).tiny)
@@ -242,8 +238,8 @@ def kkt_sensitivities(hand: HandModel, obj, p, *, mu=0.8, weights=(1.0, 1.0, 1.0
     def h(f_, p_):
         return grasp_state(hand, obj, p_).G @ f_ + w_ext
 
-    z_f = wF * jax.grad(_force_norm)(f)
-    z_ff = wF * jax.hessian(_force_norm)(f)
+    z_f = wF * jax.grad(force_norm)(f)
+    z_ff = wF * jax.hessian(force_norm)(f)
     g_f = jax.jacfwd(_cone_g)(f, mu).T  # (3nc, nc)
     g_ff = jax.hessian(lambda f_: jnp.dot(mult * active, _cone_g(f_, mu)))(f)
     h_f = state.G.T  # (3nc, 6) = ∇_f h

@@ -66,6 +66,9 @@ class GraspProblem:
     stiffness: jax.Array  # () k [N/m]
     # (K, 6) disturbance wrenches the grasp must also resist, each with its own forces (K = 0: none)
     disturbances: jax.Array = None
+    # (6, 6) the physics test's pushes m a u_k, u_k = ±x, ±y, ±z, a = [physics] force_accel: whether the
+    # grasp's contacts can resist each is reported per restart (docs/checks-and-physics.md), not constrained
+    test_pushes: jax.Array = None
     face_margin: jax.Array = None  # () [m] box contacts stay this far inside a face (see face_contacts)
     formulation: str = dataclasses.field(metadata=dict(static=True), default="joint")
     # on a box: every fingertip's contact inside a face, face_margin from its edges (False: edge and
@@ -182,6 +185,7 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
         stiffness=jnp.asarray(cfg.hand.stiffness, dtype),
         disturbances=push_wrenches(obj, cfg.objective.disturbance_accel) if cfg.objective.disturbance > 0
         else jnp.zeros((0, 6), dtype),
+        test_pushes=push_wrenches(obj, cfg.physics.force_accel),
         formulation=cfg.problem.formulation,
         non_penetration=cfg.problem.non_penetration,
         use_jacobian=cfg.objective.manipulability > 0 or cfg.objective.task > 0,

@@ -1,6 +1,6 @@
 """The batched solve of a grasp problem and its compiled, cached program.
 
-:func:`solve_grasps` runs the augmented-Lagrangian solver (:func:`graspjax.al_solve`) from every
+:func:`solve_grasps` runs the augmented-Lagrangian solver (:func:`graspjax.solvers.augmented_lagrangian.al_solve`) from every
 start and evaluates the final grasps; :func:`compiled_solver` returns the compiled solve-and-check
 program of a problem structure, settings and batch shape, the one the sweep runs per chunk. The
 compiled programs are kept in a bounded cache keyed by everything that fixes the program (the
@@ -20,6 +20,7 @@ import jax.numpy as jnp
 
 from graspjax.grasp.contacts import grasp_matrix
 from graspjax.grasp.forces import GFOStatus, solve_gfo
+from graspjax.grasp.metrics import force_norm
 from graspjax.io.config import SweepConfig, initial_penalty
 from graspjax.optimize.checks import GraspChecks, check_grasps
 from graspjax.optimize.formulations import al_objective, evaluate_grasp
@@ -72,6 +73,11 @@ class GraspForces(NamedTuple):
         wrenches (0 without disturbances).
       status: (...,) :class:`graspjax.GFOStatus` of the weight's GFO (the worst over the pushes'
         where they fail); CONVERGED where not re-solved.
+      unresisted: (...,) int: how many of the physics test's six pushes (``prob.test_pushes``) no
+        forces in the exact cones at the contacts resist (the GFO of that push fails); 0 for a grasp
+        whose contacts can hold the object against every test push.
+      F_worst_push: (...,) [N] the largest optimal F over the six test pushes (inf where one is
+        unresisted): the grip the internal squeeze of the physics test commands scales with it.
 
     The synergistic hand ("synergy") is not re-solved: its forces are confined to its synergy
     force model (eq. 5.5), so the unrestricted GFO optimum is not something it can apply; its F is
@@ -82,6 +88,18 @@ class GraspForces(NamedTuple):
     F: jax.Array
     F_push: jax.Array
     status: jax.Array
+    unresisted: jax.Array
+    F_worst_push: jax.Array
+
+
+def push_resistance(prob: GraspProblem, p_world_contact, R_world_contact):
+    """(unresisted, F_worst_push) of one grasp's contacts against the physics test's six pushes
+    (:class:`GraspForces`): the exact-cone GFO (:func:`graspjax.solve_gfo`) of each push."""
+    G = grasp_matrix(p_world_contact, None, prob.obj.position, frames=R_world_contact)
+    push = jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(prob.test_pushes)
+    ok = GFOStatus.ok(push.status)
+    F_worst = jnp.where(jnp.all(ok), jnp.max(jnp.where(ok, push.F, 0.0)), jnp.inf)
+    return jnp.sum(~ok).astype(jnp.int32), F_worst
 
 
 class KKTResidual(NamedTuple):
@@ -111,10 +129,12 @@ class ChunkOutput(NamedTuple):
 def optimal_forces(prob: GraspProblem, ev: GraspEvaluation) -> GraspForces:
     """The exact-cone GFO at the contacts of batched grasps (:class:`GraspForces`)."""
     nc = prob.hand.n_fingers
+    unresisted, F_worst_push = jax.vmap(lambda p, R: push_resistance(prob, p, R))(ev.p_world_contact,
+                                                                                     ev.R_world_contact)
     if prob.formulation == "synergy":
         f = ev.f
-        F = jnp.sqrt(jnp.sum(f[..., 0] ** 2, axis=-1))
-        return GraspForces(f, F, ev.components[..., 3], jnp.zeros(F.shape, jnp.int32))
+        F = force_norm(f.reshape(f.shape[:-2] + (-1,)))
+        return GraspForces(f, F, ev.components[..., 3], jnp.zeros(F.shape, jnp.int32), unresisted, F_worst_push)
 
     def one(p_c, R_c):
         G = grasp_matrix(p_c, None, prob.obj.position, frames=R_c)
@@ -129,7 +149,7 @@ def optimal_forces(prob: GraspProblem, ev: GraspEvaluation) -> GraspForces:
         return sol.f.reshape(nc, 3), sol.F, F_push, status
 
     f, F, F_push, status = jax.vmap(one)(ev.p_world_contact, ev.R_world_contact)
-    return GraspForces(f, F, F_push, status)
+    return GraspForces(f, F, F_push, status, unresisted, F_worst_push)
 
 
 def kkt_residual(prob: GraspProblem, x, eq_multipliers, ineq_multipliers) -> KKTResidual:

@@ -65,6 +65,19 @@ def grasp_status(al_status, checks_feasible, gfo_status, kkt_stationarity, kkt_c
     return np.where(al_status == ALStatus.NAN, GraspStatus.NAN, out).astype(np.int32)
 
 
+def rank_grasps(feasible, objective, unresisted) -> np.ndarray:
+    """The feasible restarts, best first: those whose contacts resist all six physics-test pushes
+    (``unresisted == 0``) by objective, then the others by objective (NumPy indices; stable).
+
+    A grasp that no forces in the cones can hold against some push fails the physics test whatever
+    its objective (docs/checks-and-physics.md), so it never ranks above one that can.
+    """
+    feasible = np.asarray(feasible, bool)
+    idx = np.flatnonzero(feasible)
+    key = np.lexsort((np.asarray(objective)[idx], np.asarray(unresisted)[idx] > 0))
+    return idx[key]
+
+
 class SweepResult(NamedTuple):
     """Every restart of a sweep (NumPy arrays, leading axis = restart) and its summary.
 
@@ -83,7 +96,11 @@ class SweepResult(NamedTuple):
       kkt_stationarity, kkt_complementarity (B,): the KKT test of the solver's point; kkt_tol.
       grasp_status (B,) :class:`GraspStatus`, one class per restart (they partition the restarts).
       checks: :class:`GraspChecks` (with the reported forces); feasible (B,) = ``GraspStatus.ok``.
-      best: index of the feasible restart with the lowest objective (-1 if none).
+      best: index of the best feasible restart (-1 if none): the lowest objective among those whose
+        contacts resist all six physics-test pushes, else among all feasible (:func:`rank_grasps`).
+      unresisted (B,) int: how many of the physics test's six pushes no forces in the cones at the
+        contacts resist; F_worst_push (B,) [N] the largest optimal F over them (inf if one is
+        unresisted) (:func:`graspjax.optimize.solve.push_resistance`).
       history: dict of (B, T) arrays (objective, violation, F, inv_M, C, F_push) or None.
       timings: dict of seconds: setup_s (the problem's arrays and the random starts, host side),
         compile_s (the solver program), solve_s (the chunks), total_s.
@@ -128,6 +145,8 @@ class SweepResult(NamedTuple):
     kkt_complementarity: np.ndarray = None
     kkt_tol: float = 0.0
     grasp_status: np.ndarray = None
+    unresisted: np.ndarray = None
+    F_worst_push: np.ndarray = None
     contact_check: dict | None = None
     complete: bool = True
     devices: tuple = ()
@@ -150,7 +169,8 @@ def _empty_chunk(prob, x0, q0, n_history: int | None) -> dict[str, np.ndarray]:
     shapes = {"x": (x0.shape[1],), "objective": (), "components": (k,), "violation": (), "status": ((), i32),
               "outer_iterations": ((), i32), "inner_iterations": ((), i32), "ev_q": (q0.shape[1],), "ev_wrist": (6,),
               "ev_p_world_contact": (nc, 3), "ev_R_world_contact": (nc, 3, 3), "ev_f": (nc, 3), "gfo_f": (nc, 3),
-              "gfo_F": (), "gfo_F_push": (), "gfo_status": ((), i32)}
+              "gfo_F": (), "gfo_F_push": (), "gfo_status": ((), i32), "gfo_unresisted": ((), i32),
+              "gfo_F_worst_push": ()}
     shapes.update({f"check_{name}": ((), bool) if name == "feasible" else () for name in GraspChecks._fields})
     shapes.update({f"kkt_{name}": () for name in KKTResidual._fields})
     if n_history is not None:
@@ -170,7 +190,8 @@ def _chunk_arrays(out) -> dict[str, np.ndarray]:
         "x", "objective", "components", "violation", "status", "outer_iterations", "inner_iterations")}
     arrays.update({f"ev_{k}": np.asarray(getattr(ev, k)) for k in ("q", "wrist", "p_world_contact", "R_world_contact", "f")})
     arrays.update({f"check_{k}": np.asarray(v) for k, v in chk._asdict().items()})
-    arrays.update({f"gfo_{k}": np.asarray(getattr(forces, k)) for k in ("f", "F", "F_push", "status")})
+    arrays.update({f"gfo_{k}": np.asarray(getattr(forces, k)) for k in ("f", "F", "F_push", "status", "unresisted",
+                                                                         "F_worst_push")})
     arrays.update({f"kkt_{k}": np.asarray(v) for k, v in kkt._asdict().items()})
     if res.history is not None:
         arrays.update({f"history_{k}": np.asarray(v) for k, v in res.history._asdict().items()})
@@ -205,7 +226,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         step in flight is then abandoned, not finished, and its chunks are recomputed on resume.
       devices: None (one device), "all", a device count N or a list of :class:`jax.Device`: the
         chunks are spread over a 1-D mesh of these devices, D chunks per step
-        (:mod:`graspjax.optimize.sharding`; several hosts after :func:`graspjax.initialize_distributed`).
+        (:mod:`graspjax.optimize.sharding`; several hosts after :func:`graspjax.optimize.sharding.initialize_distributed`).
         Never more devices than there are chunks to run (each device compiles its own program
         in "replicas" mode): with one chunk the sweep is a one-device sweep.
       sharding: "replicas" (default: the one-device program on every device -- bit-identical
@@ -342,7 +363,9 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         components[:, 0] = cat("gfo_F")
         components[:, 3] = np.where(prob.n_disturbances > 0, cat("gfo_F_push"), components_al[:, 3])
     objective = components @ np.asarray(prob.weights, np.float64)
-    best = int(np.argmin(np.where(feasible, objective, np.inf))) if feasible.any() else -1
+    unresisted = cat("gfo_unresisted")
+    order = rank_grasps(feasible, objective, unresisted)
+    best = int(order[0]) if order.size else -1
     R_c = cat("ev_R_world_contact")
     f = cat("gfo_f")
     hist, hist_len = None, None
@@ -359,7 +382,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         inner_iterations=cat("inner_iterations"), checks=checks, feasible=feasible, best=best, history=hist,
         history_length=hist_len, f_al=cat("ev_f"), objective_al=objective_al, components_al=components_al,
         gfo_status=gfo_status, forces_resolved=resolved, kkt_stationarity=kkt_s, kkt_complementarity=kkt_c,
-        kkt_tol=float(cfg.solver.kkt_tol), grasp_status=status,
+        kkt_tol=float(cfg.solver.kkt_tol), grasp_status=status, unresisted=unresisted,
+        F_worst_push=cat("gfo_F_worst_push"),
         timings={"setup_s": t_setup, "compile_s": t_compile, "solve_s": t_total - t_setup - t_compile, "total_s": t_total},
         complete=n_done == n, devices=tuple(str(d) for d in devs), sharding=mode,
     )

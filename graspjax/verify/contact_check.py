@@ -1,5 +1,5 @@
 """The MJX contact check of a whole sweep (:func:`apply_contact_check`): every restart's posture
-through :func:`graspjax.check_contacts` in one jitted batch; lanes that fail get the status
+through :func:`graspjax.verify.mjx_check.check_contacts` in one jitted batch; lanes that fail get the status
 "collision".
 """
 
@@ -12,13 +12,13 @@ import numpy as np
 
 from graspjax.optimize.problem import build_problem
 from graspjax.optimize.solve import float64
-from graspjax.optimize.sweep import GraspStatus, SweepResult
+from graspjax.optimize.sweep import GraspStatus, SweepResult, rank_grasps
 from graspjax.verify import mjx_check, mjx_model
 
 
 @float64
 def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
-    """Pass a sweep's grasps through the MJX contact check (:func:`graspjax.check_contacts`).
+    """Pass a sweep's grasps through the MJX contact check (:func:`graspjax.verify.mjx_check.check_contacts`).
 
     Every restart is checked (one jitted, vmapped call); feasible restarts that fail get the
     status COLLISION (``grasp_status``; ``contact_check["collision"]`` marks every restart that
@@ -51,7 +51,8 @@ def apply_contact_check(result: SweepResult, hand_mjx=None) -> SweepResult:
     feasible = np.asarray(result.feasible) & report.passed
     # the status partition: a feasible restart that collides becomes COLLISION (the others keep theirs)
     status = np.where(np.asarray(result.feasible) & collision, GraspStatus.COLLISION, result.grasp_status)
-    best = int(np.argmin(np.where(feasible, result.objective, np.inf))) if feasible.any() else -1
+    order = rank_grasps(feasible, result.objective, result.unresisted)
+    best = int(order[0]) if order.size else -1
     info = {"report": report, "collision": collision, "feasible_analytic": np.asarray(result.feasible),
             "analytic_pairs": [list(p) for p in hand_mjx.analytic_pairs],
             "timings": {"check_s": time.perf_counter() - t0}}

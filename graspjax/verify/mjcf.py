@@ -1,7 +1,7 @@
 """MuJoCo MJCF model of the hand, generated from the same :class:`HandModel` as the JAX code.
 
 The model (docs/model.md §3): a ``wrist`` body with a 6-DOF wrist (slides x, y, z, then hinges about
-z, y, x, so that R = Rz(γ) Ry(β) Rx(α) as in :func:`graspjax.rotation_xyz_fixed`) carrying the
+z, y, x, so that R = Rz(γ) Ry(β) Rx(α) as in :func:`graspjax.model.kinematics.rotation_xyz_fixed`) carrying the
 palm box; per finger four bodies ``{finger}_knuckle`` (joint 0, abduction), ``_proximal``
 (joint 1), ``_medial`` (joint 2) and ``_distal`` (joint 3), each placed by its modified-DH row
 and rotating about its body z axis; the 1:1 coupling q3 = q2 as a joint equality; capsule
