@@ -138,7 +138,7 @@ class ContactConfig:
 class ConstraintConfig:
     finger_gap: float = 0.016
     edge_contacts: bool = False
-    face_margin: float = 0.001
+    face_margin: float = 0.005
 
 
 @dataclasses.dataclass(frozen=True)
