@@ -6,7 +6,8 @@ different radii (``--counts``; radii evenly from 2 cm to 3.5 cm), under the thes
 problem (``al_solve(..., batched_data=True)``), so the program is the same for every count:
 it is compiled once, and what changes is only which radius each lane holds. The timed runs go
 round-robin over the rows (``--repeats`` rounds). Per count: median solve time, feasible grasps
-per second, median iterations, and per object its feasible fraction and best F. A batch runs
+per second, median iterations, and per object its feasible fraction and best F (the solver's own F:
+an upper bound of the exact-cone GFO optimum at its contacts, which is not re-solved here). A batch runs
 until its slowest lane stops, so the largest iteration count (``max_iterations``) sets its
 time. For reference the first row per problem is the ordinary one-object sweep path (one
 problem shared by all lanes, ``batched_data=False``), as ``scipy_baseline`` times it.
@@ -116,6 +117,7 @@ def main(argv=None) -> dict:
     if unknown:
         ap.error(f"--problems: unknown {unknown}; expected some of {sorted(PROBLEMS)}")
     payload = {"benchmark": "objects_scaling", "machine": machine_info(), "mode": "thesis", "args": vars(args),
+               "F": "the solver's own F per object (an upper bound of the GFO optimum at the contacts; not re-solved)",
                "problems": {}}
     name = f"objects_scaling_{jax.default_backend()}_{args.batch}"
     path = None
