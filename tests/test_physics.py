@@ -40,7 +40,7 @@ def grasp():
 
 def test_good_grasp_holds_and_missed_grasp_fails(grasp):
     hand, o, q, wrist = grasp
-    params = physics.PhysicsParams()
+    params = physics.PhysicsConfig()
     good = physics.validate_grasps(hand, gj.cylinder(o["radius"], o["height"]), o["mass"], q, wrist, params)
     assert good.success.tolist() == [True], (good.displacement, good.rotation)
     assert np.all(good.displacement < params.max_displacement)
@@ -83,7 +83,7 @@ def test_no_grasps_gives_an_empty_report(grasp):
     rep = physics.validate_grasps(hand, gj.cylinder(o["radius"], o["height"]), o["mass"], np.zeros((0, 15)),
                                   np.zeros((0, 6)))
     assert rep.displacement.shape == (0, 6) and rep.direction_ok.shape == (0, 6) and rep.success.shape == (0,)
-    summary = physics.physics_summary(rep, physics.PhysicsParams())
+    summary = physics.physics_summary(rep, physics.PhysicsConfig())
     assert summary["grasps"] == 0 and summary["success_rate"] is None
 
 
@@ -95,7 +95,7 @@ def test_a_diverging_simulation_is_unstable_not_a_drop(grasp):
 
     hand, o, q, wrist = grasp
     obj = gj.cylinder(o["radius"], o["height"])
-    params = physics.PhysicsParams()
+    params = physics.PhysicsConfig()
     stiff = dataclasses.replace(params, timestep=0.05, kp=1e5)
     rep = physics.validate_grasps(hand, obj, o["mass"], q, wrist, stiff)
     assert rep.unstable.tolist() == [True] and rep.success.tolist() == [False]
@@ -183,7 +183,7 @@ def test_internal_squeeze_barely_moves_the_object(grasp):
 
     hand, o, q, wrist = grasp
     obj = gj.cylinder(o["radius"], o["height"])
-    params = physics.PhysicsParams()
+    params = physics.PhysicsConfig()
     assert params.squeeze_mode == "internal"
     rep = physics.validate_grasps(hand, obj, o["mass"], q, wrist, params)
     assert rep.success.tolist() == [True] and rep.unstable.tolist() == [False]
@@ -209,3 +209,28 @@ def test_squeeze_and_solver_options_validated():
                                         "noslip_iterations": 0}})
     assert (cfg.physics.squeeze_mode, cfg.physics.squeeze_factor, cfg.physics.impratio,
             cfg.physics.noslip_iterations) == ("normal", 1.5, 1.0, 0)
+
+
+def test_named_protocols_and_engines():
+    """[physics] protocol = "dexgraspbench" simulates 0.1 kg with μ 0.6 / 0.02 torsional on every geom
+    (read back from the MuJoCo model); "graspjax" keeps the configured mass and the hand's 0.8 / 0.02;
+    engine "auto" is C on a CPU; bad names are rejected with the field named."""
+    import mujoco
+
+    hand, obj = gj.dlr_hit2(0.01), gj.cylinder(0.02, 0.1)
+    for name, mass, mu in (("graspjax", 0.2, 0.8), ("dexgraspbench", 0.1, 0.6)):
+        params = config_from_dict({"physics": {"protocol": name}}).physics
+        m = physics.protocol_mass(params, 0.2)
+        model = mujoco.MjModel.from_xml_string(physics.physics_model_xml(hand, obj, m,
+                                                                         friction=physics.protocol_friction(params)))
+        assert m == mass and model.body_mass[model.body("object").id] == mass
+        assert np.all(model.geom_friction[:, 0] == mu) and np.all(model.geom_friction[:, 1] == 0.02)
+        assert squeeze.simulation_friction(model) == mu
+        assert name in physics.physics_summary(physics.validate_grasps(hand, obj, 0.2, np.zeros((0, 15)),
+                                                                       np.zeros((0, 6)), params), params)["protocol"]
+    assert physics.resolve_engine("auto") == "c" and physics.resolve_engine("mjx") == "mjx"
+    with pytest.raises(ValueError, match="engine"):
+        physics.resolve_engine("warp")
+    for key, value in (("protocol", "bodex"), ("engine", "warp")):
+        with pytest.raises(ConfigError, match=f"physics.{key}"):
+            config_from_dict({"physics": {key: value}})

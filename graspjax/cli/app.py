@@ -7,7 +7,7 @@
     graspjax sweep [CONFIG.toml] [--restarts N] [--seed S] [--out DIR]
                                    batched random-restart grasp optimization (thesis ch. 4-6)
     graspjax improve DIR           sequential grasp improvement (ch. 7) from a sweep's best grasp
-    graspjax evaluate DIR          physics validation (C MuJoCo, six pushes) of a sweep's grasps
+    graspjax evaluate DIR          physics validation (C MuJoCo or MJX, six pushes) of a sweep's grasps
 
 Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback); options
 are never abbreviated (``--restart 5`` is an error, not ``--restarts 5``).
@@ -37,6 +37,7 @@ from graspjax.cli.grasp import (
 from graspjax.cli.outputs import _cmd_evaluate, _cmd_improve
 from graspjax.cli.sweep import _cmd_sweep, _setup_devices
 from graspjax.io.checkpoint import CheckpointNote
+from graspjax.io.config import PHYSICS_ENGINES, PHYSICS_PROTOCOLS
 from graspjax.model.hand import dlr_hit2
 from graspjax.verify.mjcf import write_hand_mjcf
 
@@ -136,6 +137,12 @@ def _parser() -> argparse.ArgumentParser:
                         "table); results go into DIR/summary.json")
     ev.add_argument("dir", help="a directory written by graspjax sweep")
     ev.add_argument("--all", action="store_true", help="simulate every restart, not only the analytically feasible ones")
+    ev.add_argument("--engine", choices=PHYSICS_ENGINES, default=None,
+                    help="physics engine: c (C MuJoCo, all cores), mjx (MuJoCo's JAX engine, batched on the GPU) or "
+                    "auto (mjx on a GPU, else c); default: the sweep's [physics] engine")
+    ev.add_argument("--protocol", choices=tuple(PHYSICS_PROTOCOLS), default=None,
+                    help="graspjax (the configured mass, μ 0.8) or dexgraspbench (0.1 kg, μ 0.6 and 0.02 torsional, "
+                    "as published benchmarks); default: the sweep's [physics] protocol")
     mj = sub.add_parser("mjcf", help="write the hand's MJCF model")
     mj.add_argument("--out", required=True, help="output path (.xml)")
     mj.add_argument("--fingertip-radius", type=float, default=0.0)

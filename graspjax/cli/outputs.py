@@ -5,9 +5,12 @@ grasps. Each locks the directory while it writes there (:class:`graspjax.cli.out
 
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import sys
+import time
 
+import jax
 import numpy as np
 
 from graspjax.cli.grasp import UsageError
@@ -144,14 +147,26 @@ def _evaluate(args, d: pathlib.Path) -> int:
     selected = np.arange(len(feasible_analytic)) if args.all else np.flatnonzero(feasible_analytic)
     if selected.size == 0:
         raise UsageError(f"{d}: no analytically feasible grasp to simulate (use --all to simulate every restart)")
-    print(f"graspjax evaluate: simulating {selected.size} grasps x 6 pushes in C MuJoCo", file=sys.stderr)
-    rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, grasps["q"][selected], grasps["wrist"][selected],
-                                  cfg.physics)
+    params = cfg.physics
+    if getattr(args, "protocol", None):
+        params = dataclasses.replace(params, protocol=args.protocol)
+    engine = physics.resolve_engine(getattr(args, "engine", None) or params.engine)
+    mass = physics.protocol_mass(params, cfg.object.mass)
+    print(f"graspjax evaluate: simulating {selected.size} grasps x 6 pushes in "
+          f"{'C MuJoCo' if engine == 'c' else 'MJX on ' + jax.default_backend()} ({params.protocol} protocol)",
+          file=sys.stderr)
+    t0 = time.perf_counter()
+    rep = physics.validate_grasps(prob.hand, prob.obj, mass, grasps["q"][selected], grasps["wrist"][selected],
+                                  params, engine=engine)
+    wall = time.perf_counter() - t0
     # best first, positions in `selected`: as the sweep ranks (graspjax.optimize.sweep.rank_grasps); an
     # output written before grasps.npz had "unresisted" ranks by objective alone
     unresisted = grasps["unresisted"][selected] if "unresisted" in grasps else np.zeros(selected.size, int)
     order = rank_grasps(np.ones(selected.size, bool), grasps["objective"][selected], unresisted)
-    block = physics.physics_summary(rep, cfg.physics, order=order)
+    block = physics.physics_summary(rep, params, order=order)
+    block["engine"], block["object_mass_kg"] = engine, mass
+    block["validated_grasps_per_s"] = {"value": selected.size / wall, "wall_s": wall, "grasps": int(selected.size),
+                                       "includes": "model build, squeeze targets and compilation (this call)"}
     block["selection"] = "every restart" if args.all else "analytically feasible restarts"
     block["restarts"] = selected
     if passed is not None:

@@ -196,6 +196,14 @@ class ContactCheckConfig:
             raise ConfigError(f"{where}.unsupported: must be 'analytic' or 'raise', got {self.unsupported!r}")
 
 
+# the named physics protocols: (object mass [kg] or None = the configured one, (μ tangential,
+# torsional [m], rolling [m]) or None = the hand model's) -- docs/checks-and-physics.md
+PHYSICS_PROTOCOLS = {"graspjax": (None, None), "dexgraspbench": (0.1, (0.6, 0.02, 0.0001))}
+
+
+PHYSICS_ENGINES = ("auto", "c", "mjx")
+
+
 @dataclasses.dataclass(frozen=True)
 class PhysicsConfig:
     """Parameters of the protocol (the ``[physics]`` table of a sweep configuration).
@@ -224,7 +232,13 @@ class PhysicsConfig:
       noslip_iterations: iterations of MuJoCo's no-slip solver after the main one (0: off);
         DexGraspBench uses 2.
       threads: rollout threads (0: the machine's CPU count).
-      best_k: also report the pass rates of the k best grasps (by objective).
+      best_k: also report the pass rates of the k best grasps (ranked as the sweep ranks).
+      protocol: "graspjax" (default: the object's configured mass, the hand model's friction μ 0.8
+        and 0.02 N m torsional) or "dexgraspbench" (the DexGraspBench/BODex protocol: object mass
+        0.1 kg, μ 0.6 tangential and 0.02 torsional on every geom; the same six pushes, 5 cm and
+        15°), so that success rates compare with published ones (docs/checks-and-physics.md).
+      engine: "auto" (default: "mjx" when JAX's default device is a GPU, else "c"), "c" (C MuJoCo,
+        multi-threaded rollouts) or "mjx" (MuJoCo's JAX engine, all grasps × pushes batched).
     """
 
     squeeze_mode: str = "internal"
@@ -241,6 +255,8 @@ class PhysicsConfig:
     noslip_iterations: int = 2
     threads: int = 0
     best_k: int = 10
+    protocol: str = "graspjax"
+    engine: str = "auto"
 
     def validate(self, where: str = "physics") -> None:
         """Raise :class:`ConfigError` naming ``where.key`` for an impossible value."""
@@ -270,6 +286,12 @@ class PhysicsConfig:
             raise ConfigError(f"{where}.threads: must be >= 0, got {self.threads!r}")
         if self.best_k < 1:
             raise ConfigError(f"{where}.best_k: must be >= 1, got {self.best_k!r}")
+        if self.protocol not in PHYSICS_PROTOCOLS:
+            raise ConfigError(f"{where}.protocol: must be one of {', '.join(map(repr, PHYSICS_PROTOCOLS))}, "
+                              f"got {self.protocol!r}")
+        if self.engine not in PHYSICS_ENGINES:
+            raise ConfigError(f"{where}.engine: must be one of {', '.join(map(repr, PHYSICS_ENGINES))} "
+                              f"(auto: mjx on a GPU, else c), got {self.engine!r}")
 
 
 @dataclasses.dataclass(frozen=True)

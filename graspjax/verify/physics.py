@@ -79,16 +79,28 @@ The squeeze's targets and internal forces are in :mod:`graspjax.verify.squeeze`.
 from __future__ import annotations
 
 import os
-import xml.etree.ElementTree as ET
-from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from graspjax.io.config import PhysicsConfig
 from graspjax.model.hand import HandModel
-from graspjax.model.kinematics import rotation_xyz_fixed
-from graspjax.verify.mjcf import finger_joint_names, hand_mjcf, object_geom_attributes
+from graspjax.verify.mjcf import finger_joint_names
+from graspjax.verify.mjx_physics import validate_grasps_mjx
+from graspjax.verify.physics_model import (
+    DIRECTIONS,
+    PhysicsReport,
+    _deepest_penetration,
+    _quat,
+    _R_world_geom,
+    _R_world_wrist,
+    _rotation_angle,
+    physics_model_xml,
+    protocol_friction,
+    protocol_mass,
+    resolve_engine,
+    speed_bound,
+)
 from graspjax.verify.squeeze import (
     _DIRECTION_VECTORS,
     internal_squeeze,
@@ -96,127 +108,23 @@ from graspjax.verify.squeeze import (
     squeeze_targets,
 )
 
-__all__ = ["PhysicsParams", "PhysicsReport", "DIRECTIONS", "physics_model_xml", "validate_grasps", "physics_summary",
+__all__ = ["PhysicsReport", "DIRECTIONS", "physics_model_xml", "validate_grasps", "physics_summary", "resolve_engine",
+           "protocol_mass", "protocol_friction",
            "speed_bound"]
 
-DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 _SEGMENT_STEPS = 250  # steps per rollout call (bounds the state buffer)
 
 
-PhysicsParams = PhysicsConfig  # the [physics] table of a sweep configuration
 
 
-class PhysicsReport(NamedTuple):
-    """Outcome of :func:`validate_grasps` (NumPy arrays, leading axis = grasp).
-
-    Attributes:
-      displacement: (B, 6) [m] movement of the object's centre at the end of each push
-        (directions :data:`DIRECTIONS`), from its initial pose.
-      rotation: (B, 6) [rad] rotation angle of the object at the end of each push.
-      direction_ok: (B, 6) bool: displacement < max_displacement and rotation < max_rotation.
-      success: (B,) bool: all six pushes held.
-      squeeze_displacement: (B,) [m] movement of the object during the squeeze alone.
-      initial_penetration: (B,) [m] deepest contact penetration in the initial posture (C
-        MuJoCo ``mj_collision``, any pair, >= 0).
-      squeeze_penetration: (B,) [m] deepest contact penetration at the end of the squeeze.
-      max_speed: (B, 6) [m/s] the object's largest speed over the squeeze and each push.
-      unstable: (B,) bool: the simulation diverged in the squeeze or a push -- a non-finite state,
-        a speed above :func:`speed_bound` (more than the push and the servos can give it) or a
-        jump of the object between two steps (MuJoCo's reset after a bad acceleration). Such a
-        grasp is neither held nor dropped: its ``success`` is False and the summary counts it
-        as "unstable".
-      timings: dict of seconds.
-      squeeze_force: (B, nf) [N] normal force of each fingertip on the object at the end of the
-        squeeze, read from C MuJoCo (``mj_contactForce``; 0 for a fingertip not touching, and
-        everywhere for a hand without fingertip spheres).
-      squeeze_friction_use: (B,) max over the touching fingertips of |f_t| / (μ f_n) at the end of
-        the squeeze (1: on the cone's edge, slipping).
-      internal_force: (B, 3 nf) [N] the commanded f_int of the internal squeeze, contact frames
-        (n, t, o) per finger; None for the normal squeeze.
-      unresisted: (B, 6) bool: pushes for which the GFO finds no forces in the cones (internal
-        squeeze; None for the normal one).
-      squeeze_clipped: (B,) bool: a servo target of the internal squeeze was clipped at a joint
-        limit (None for the normal squeeze).
-    """
-
-    displacement: np.ndarray
-    rotation: np.ndarray
-    direction_ok: np.ndarray
-    success: np.ndarray
-    squeeze_displacement: np.ndarray
-    initial_penetration: np.ndarray
-    squeeze_penetration: np.ndarray
-    timings: dict
-    max_speed: np.ndarray = None
-    unstable: np.ndarray = None
-    squeeze_force: np.ndarray = None
-    squeeze_friction_use: np.ndarray = None
-    internal_force: np.ndarray = None
-    unresisted: np.ndarray = None
-    squeeze_clipped: np.ndarray = None
 
 
-def speed_bound(params: PhysicsParams) -> float:
-    """[m/s] the largest object speed a stable simulation can show: twice what the push alone gives
-    a free object in a whole trial (force_accel x force_time), plus 1 m/s for the servos."""
-    return 2.0 * params.force_accel * (params.force_time + params.squeeze_time) + 1.0
 
 
-def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None,
-                      impratio: float = 1.0, noslip_iterations: int = 0) -> str:
-    """MJCF of the validation scene (module docstring): the hand welded at the origin of the
-    wrist frame, gravity off, elliptic friction cones (the optimizer's Coulomb cones, docs/model.md §4;
-    MuJoCo's default pyramidal approximation lets grasps slip that the exact cone holds), the
-    servo gain ``kp`` (default: the MJCF's), MuJoCo's ``impratio`` and ``noslip_iterations``
-    (defaults: MuJoCo's, 1 and 0; :func:`validate_grasps` passes the ``[physics]`` table's), and a
-    free body ``object`` with a geom ``object`` of the given mass.
-
-    The object's pose is set per grasp through its free joint ``object_free`` (qpos).
-    """
-    if not (np.isfinite(mass) and mass > 0):
-        raise ValueError(f"mass: must be finite and > 0, got {mass!r}")
-    root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_physics"))
-    option = root.find("option")
-    option.set("gravity", "0 0 0")
-    option.set("timestep", repr(float(timestep)))
-    option.set("cone", "elliptic")
-    option.set("impratio", repr(float(impratio)))
-    option.set("noslip_iterations", str(int(noslip_iterations)))
-    if kp is not None:
-        for servo in root.iter("position"):
-            servo.set("kp", repr(float(kp)))
-    wrist = root.find(".//body[@name='wrist']")
-    for joint in list(wrist.findall("joint")):
-        wrist.remove(joint)
-    attrs = object_geom_attributes(obj)
-    attrs.pop("pos"), attrs.pop("quat")
-    world = root.find("worldbody")
-    body = ET.SubElement(world, "body", name="object", pos="0 0 0")
-    ET.SubElement(body, "freejoint", name="object_free")
-    ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def _R_world_wrist(wrist: np.ndarray) -> np.ndarray:
-    import jax
-
-    with jax.enable_x64(True):  # float64 whatever the caller's jax_enable_x64
-        return np.asarray(rotation_xyz_fixed(np.asarray(wrist, np.float64)[..., 3:]), np.float64)
 
 
-def _quat(R: np.ndarray) -> np.ndarray:
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
-    return quat
-
-
-def _R_world_geom(obj) -> np.ndarray:
-    attrs = object_geom_attributes(obj)
-    quat = np.array([float(v) for v in attrs["quat"].split()])
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, quat)
-    return R.reshape(3, 3)
 
 
 def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geom: int, mu: float):
@@ -240,38 +148,39 @@ def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geom: int, mu: flo
     return fn, use
 
 
-def _rotation_angle(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
-    """Angle [rad] of the rotation between unit quaternions (..., 4)."""
-    dot = np.abs(np.sum(quat_a * quat_b, axis=-1))
-    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
 
 
-def _deepest_penetration(model, data) -> float:
-    mujoco.mj_forward(model, data)
-    depths = [-c.dist for c in data.contact[: data.ncon]]
-    return float(max([0.0] + depths))
 
 
-def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsParams = PhysicsParams(), *,
-                    p_world_contact=None, R_world_contact=None) -> PhysicsReport:
+def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsConfig = PhysicsConfig(), *,
+                    p_world_contact=None, R_world_contact=None, engine: str = "c",
+                    batch: int | None = None) -> PhysicsReport:
     """Simulate every grasp in C MuJoCo with the six-push protocol (module docstring).
 
     Args:
       hand: the hand model (fingertip spheres as in the sweep).
       obj: the object (its pose p_world_object, R_world_object and size); mass: [kg].
       q: (B, 15) grasp joint angles [rad]; wrist: (B, 6) wrist poses (x, y, z, α, β, γ).
-      params: :class:`PhysicsParams`.
+      params: :class:`PhysicsConfig`.
       p_world_contact, R_world_contact: optional (B, nf, 3) contact points [m] and (B, nf, 3, 3)
         contact frames of the grasps (a sweep's ``grasps.npz``) for the internal squeeze; by
         default they come from the fingertips and the surface normals (:func:`internal_squeeze`).
+      engine: "c" (default: C MuJoCo, ``mujoco.rollout``), "mjx" (MuJoCo's JAX engine, batched
+        on JAX's device: :func:`graspjax.verify.mjx_physics.validate_grasps_mjx`; docs/checks-and-physics.md,
+        "Engines: C MuJoCo and MJX") or "auto" ("mjx" when JAX's default backend is a GPU, else "c").
+      batch: ["mjx" only] worlds simulated at a time (memory bound); ignored by the C engine.
     Returns:
       :class:`PhysicsReport`; with B = 0 grasps, one of empty arrays (nothing is simulated).
     Raises:
-      ValueError naming the argument for wrong shapes or NaN/inf.
+      ValueError naming the argument for wrong shapes or NaN/inf, or an unknown ``engine``.
     """
     import time
 
     from mujoco import rollout
+
+    if resolve_engine(engine) == "mjx":  # "auto" (the [physics] table's default): MJX on a GPU, else C
+        return validate_grasps_mjx(hand, obj, mass, q, wrist, params, p_world_contact=p_world_contact,
+                                   R_world_contact=R_world_contact, batch=batch)
 
     params.validate("params")
     q = np.asarray(q, np.float64)
@@ -297,9 +206,11 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
                              per_push.copy(), per_grasp.astype(bool), np.zeros((0, hand.n_fingers)), per_grasp.copy(),
                              np.zeros((0, 3 * hand.n_fingers)) if internal else None,
                              per_push.astype(bool) if internal else None, per_grasp.astype(bool) if internal else None)
+    mass = protocol_mass(params, mass)
     model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp,
                                                              impratio=params.impratio,
-                                                             noslip_iterations=params.noslip_iterations))
+                                                             noslip_iterations=params.noslip_iterations,
+                                                             friction=protocol_friction(params)))
     datas = [mujoco.MjData(model) for _ in range(threads)]
     data = datas[0]
     body = model.body("object").id
@@ -411,7 +322,7 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
                          squeeze_force, squeeze_use, internal_force, unresisted, clipped)
 
 
-def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) -> dict:
+def physics_summary(report: PhysicsReport, params: PhysicsConfig, order=None) -> dict:
     """JSON-ready summary: success rate, failures per direction, penetration statistics.
 
     Args:
@@ -423,14 +334,23 @@ def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) ->
                    "pushes' exact-cone GFO, G f_int = 0")
     else:
         squeeze = f"normal: fingertips {params.squeeze} m along the inward normal"
+    mjx = report.timings.get("engine") == "mjx"
+    noslip = "no no-slip solver (MJX has none)" if mjx else f"{params.noslip_iterations} no-slip iterations"
+    friction = protocol_friction(params)
     out = {
-        "protocol": (f"gravity off; force m x {params.force_accel} m/s² along ±x, ±y, ±z of the world frame, "
-                     f"{params.force_time} s each after a {params.squeeze_time} s squeeze ({squeeze}; servo kp "
-                     f"{params.kp} N m/rad, elliptic cones, impratio {params.impratio:g}, {params.noslip_iterations} no-slip "
-                     "iterations); success: "
+        "protocol_name": params.protocol,
+        "protocol": (f"{params.protocol}: gravity off; force m x {params.force_accel} m/s² along ±x, ±y, ±z of the "
+                     f"world frame, {params.force_time} s each after a {params.squeeze_time} s squeeze ({squeeze}; "
+                     f"servo kp {params.kp} N m/rad, elliptic cones, impratio {params.impratio:g}, {noslip}; friction "
+                     + ("the hand model's, 0.8 tangential, 0.02 torsional" if friction is None else
+                        f"{friction[0]:g} tangential, {friction[1]:g} torsional on every geom")
+                     + (", object mass the configuration's" if protocol_mass(params, 1.0) == 1.0 else
+                        f", object mass {protocol_mass(params, 1.0):g} kg") + "); success: "
                      f"object moves < {params.max_displacement} m and turns < {np.rad2deg(params.max_rotation):.1f}° "
                      "in all six (DexGraspBench/BODex)"),
-        "simulator": f"C MuJoCo {mujoco.__version__}, mujoco.rollout ({report.timings['threads']} threads)",
+        "simulator": (f"MJX (mujoco-mjx {mujoco.__version__}, JAX), {report.timings.get('batch')} worlds a batch, "
+                      f"{report.timings.get('dtype')}" if mjx else
+                      f"C MuJoCo {mujoco.__version__}, mujoco.rollout ({report.timings['threads']} threads)"),
         "grasps": n,
         "success": int(report.success.sum()),
         # each grasp in exactly one: held (all six pushes), dropped (a push moved or turned it too
@@ -463,7 +383,7 @@ def physics_summary(report: PhysicsReport, params: PhysicsParams, order=None) ->
     return out
 
 
-def _squeeze_summary(report: PhysicsReport, params: PhysicsParams) -> dict:
+def _squeeze_summary(report: PhysicsReport, params: PhysicsConfig) -> dict:
     """The squeeze block of :func:`physics_summary`: mode, the object's movement in the squeeze,
     the fingertip forces it produced in MuJoCo and, for the internal squeeze, the commanded ones."""
     n = int(report.success.shape[0])

@@ -1,0 +1,185 @@
+"""The physics test's scene, report and protocol settings, shared by both engines: the C validator
+(:mod:`graspjax.verify.physics`) and the MJX one (:mod:`graspjax.verify.mjx_physics`).
+
+The protocol is described in :mod:`graspjax.verify.physics` and docs/checks-and-physics.md. Named
+protocols (``[physics] protocol``): "graspjax" (the configured object mass, the hand model's
+friction μ 0.8 and 0.02 m torsional) and "dexgraspbench" (the DexGraspBench/BODex settings: object
+mass 0.1 kg, μ 0.6 tangential and 0.02 torsional on every geom, elliptic cones, the same six pushes
+and 5 cm / 15° thresholds); :func:`protocol_mass` and :func:`protocol_friction` read them.
+
+SI units, radians; frames in names (``R_world_wrist``).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from graspjax.io.config import PHYSICS_PROTOCOLS, PhysicsConfig
+from graspjax.model.hand import HandModel
+from graspjax.model.kinematics import rotation_xyz_fixed
+from graspjax.verify.mjcf import hand_mjcf, object_geom_attributes
+
+__all__ = ["DIRECTIONS", "PhysicsReport", "speed_bound", "physics_model_xml", "protocol_mass", "protocol_friction",
+           "resolve_engine"]
+
+DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
+
+
+def protocol_mass(params: PhysicsConfig, mass: float) -> float:
+    """[kg] the object mass the protocol simulates: ``mass`` (the configuration's) or the named
+    protocol's own (DexGraspBench: 0.1 kg)."""
+    fixed = PHYSICS_PROTOCOLS[params.protocol][0]
+    return float(mass if fixed is None else fixed)
+
+
+def protocol_friction(params: PhysicsConfig) -> tuple[float, float, float] | None:
+    """MuJoCo friction (tangential, torsional [m], rolling [m]) of every geom under the named
+    protocol, or None for the hand model's own (graspjax: 0.8, 0.02, 0.0001)."""
+    return PHYSICS_PROTOCOLS[params.protocol][1]
+
+
+def resolve_engine(engine: str) -> str:
+    """"c" or "mjx" for an ``engine`` setting: "auto" is "mjx" when JAX's default backend is a GPU,
+    else "c" (C MuJoCo's multi-threaded rollouts beat MJX on a CPU by far)."""
+    if engine == "auto":
+        import jax
+
+        return "mjx" if jax.default_backend() == "gpu" else "c"
+    if engine not in ("c", "mjx"):
+        raise ValueError(f"engine: must be 'c' (C MuJoCo), 'mjx' (MuJoCo's JAX engine) or 'auto', got {engine!r}")
+    return engine
+
+
+class PhysicsReport(NamedTuple):
+    """Outcome of :func:`validate_grasps` (NumPy arrays, leading axis = grasp).
+
+    Attributes:
+      displacement: (B, 6) [m] movement of the object's centre at the end of each push
+        (directions :data:`DIRECTIONS`), from its initial pose.
+      rotation: (B, 6) [rad] rotation angle of the object at the end of each push.
+      direction_ok: (B, 6) bool: displacement < max_displacement and rotation < max_rotation.
+      success: (B,) bool: all six pushes held.
+      squeeze_displacement: (B,) [m] movement of the object during the squeeze alone.
+      initial_penetration: (B,) [m] deepest contact penetration in the initial posture (C
+        MuJoCo ``mj_collision``, any pair, >= 0).
+      squeeze_penetration: (B,) [m] deepest contact penetration at the end of the squeeze.
+      max_speed: (B, 6) [m/s] the object's largest speed over the squeeze and each push.
+      unstable: (B,) bool: the simulation diverged in the squeeze or a push -- a non-finite state,
+        a speed above :func:`speed_bound` (more than the push and the servos can give it) or a
+        jump of the object between two steps (MuJoCo's reset after a bad acceleration). Such a
+        grasp is neither held nor dropped: its ``success`` is False and the summary counts it
+        as "unstable".
+      timings: dict of seconds.
+      squeeze_force: (B, nf) [N] normal force of each fingertip on the object at the end of the
+        squeeze, read from C MuJoCo (``mj_contactForce``; 0 for a fingertip not touching, and
+        everywhere for a hand without fingertip spheres).
+      squeeze_friction_use: (B,) max over the touching fingertips of |f_t| / (μ f_n) at the end of
+        the squeeze (1: on the cone's edge, slipping).
+      internal_force: (B, 3 nf) [N] the commanded f_int of the internal squeeze, contact frames
+        (n, t, o) per finger; None for the normal squeeze.
+      unresisted: (B, 6) bool: pushes for which the GFO finds no forces in the cones (internal
+        squeeze; None for the normal one).
+      squeeze_clipped: (B,) bool: a servo target of the internal squeeze was clipped at a joint
+        limit (None for the normal squeeze).
+    """
+
+    displacement: np.ndarray
+    rotation: np.ndarray
+    direction_ok: np.ndarray
+    success: np.ndarray
+    squeeze_displacement: np.ndarray
+    initial_penetration: np.ndarray
+    squeeze_penetration: np.ndarray
+    timings: dict
+    max_speed: np.ndarray = None
+    unstable: np.ndarray = None
+    squeeze_force: np.ndarray = None
+    squeeze_friction_use: np.ndarray = None
+    internal_force: np.ndarray = None
+    unresisted: np.ndarray = None
+    squeeze_clipped: np.ndarray = None
+
+
+def speed_bound(params: PhysicsConfig) -> float:
+    """[m/s] the largest object speed a stable simulation can show: twice what the push alone gives
+    a free object in a whole trial (force_accel x force_time), plus 1 m/s for the servos."""
+    return 2.0 * params.force_accel * (params.force_time + params.squeeze_time) + 1.0
+
+
+def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None,
+                      impratio: float = 1.0, noslip_iterations: int = 0, friction=None) -> str:
+    """MJCF of the validation scene (module docstring): the hand welded at the origin of the
+    wrist frame, gravity off, elliptic friction cones (the optimizer's Coulomb cones, docs/model.md §4;
+    MuJoCo's default pyramidal approximation lets grasps slip that the exact cone holds), the
+    servo gain ``kp`` (default: the MJCF's), MuJoCo's ``impratio`` and ``noslip_iterations``
+    (defaults: MuJoCo's, 1 and 0; :func:`validate_grasps` passes the ``[physics]`` table's), and a
+    free body ``object`` with a geom ``object`` of the given mass. ``friction`` (tangential,
+    torsional [m], rolling [m]; default None: the hand model's, 0.8 0.02 0.0001) sets every geom's,
+    the object's included (:func:`protocol_friction`).
+
+    The object's pose is set per grasp through its free joint ``object_free`` (qpos).
+    """
+    if not (np.isfinite(mass) and mass > 0):
+        raise ValueError(f"mass: must be finite and > 0, got {mass!r}")
+    root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_physics"))
+    option = root.find("option")
+    option.set("gravity", "0 0 0")
+    option.set("timestep", repr(float(timestep)))
+    option.set("cone", "elliptic")
+    option.set("impratio", repr(float(impratio)))
+    option.set("noslip_iterations", str(int(noslip_iterations)))
+    if kp is not None:
+        for servo in root.iter("position"):
+            servo.set("kp", repr(float(kp)))
+    wrist = root.find(".//body[@name='wrist']")
+    for joint in list(wrist.findall("joint")):
+        wrist.remove(joint)
+    attrs = object_geom_attributes(obj)
+    attrs.pop("pos"), attrs.pop("quat")
+    world = root.find("worldbody")
+    body = ET.SubElement(world, "body", name="object", pos="0 0 0")
+    ET.SubElement(body, "freejoint", name="object_free")
+    ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
+    if friction is not None:  # MuJoCo takes the larger friction of a pair's geoms: set every one
+        value = " ".join(repr(float(v)) for v in friction)
+        for geom in root.iter("geom"):
+            geom.set("friction", value)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def _R_world_wrist(wrist: np.ndarray) -> np.ndarray:
+    import jax
+
+    with jax.enable_x64(True):  # float64 whatever the caller's jax_enable_x64
+        return np.asarray(rotation_xyz_fixed(np.asarray(wrist, np.float64)[..., 3:]), np.float64)
+
+
+def _quat(R: np.ndarray) -> np.ndarray:
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(R, dtype=np.float64).reshape(9))
+    return quat
+
+
+def _R_world_geom(obj) -> np.ndarray:
+    attrs = object_geom_attributes(obj)
+    quat = np.array([float(v) for v in attrs["quat"].split()])
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, quat)
+    return R.reshape(3, 3)
+
+
+def _rotation_angle(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """Angle [rad] of the rotation between unit quaternions (..., 4)."""
+    dot = np.abs(np.sum(quat_a * quat_b, axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def _deepest_penetration(model, data) -> float:
+    mujoco.mj_forward(model, data)
+    depths = [-c.dist for c in data.contact[: data.ncon]]
+    return float(max([0.0] + depths))
