@@ -14,8 +14,9 @@ solvers         ``solvers.augmented_lagrangian``, ``solvers.socp``,
 optimize        ``optimize.problem``, ``.formulations``, ``.starts``,    ch. 4-7
                 ``.checks``, ``.solve``, ``.sweep``, ``.sharding``,
                 ``.improvement``
-verify          ``verify.mjcf``, ``verify.mjx_check``,
-                ``verify.contact_check``, ``verify.physics``
+verify          ``verify.mjcf``, ``verify.mjx_model``, ``verify.mjx_check``,
+                ``verify.contact_check``, ``verify.physics``, ``verify.mjx_physics``,
+                ``verify.physics_model``, ``verify.squeeze``
 io              ``io.files`` (leaf), ``io.config``, ``io.checkpoint``,
                 ``io.results``, ``io.plots``, ``io.trace_cache``
 cli             ``cli.app`` and one module per group of commands
