@@ -68,6 +68,8 @@ from graspjax.verify.physics_model import (
     _R_world_geom,
     _R_world_wrist,
     _rotation_angle,
+    check_postures,
+    empty_report,
     physics_model_xml,
     protocol_friction,
     protocol_mass,
@@ -202,32 +204,15 @@ def _simulate_batch(m, d0, qpos, qvel, warm, ctrl, xfrc, nsteps, *, tables_key):
 
 
 def _check_inputs(hand, q, wrist, batch):
-    q = np.asarray(q, np.float64)
-    wrist = np.asarray(wrist, np.float64)
-    if q.ndim == 1:
-        q, wrist = q[None], wrist[None]
-    if q.ndim != 2 or q.shape[1] != hand.n_q:
-        raise ValueError(f"q: expected shape (B, {hand.n_q}), got {q.shape}")
-    if wrist.shape != (q.shape[0], 6):
-        raise ValueError(f"wrist: expected shape ({q.shape[0]}, 6), got {wrist.shape}")
-    for name, x in (("q", q), ("wrist", wrist)):
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"{name}: contains NaN or inf")
+    q, wrist = check_postures(hand, q, wrist)
     if batch is not None and not (isinstance(batch, (int, np.integer)) and batch >= 1):
         raise ValueError(f"batch: must be an integer >= 1 (worlds per chunk), got {batch!r}")
     return q, wrist
 
 
 def _empty_report(hand, params):
-    per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
-    internal = params.squeeze_mode == "internal"
-    return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
-                         per_grasp.copy(), per_grasp.copy(),
-                         {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "engine": "mjx",
-                          "batch": 0, "compile_s": 0.0, "dtype": str(jnp.zeros(()).dtype)},
-                         per_push.copy(), per_grasp.astype(bool), np.zeros((0, hand.n_fingers)), per_grasp.copy(),
-                         np.zeros((0, 3 * hand.n_fingers)) if internal else None,
-                         per_push.astype(bool) if internal else None, per_grasp.astype(bool) if internal else None)
+    return empty_report(hand, params, {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "engine": "mjx",
+                                       "batch": 0, "compile_s": 0.0, "dtype": str(jnp.zeros(()).dtype)})
 
 
 def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsConfig = PhysicsConfig(), *,

@@ -95,6 +95,8 @@ from graspjax.verify.physics_model import (
     _R_world_geom,
     _R_world_wrist,
     _rotation_angle,
+    check_postures,
+    empty_report,
     physics_model_xml,
     protocol_friction,
     protocol_mass,
@@ -183,29 +185,13 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
                                    R_world_contact=R_world_contact, batch=batch)
 
     params.validate("params")
-    q = np.asarray(q, np.float64)
-    wrist = np.asarray(wrist, np.float64)
-    if q.ndim == 1:
-        q, wrist = q[None], wrist[None]
-    if q.ndim != 2 or q.shape[1] != hand.n_q:
-        raise ValueError(f"q: expected shape (B, {hand.n_q}), got {q.shape}")
-    if wrist.shape != (q.shape[0], 6):
-        raise ValueError(f"wrist: expected shape ({q.shape[0]}, 6), got {wrist.shape}")
-    for name, x in (("q", q), ("wrist", wrist)):
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f"{name}: contains NaN or inf")
+    q, wrist = check_postures(hand, q, wrist)
     t0 = time.perf_counter()
     n = q.shape[0]
     threads = params.threads or os.cpu_count() or 1
     if n == 0:  # e.g. res.q[res.feasible] of a sweep with none feasible: mujoco.rollout segfaults on 0 rollouts
-        per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
-        internal = params.squeeze_mode == "internal"
-        return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
-                             per_grasp.copy(), per_grasp.copy(),
-                             {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0, "threads": threads},
-                             per_push.copy(), per_grasp.astype(bool), np.zeros((0, hand.n_fingers)), per_grasp.copy(),
-                             np.zeros((0, 3 * hand.n_fingers)) if internal else None,
-                             per_push.astype(bool) if internal else None, per_grasp.astype(bool) if internal else None)
+        return empty_report(hand, params, {"setup_s": 0.0, "simulate_s": 0.0, "total_s": 0.0, "steps": 0,
+                                           "threads": threads})
     mass = protocol_mass(params, mass)
     model = mujoco.MjModel.from_xml_string(physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp,
                                                              impratio=params.impratio,

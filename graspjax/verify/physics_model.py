@@ -24,9 +24,37 @@ from graspjax.model.kinematics import rotation_xyz_fixed
 from graspjax.verify.mjcf import hand_mjcf, object_geom_attributes
 
 __all__ = ["DIRECTIONS", "PhysicsReport", "speed_bound", "physics_model_xml", "protocol_mass", "protocol_friction",
-           "resolve_engine"]
+           "resolve_engine", "check_postures", "empty_report"]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
+
+
+def check_postures(hand: HandModel, q, wrist) -> tuple[np.ndarray, np.ndarray]:
+    """(q (B, nq), wrist (B, 6)) as float64 arrays, one grasp promoted to a batch of one; ValueError
+    naming the argument for a wrong shape or NaN/inf (host side, before anything is built)."""
+    q = np.asarray(q, np.float64)
+    wrist = np.asarray(wrist, np.float64)
+    if q.ndim == 1:
+        q, wrist = q[None], wrist[None]
+    if q.ndim != 2 or q.shape[1] != hand.n_q:
+        raise ValueError(f"q: expected shape (B, {hand.n_q}), got {q.shape}")
+    if wrist.shape != (q.shape[0], 6):
+        raise ValueError(f"wrist: expected shape ({q.shape[0]}, 6), got {wrist.shape}")
+    for name, x in (("q", q), ("wrist", wrist)):
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name}: contains NaN or inf")
+    return q, wrist
+
+
+def empty_report(hand: HandModel, params: PhysicsConfig, timings: dict) -> "PhysicsReport":
+    """The :class:`PhysicsReport` of zero grasps (empty arrays of the right shapes; nothing simulated)."""
+    per_push, per_grasp = np.zeros((0, 6)), np.zeros((0,))
+    internal = params.squeeze_mode == "internal"
+    return PhysicsReport(per_push, per_push.copy(), per_push.astype(bool), per_grasp.astype(bool), per_grasp,
+                         per_grasp.copy(), per_grasp.copy(), timings,
+                         per_push.copy(), per_grasp.astype(bool), np.zeros((0, hand.n_fingers)), per_grasp.copy(),
+                         np.zeros((0, 3 * hand.n_fingers)) if internal else None,
+                         per_push.astype(bool) if internal else None, per_grasp.astype(bool) if internal else None)
 
 
 def protocol_mass(params: PhysicsConfig, mass: float) -> float:
