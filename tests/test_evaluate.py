@@ -2,8 +2,10 @@
 success path, checked against the arrays it writes and the sweep's own files; and the command
 line's contract for a bug: exit 1 with one line on stderr (``--debug`` shows the traceback).
 
-The sweep is the CLI's default one of tests/test_grasp_optimization.py (6 restarts, seed 3), so
-that both files run the same compiled programs (one pytest-xdist group, tests/conftest.py).
+The sweep is the CLI's default one with 8 restarts, seed 3 (tests/test_grasp_optimization.py runs 6:
+on the 2-core CPU of 2026-12-24 those gave 3 analytically feasible grasps, too few for the
+constructed population below, at the code of 2026-12-22 as well); both files share one
+pytest-xdist group (tests/conftest.py).
 """
 import contextlib
 import io
@@ -19,7 +21,7 @@ from graspjax import cli
 from graspjax.io.config import config_from_dict
 from graspjax.verify import physics
 
-_SWEEP = ["sweep", "--restarts", "6", "--seed", "3"]
+_SWEEP = ["sweep", "--restarts", "8", "--seed", "3"]  # 7 feasible on the 2-core CPU (6 restarts: 3 today, too few)
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _RTOL_JSON = 1e-12  # rates and statistics in summary.json against the same ones from physics.npz
 _NPZ_FIELDS = {"restarts": (), "displacement": (6,), "rotation": (6,), "direction_ok": (6,), "success": (),
@@ -52,7 +54,7 @@ def _constructed_outcomes(d, monkeypatch):
     (d / "summary.json").write_text(json.dumps(summary))
     g = dict(np.load(d / "grasps.npz"))
     selected = np.flatnonzero(np.asarray(g.get("feasible_analytic", g["feasible"]), bool))
-    assert selected.size >= 4, "the default sweep's 6 restarts have fewer than 4 analytically feasible grasps"
+    assert selected.size >= 4, "the default sweep's 8 restarts have fewer than 4 analytically feasible grasps"
     order = np.argsort(g["objective"][selected], kind="stable")
     unstable, dropped, mjx_fail = order[:3]
     passed = np.asarray(g["contact_passed"], bool).copy()
@@ -117,7 +119,7 @@ def test_physics_npz_holds_every_simulated_grasp(evaluated):
     g, npz = evaluated["grasps"], evaluated["npz"]
     feasible = np.asarray(g.get("feasible_analytic", g["feasible"]), bool)
     selected = np.flatnonzero(feasible)
-    assert selected.size >= 1, "no analytically feasible grasp in the default sweep's 6 restarts"
+    assert selected.size >= 1, "no analytically feasible grasp in the default sweep's 8 restarts"
     assert set(npz) == set(_NPZ_FIELDS) | {"directions"}
     n = selected.size
     for name, trailing in _NPZ_FIELDS.items():
