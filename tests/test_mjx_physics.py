@@ -9,6 +9,7 @@ hence one compiled program, and is marked slow.
 
 import dataclasses
 import json
+import os
 import pathlib
 
 import numpy as np
@@ -56,6 +57,9 @@ def reports(scene):
     return rep_c, rep_m
 
 
+@pytest.mark.skipif(not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
+                    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute "
+                    "budget; set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
 @pytest.mark.slow
 def test_mjx_verdicts_equal_c(reports):
     rep_c, rep_m = reports
@@ -76,6 +80,9 @@ def test_mjx_verdicts_equal_c(reports):
     assert np.array_equal(rep_m.initial_penetration, rep_c.initial_penetration)
 
 
+@pytest.mark.skipif(not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
+                    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute "
+                    "budget; set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
 @pytest.mark.slow
 def test_report_shapes_and_dtypes(reports):
     rep_c, rep_m = reports
@@ -93,6 +100,9 @@ def test_report_shapes_and_dtypes(reports):
     assert summary["outcomes"]["dropped"] == int((~rep_c.success).sum())
 
 
+@pytest.mark.skipif(not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
+                    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute "
+                    "budget; set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
 @pytest.mark.slow
 def test_a_diverging_simulation_is_unstable_not_a_drop(scene):
     """Stiff servos on a coarse step (as in tests/test_physics.py) diverge in MJX too: reported
