@@ -22,6 +22,12 @@ _DATA = pathlib.Path(__file__).parent / "data" / "grasp_cylinder_4cm_collision_f
 _BATCH = 24  # worlds per chunk in every test: one compilation for the file
 
 
+# the tests that simulate (one shared batch and one compilation): slow, and outside CI's budget
+_MJX_SIMULATION = pytest.mark.skipif(
+    not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
+    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute budget; "
+    "set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
+
 @pytest.fixture(scope="module")
 def scene():
     d = json.loads(_DATA.read_text())
@@ -57,9 +63,7 @@ def reports(scene):
     return rep_c, rep_m
 
 
-@pytest.mark.skipif(not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
-                    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute "
-                    "budget; set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
+@_MJX_SIMULATION
 @pytest.mark.slow
 def test_mjx_verdicts_equal_c(reports):
     rep_c, rep_m = reports
@@ -80,9 +84,7 @@ def test_mjx_verdicts_equal_c(reports):
     assert np.array_equal(rep_m.initial_penetration, rep_c.initial_penetration)
 
 
-@pytest.mark.skipif(not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
-                    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute "
-                    "budget; set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
+@_MJX_SIMULATION
 @pytest.mark.slow
 def test_report_shapes_and_dtypes(reports):
     rep_c, rep_m = reports
@@ -100,9 +102,7 @@ def test_report_shapes_and_dtypes(reports):
     assert summary["outcomes"]["dropped"] == int((~rep_c.success).sum())
 
 
-@pytest.mark.skipif(not os.environ.get("GRASPJAX_MJX_PHYSICS_TESTS"),
-                    reason="~4-6 min of MJX compilation and simulation on the 2-core CPU, over CI's 20-minute "
-                    "budget; set GRASPJAX_MJX_PHYSICS_TESTS=1 to run it")
+@_MJX_SIMULATION
 @pytest.mark.slow
 def test_a_diverging_simulation_is_unstable_not_a_drop(scene):
     """Stiff servos on a coarse step (as in tests/test_physics.py) diverge in MJX too: reported
