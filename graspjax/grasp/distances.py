@@ -13,9 +13,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from graspjax._validation import as_array, check_positive, check_rotations, vectorize
+from graspjax.model import meshes as _meshes
 from graspjax.model import objects as _objects
 from graspjax.model import surfaces as _surfaces
-from graspjax.model.objects import AnalyticObject, Box, Cylinder, Ellipsoid, Sphere
+from graspjax.model.objects import (
+    AnalyticObject,
+    Box,
+    Cylinder,
+    Ellipsoid,
+    Mesh,
+    Sphere,
+)
 
 __all__ = ["segment_object_distance", "segment_segment_distance", "segment_box_distance", "box_object_distance"]
 
@@ -215,6 +223,8 @@ def _segments_object_distance(obj, a: jax.Array, b: jax.Array) -> jax.Array:
     or t₊ (s₊ = 0), which is then a minimizer.
     """
     d = b - a
+    if isinstance(obj, Mesh):  # not convex along the segment: samples and a local search (docs/meshes.md)
+        return _meshes.segments_min_distance(obj, a, b)
     if isinstance(obj, Sphere):  # closed form: the centre's distance to the segment
         c = obj.position[:, None]
         t = jax.lax.stop_gradient(_ratio01(_dot(c - a, d), _dot(d, d)))
@@ -385,8 +395,10 @@ def _box_object_queries(box: Box, obj):
     zero = jnp.zeros((), box.half_extents.dtype)
     if isinstance(obj, Box):  # every edge of either box against the other
         return box_edges, _box_edges(obj), zero
-    # Ellipsoid: the box's edges, and the ellipsoid's support points towards the six faces
-    support = _ellipsoid_support(obj, jnp.concatenate([box.rotation, -box.rotation], axis=1))
+    # Ellipsoid (Mesh): the box's edges, and the object's support points towards the six faces
+    # (a mesh's: convex-hull vertices; exact when apart for the same reason as the ellipsoid's)
+    support_fn = _meshes.support_points if isinstance(obj, Mesh) else _ellipsoid_support
+    support = support_fn(obj, jnp.concatenate([box.rotation, -box.rotation], axis=1))
     return box_edges, (support, support), zero
 
 

@@ -25,9 +25,11 @@ table                     keys
 ``[hand]``                ``fingertip_radius`` [m], ``synergies`` ("builtin" or a CSV path of
                           postures, one row of 15 joint angles [rad] per posture), ``n_synergies``,
                           ``stiffness`` k [N/m] (K = k I, ch. 5)
-``[object]``              ``type`` (cylinder, sphere, box, ellipsoid), ``radius``, ``height``,
+``[object]``              ``type`` (cylinder, sphere, box, ellipsoid, mesh), ``radius``, ``height``,
                           ``half_extents``, ``semi_axes``, ``position``, ``orientation`` (X-Y-Z fixed
-                          angles [rad]), ``mass`` [kg]
+                          angles [rad]), ``mass`` [kg]; for a mesh ``file`` (OBJ/STL/PLY, relative
+                          to the configuration file), ``scale``, ``density`` [kg/m³] (> 0 replaces
+                          ``mass``), ``resolution`` (docs/meshes.md)
 ``[contact]``             ``mu``, ``gravity`` [m/s²]
 ``[constraints]``         ``finger_gap`` [m] (the thesis' finger succession: neighbouring contacts
                           at least this far apart, in the order index-middle-ring-pinky along the
@@ -65,6 +67,9 @@ table                     keys
 ========================= ===================================================================
 
 The checks across fields (choices, ranges, the hand's reach) are in :mod:`graspjax.io.config_checks`.
+
+Longer than 500 lines: the table above documents every key, and the tables, their parsing and their
+TOML round trip are one unit.
 """
 
 from __future__ import annotations
@@ -126,6 +131,12 @@ class ObjectConfig:
     position: tuple = (0.0, 0.0, 0.0)
     orientation: tuple = (0.0, 0.0, 0.0)
     mass: float = 2.0 / 9.81
+    # type = "mesh" (docs/meshes.md): the mesh file (relative to the configuration file), a scale on
+    # its coordinates, a density [kg/m³] instead of the mass (0: use mass), the SDF grid's nodes per axis
+    file: str = ""
+    scale: float = 1.0
+    density: float = 0.0
+    resolution: int = 128
 
 
 @dataclasses.dataclass(frozen=True)
@@ -464,7 +475,12 @@ def load_config(path: str | pathlib.Path | None) -> SweepConfig:
     if path is None:
         return SweepConfig()
     path = str(path)
-    return config_from_dict(read_toml(path), path)
+    user = read_toml(path)
+    obj = user.get("object")
+    if isinstance(obj, dict) and isinstance(obj.get("file"), str) and obj["file"]:
+        # a mesh file is relative to the configuration file (kept absolute from here on)
+        obj["file"] = str((pathlib.Path(path).resolve().parent / pathlib.Path(obj["file"]).expanduser()).resolve())
+    return config_from_dict(user, path)
 
 
 def _plain(v: Any):

@@ -10,6 +10,7 @@ import functools
 import math
 
 from graspjax.model import hand as hm
+from graspjax.model.meshes import load_mesh
 
 __all__ = ["ConfigError", "check_values", "FORMULATIONS", "OBJECT_TYPES", "CLEARANCE_MODELS", "MAX_RESTARTS",
            "MAX_ITERATION_BOUND", "MAX_MU", "MAX_OBJECT_DISTANCE"]
@@ -17,7 +18,7 @@ __all__ = ["ConfigError", "check_values", "FORMULATIONS", "OBJECT_TYPES", "CLEAR
 FORMULATIONS = ("surface", "joint", "synergy", "bilevel")
 
 
-OBJECT_TYPES = ("cylinder", "sphere", "box", "ellipsoid")
+OBJECT_TYPES = ("cylinder", "sphere", "box", "ellipsoid", "mesh")
 
 
 CLEARANCE_MODELS = ("analytic", "mjx")
@@ -68,6 +69,9 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
     if r >= 0.105:  # dlr_hit2 itself rejects it with the finger length in the message
         fail("hand.fingertip_radius", "must be smaller than the fingers (0.105 m long)")
     span, max_x, max_z, front = _dlr_reach(r)
+    if o.type == "mesh":
+        _check_mesh_reach(cfg, fail, span, max_x, max_z, front)
+        return
     key, width = {"cylinder": ("radius", 2 * o.radius), "sphere": ("radius", 2 * o.radius),
                   "box": ("half_extents", 2 * min(o.half_extents)), "ellipsoid": ("semi_axes", 2 * min(o.semi_axes))}[o.type]
     if width > span:
@@ -91,6 +95,52 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
     size = width / 2 if o.type in ("cylinder", "sphere") else \
         max(o.half_extents if o.type == "box" else o.semi_axes)
     if lo_reach - size > max_z:
+        fail("sweep.reach", f"every start puts the object's centre {lo_reach} m along the fingers, beyond every "
+             f"fingertip (they reach {max_z:.3f} m)")
+
+
+def _check_mesh(cfg: "SweepConfig", fail):  # noqa: F821
+    """The mesh file loads and is a closed, outward-oriented solid of graspable size (ValueError
+    of graspjax.model.meshes.load_mesh, naming the file and the problem)."""
+    o = cfg.object
+    if not o.file:
+        fail("object.file", 'type = "mesh" needs file = "path/to/mesh.obj" (OBJ, STL, PLY; relative to the config file)')
+    if not (o.scale > 0):
+        fail("object.scale", "must be > 0")
+    if o.density < 0:
+        fail("object.density", "must be >= 0 kg/m³ (0: use object.mass)")
+    if not 16 <= o.resolution <= 512:
+        fail("object.resolution", "must be between 16 and 512 grid nodes per axis")
+    if cfg.problem.formulation in ("surface", "bilevel"):
+        fail("problem.formulation", f"{cfg.problem.formulation!r} needs surface coordinates, which a mesh has not: "
+             "use 'joint' (4b) or 'synergy'")
+    try:
+        return load_mesh(o.file, o.scale)
+    except ValueError as exc:
+        fail("object.file", str(exc))
+
+
+def _check_mesh_reach(cfg, fail, span, max_x, max_z, front) -> None:
+    """_check_reach for a mesh: its smallest bounding-box width against the thumb-finger span,
+    its diagonal against the finger succession, its largest half width against the reach."""
+    import numpy as np
+
+    tm = _check_mesh(cfg, fail)
+    extents = np.asarray(tm.extents, np.float64)
+    width = float(extents.min())
+    if width > span:
+        fail("object.file", f"the mesh is out of the hand's reach: its smallest width {width:.4g} m exceeds the "
+             f"largest thumb-finger span of the DLR/HIT II ({span:.3f} m; a file in millimetres needs scale = 0.001)")
+    lo_standoff, lo_reach = cfg.sweep.standoff[0], cfg.sweep.reach[0]
+    if front + lo_standoff > max_x:
+        fail("sweep.standoff", f"every start puts the object's surface {lo_standoff} m or more in front of the palm, "
+             f"beyond every fingertip (they reach {max_x - front:.3f} m in front of it)")
+    extent = float(np.linalg.norm(extents))
+    gap = cfg.constraints.finger_gap
+    if 3 * gap > extent:
+        fail("constraints.finger_gap", f"the finger succession (thesis eqs. 4.7, 4.14) puts index, middle, ring and "
+             f"pinky 3 x {gap:g} m = {3 * gap:.4g} m apart, more than the mesh's largest extent ({extent:.4g} m)")
+    if lo_reach - 0.5 * float(extents.max()) > max_z:
         fail("sweep.reach", f"every start puts the object's centre {lo_reach} m along the fingers, beyond every "
              f"fingertip (they reach {max_z:.3f} m)")
 

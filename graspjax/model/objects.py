@@ -68,7 +68,10 @@ __all__ = [
     "Sphere",
     "Box",
     "Ellipsoid",
+    "Mesh",
+    "MeshSource",
     "AnalyticObject",
+    "GraspObject",
     "cylinder",
     "sphere",
     "box",
@@ -162,7 +165,60 @@ class Ellipsoid:
     mass: jax.Array
 
 
+@dataclasses.dataclass(frozen=True)
+class MeshSource:
+    """Where a :class:`Mesh` came from (static metadata, hashable): the file, its SHA-256, the
+    scale applied to its coordinates and the grid it was sampled on. Host-side writers (MJCF,
+    plots, the collision model) reload the triangles from it (graspjax.model.meshes)."""
+
+    path: str
+    sha256: str
+    scale: float
+    resolution: int
+    margin: float
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Mesh:
+    """A closed triangle mesh as a sampled signed distance (graspjax.model.meshes, docs/meshes.md).
+
+    Build it with :func:`graspjax.model.meshes.mesh`. Distance queries only, like a :class:`Box`
+    (no surface coordinates). The object frame {B} sits at the mesh's centre of mass, its axes
+    those of the mesh file.
+
+    ============== ============ ==========================================================
+    field          shape        meaning
+    ============== ============ ==========================================================
+    coefficients   (n, n, n)    cubic B-spline coefficients of the signed distance on the grid [m]
+    origin         (3,)         p_object of grid node (0, 0, 0) [m]
+    spacing        ()           grid spacing h [m] (cubic cells)
+    hull_vertices  (k, 3)       vertices of the convex hull in {B} [m] (support points)
+    half_extents   (3,)         max |p_object| of the vertices per axis [m] (a COM-centred bound)
+    volume         ()           [m³]
+    inertia        (3, 3)       inertia tensor about the centre of mass in {B} [kg m²]
+    position       (3,)         p_world_object [m]
+    rotation       (3, 3)       R_world_object
+    mass           ()           [kg]
+    source         static       :class:`MeshSource`
+    ============== ============ ==========================================================
+    """
+
+    coefficients: jax.Array
+    origin: jax.Array
+    spacing: jax.Array
+    hull_vertices: jax.Array
+    half_extents: jax.Array
+    volume: jax.Array
+    inertia: jax.Array
+    position: jax.Array
+    rotation: jax.Array
+    mass: jax.Array
+    source: MeshSource = dataclasses.field(metadata=dict(static=True), default=None)
+
+
 AnalyticObject = Cylinder | Sphere | Box | Ellipsoid
+GraspObject = Cylinder | Sphere | Box | Ellipsoid | Mesh
 _PARAMETRIZED = (Cylinder, Sphere, Ellipsoid)
 
 
@@ -291,7 +347,7 @@ def ellipsoid(semi_axes, *, position=(0.0, 0.0, 0.0), rotation=None, orientation
     )
 
 
-def _check_object(obj, allowed=(Cylinder, Sphere, Box, Ellipsoid), what="an analytic object") -> None:
+def _check_object(obj, allowed=(Cylinder, Sphere, Box, Ellipsoid, Mesh), what="an object") -> None:
     if not isinstance(obj, allowed):
         names = ", ".join(c.__name__ for c in allowed)
         raise TypeError(f"obj: expected {what} ({names}), got {type(obj).__name__}")
@@ -340,6 +396,8 @@ def volume(obj: AnalyticObject) -> jax.Array:
         return (4.0 / 3.0) * jnp.pi * obj.radius**3
     if isinstance(obj, Box):
         return 8.0 * jnp.prod(obj.half_extents)
+    if isinstance(obj, Mesh):
+        return obj.volume
     return (4.0 / 3.0) * jnp.pi * jnp.prod(obj.semi_axes)
 
 

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from graspjax._validation import as_array
+from graspjax.model.meshes import mesh_local as _mesh_local
 from graspjax.model.objects import (
     _ELLIPSOID_ITERATIONS,
     _PARAMETRIZED,
@@ -18,6 +19,7 @@ from graspjax.model.objects import (
     Box,
     Cylinder,
     Ellipsoid,
+    Mesh,
     Sphere,
     _check_object,
 )
@@ -201,6 +203,7 @@ _LOCAL_DISTANCE = {
     Box: _box_local,
     Cylinder: _cylinder_local,
     Ellipsoid: _ellipsoid_local,
+    Mesh: _mesh_local,  # the sampled distance of graspjax.model.meshes (docs/meshes.md)
 }
 
 

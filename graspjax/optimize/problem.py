@@ -18,6 +18,7 @@ from graspjax.model.hand import HandModel, dlr_hit2
 from graspjax.model.kinematics import (
     hand_jacobian,
 )
+from graspjax.model.meshes import mesh
 from graspjax.model.objects import (
     Cylinder,
     box,
@@ -127,6 +128,10 @@ def _obj_from_config(cfg: SweepConfig, dtype):
         return sphere(o.radius, **kw)
     if o.type == "box":
         return box(o.half_extents, **kw)
+    if o.type == "mesh":  # docs/meshes.md; the grid is cached on disk by the file's hash
+        if o.density > 0:
+            kw = dict(kw, mass=None, density=o.density)
+        return mesh(o.file, scale=o.scale, resolution=o.resolution, **kw)
     return ellipsoid(o.semi_axes, **kw)
 
 

@@ -32,7 +32,8 @@ import numpy as np
 
 from graspjax.io.files import write_text_atomic
 from graspjax.model.hand import HandModel, dlr_hit2
-from graspjax.model.objects import Box, Cylinder, Ellipsoid, Sphere
+from graspjax.model.meshes import mesh_geometry
+from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
 
 __all__ = [
     "hand_mjcf",
@@ -311,6 +312,23 @@ def _finite_vector(name: str, value, shape: tuple[int | None, ...]) -> np.ndarra
     return arr
 
 
+OBJECT_MESH_ASSET = "object_mesh"
+
+
+def add_object_assets(root: ET.Element, obj) -> None:
+    """Add the ``<mesh>`` asset a :class:`~graspjax.model.objects.Mesh` object's geom refers to
+    (its triangles in the object frame {B}, inline, so the file is self-contained); nothing for
+    the primitives. MuJoCo and MJX collide with the mesh's convex hull (docs/meshes.md)."""
+    if not isinstance(obj, Mesh):
+        return
+    vertices, faces = mesh_geometry(obj.source)
+    asset = root.find("asset")
+    if asset is None:
+        asset = ET.SubElement(root, "asset")
+    ET.SubElement(asset, "mesh", name=OBJECT_MESH_ASSET, vertex=" ".join(f"{v:.9g}" for v in vertices.ravel()),
+                  face=" ".join(str(int(f)) for f in faces.ravel()))
+
+
 def object_geom_attributes(obj) -> dict[str, str]:
     """MJCF attributes (type, size, pos, quat) of the MuJoCo primitive equal to ``obj``.
 
@@ -319,10 +337,12 @@ def object_geom_attributes(obj) -> dict[str, str]:
     semi-axes. Pose from ``obj.position`` (p_world_object) and ``obj.rotation``
     (R_world_object).
     """
-    if not isinstance(obj, (Cylinder, Sphere, Box, Ellipsoid)):
-        raise TypeError(f"obj: expected a Cylinder, Sphere, Box or Ellipsoid, got {type(obj).__name__}")
+    if not isinstance(obj, (Cylinder, Sphere, Box, Ellipsoid, Mesh)):
+        raise TypeError(f"obj: expected a Cylinder, Sphere, Box, Ellipsoid or Mesh, got {type(obj).__name__}")
     R_world_object = np.asarray(obj.rotation, dtype=np.float64)
     p_world_object = np.asarray(obj.position, dtype=np.float64)
+    if isinstance(obj, Mesh):  # the asset of add_object_assets; MuJoCo collides with its convex hull
+        return dict(type="mesh", mesh=OBJECT_MESH_ASSET, pos=_fmt(p_world_object), quat=_fmt(_quat(R_world_object)))
     if isinstance(obj, Cylinder):
         kind, size = "cylinder", [float(obj.radius), 0.5 * float(obj.height)]
         R_world_geom = R_world_object @ _R_OBJECT_CYLINDER_GEOM
@@ -400,6 +420,7 @@ def scene_mjcf(
     geom = object_geom_attributes(obj)
 
     root = _hand_root(hand, name, q, wrist)
+    add_object_assets(root, obj)
     root.insert(0, ET.Comment(
         f" graspjax grasp scene: the hand's joints have ref = the grasp posture, so the model opens in it (qpos0). "
         f"Keyframes: grasp{', initial' if q_initial is not None else ''}. "

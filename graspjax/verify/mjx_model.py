@@ -13,9 +13,10 @@ import mujoco
 import numpy as np
 
 from graspjax.model.hand import HandModel
-from graspjax.model.objects import Box, Cylinder, Ellipsoid, Sphere
+from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
 from graspjax.verify.mjcf import (
     WRIST_JOINTS,
+    add_object_assets,
     finger_joint_names,
     hand_mjcf,
     object_geom_attributes,
@@ -66,7 +67,8 @@ _SDF_TYPES = {int(mujoco.mjtGeom.mjGEOM_CYLINDER), int(mujoco.mjtGeom.mjGEOM_ELL
 
 
 def _object_type(obj) -> str:
-    for cls, name in ((Cylinder, "cylinder"), (Sphere, "sphere"), (Box, "box"), (Ellipsoid, "ellipsoid")):
+    for cls, name in ((Cylinder, "cylinder"), (Sphere, "sphere"), (Box, "box"), (Ellipsoid, "ellipsoid"),
+                      (Mesh, "mesh")):
         if isinstance(obj, cls):
             return name
     raise TypeError(f"obj: expected a Cylinder, Sphere, Box or Ellipsoid, got {type(obj).__name__}")
@@ -75,6 +77,9 @@ def _object_type(obj) -> str:
 def _object_fingerprint(obj) -> dict[str, np.ndarray]:
     """The object's fields that the MJX model bakes in (host-side copies)."""
     out = {"position": obj.position, "rotation": obj.rotation}
+    if isinstance(obj, Mesh):  # the mesh is baked in by its file's hash and scale
+        out["mesh_sha256_scale"] = np.frombuffer(bytes.fromhex(obj.source.sha256), np.uint8).astype(np.float64)
+        out["mesh_scale"] = np.asarray(obj.source.scale)
     for field in ("radius", "height", "half_extents", "semi_axes"):
         if hasattr(obj, field):
             out[field] = getattr(obj, field)
@@ -90,7 +95,9 @@ def check_model_xml(hand: HandModel, obj, *, report_range: float = DEFAULT_REPOR
     ``palm_object=False`` removes the palm–object pair (contype/conaffinity bits).
     """
     root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_check"))
-    margin = repr(0.5 * float(report_range))
+    # mujoco-mjx 3.17 collides meshes without margins only: for a mesh the pairs report
+    # penetrations (dist < 0) and the probes' overlap (a fingertip within report_range), not gaps
+    margin = "0" if isinstance(obj, Mesh) else repr(0.5 * float(report_range))
     for geom in root.iter("geom"):
         if geom.get("name") == "floor":
             continue
@@ -107,6 +114,7 @@ def check_model_xml(hand: HandModel, obj, *, report_range: float = DEFAULT_REPOR
                           contype=str(_PROBE_BITS[0]), conaffinity=str(_PROBE_BITS[1]), margin=margin,
                           group="3", rgba="1 0 0 0.1", mass="0")
     attrs = object_geom_attributes(obj)
+    add_object_assets(root, obj)
     world = root.find("worldbody")
     body = ET.SubElement(world, "body", name="object", pos=attrs.pop("pos"), quat=attrs.pop("quat"))
     ET.SubElement(body, "geom", name="object", contype=str(_OBJECT_BITS[0]), conaffinity=str(_OBJECT_BITS[1]),
@@ -212,7 +220,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         if not np.all(np.isfinite(v)):
             raise ValueError(f"obj.{k}: contains NaN or inf")
 
-    probes = kind == "box"
+    probes = kind in ("box", "mesh")
     xml = check_model_xml(hand, obj, report_range=report_range, probes=probes)
     model = mujoco.MjModel.from_xml_string(xml)
     analytic = []
@@ -222,6 +230,9 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         if not collision_driver.has_collision_fn(mujoco.mjtGeom(t1), mujoco.mjtGeom(t2)):
             missing.append((model.geom(g1).name, mujoco.mjtGeom(t1).name[7:].lower(),
                             model.geom(g2).name, mujoco.mjtGeom(t2).name[7:].lower()))
+    if kind == "mesh" and not any("palm" in (a, b) for a, _, b, _ in missing):
+        # mujoco-mjx 3.17 has box-mesh only without geom margins ("margin/gap not implemented")
+        missing.append(("palm", "box", "object", "mesh"))
     if missing:
         names = ", ".join(f"{a} ({ta}) – {b} ({tb})" for a, ta, b, tb in missing)
         pairs = {tuple(sorted((a, b))) for a, _, b, _ in missing}

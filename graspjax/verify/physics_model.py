@@ -21,10 +21,10 @@ import numpy as np
 from graspjax.io.config import PHYSICS_PROTOCOLS, PhysicsConfig
 from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import rotation_xyz_fixed
-from graspjax.verify.mjcf import hand_mjcf, object_geom_attributes
+from graspjax.verify.mjcf import add_object_assets, hand_mjcf, object_geom_attributes
 
 __all__ = ["DIRECTIONS", "PhysicsReport", "speed_bound", "physics_model_xml", "protocol_mass", "protocol_friction",
-           "resolve_engine", "check_postures", "empty_report"]
+           "resolve_engine", "check_postures", "empty_report", "world_steps"]
 
 DIRECTIONS = ("+x", "-x", "+y", "-y", "+z", "-z")
 
@@ -132,6 +132,11 @@ class PhysicsReport(NamedTuple):
     squeeze_clipped: np.ndarray = None
 
 
+def world_steps(params: PhysicsConfig, n: int) -> int:
+    """World-steps of the protocol for ``n`` grasps: one squeeze and six pushes each."""
+    return int(n * round(params.squeeze_time / params.timestep) + 6 * n * round(params.force_time / params.timestep))
+
+
 def speed_bound(params: PhysicsConfig) -> float:
     """[m/s] the largest object speed a stable simulation can show: twice what the push alone gives
     a free object in a whole trial (force_accel x force_time), plus 1 m/s for the servos."""
@@ -168,6 +173,7 @@ def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.
         wrist.remove(joint)
     attrs = object_geom_attributes(obj)
     attrs.pop("pos"), attrs.pop("quat")
+    add_object_assets(root, obj)
     world = root.find("worldbody")
     body = ET.SubElement(world, "body", name="object", pos="0 0 0")
     ET.SubElement(body, "freejoint", name="object_free")
