@@ -55,7 +55,10 @@ def _grasps(n: int, restarts: int, open_fraction: float):
 
 
 def _outcome(rep) -> np.ndarray:
-    return np.where(rep.success, "held", np.where(rep.unstable, "unstable", "dropped"))
+    """"held" / "dropped" / "unstable" per grasp (graspjax.verify.physics_check's outcome classes)."""
+    from graspjax.verify.physics_check import OUTCOME_NAMES, outcomes
+
+    return np.array([OUTCOME_NAMES[int(k)] for k in outcomes(rep)])
 
 
 def main(argv=None) -> dict:

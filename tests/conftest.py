@@ -77,10 +77,11 @@ _SLOW_FILES = {
     "test_grasp_optimization.py": {"test_grasp_status_classes", "test_face_excess_is_the_projects_into_a_face_predicate",
                                    "test_rank_grasps_puts_holding_grasps_first"},
     "test_hardening.py": set(),  # interrupted and resumed sweeps, a real SIGINT to a subprocess
-    "test_evaluate.py": {"test_a_bug_exits_1_with_one_line", "test_bad_input_exits_2_not_1"},
+    "test_evaluate.py": {"test_a_bug_exits_1_with_one_line", "test_bad_input_exits_2_not_1",
+                         "test_sweep_validate_bad_engine_exits_2"},
     # the KKT sensitivities and SGI: one compilation of ~20-70 s that every SGI test needs
     "test_grasp_improvement.py": {"test_sgi_status_follows_the_status_convention"},
-    # 4 fake CPU devices in a subprocess, CPU-device counts in subprocesses
+    # 3 fake CPU devices in a subprocess, CPU-device counts in subprocesses
     "test_sharding.py": {"test_bad_devices_rejected", "test_resolve_devices_forms", "test_bad_cpu_device_counts_rejected",
                          "test_sweep_rejects_bad_sharding_before_work"},
     # one MJX model and check compiled for the whole file (~40 s), more for the clearance rows

@@ -2,10 +2,11 @@
 success path, checked against the arrays it writes and the sweep's own files; and the command
 line's contract for a bug: exit 1 with one line on stderr (``--debug`` shows the traceback).
 
-The sweep is the CLI's default one with 8 restarts, seed 3 (tests/test_grasp_optimization.py runs 6:
-on the 2-core CPU of 2026-12-24 those gave 3 analytically feasible grasps, too few for the
-constructed population below, at the code of 2026-12-22 as well); both files share one
-pytest-xdist group (tests/conftest.py).
+The sweep is the CLI's default one with 6 restarts, seed 0: the batch shape of
+tests/test_grasp_optimization.py's sweep (6 restarts, seed 3), so both files, which share one
+pytest-xdist group (tests/conftest.py), run one compiled program. Seed 0 gives 6 analytically
+feasible grasps of 6 on the 2-core CPU (2026-12-24; seed 3 gave 3, too few for the constructed
+population below, which needs 4).
 """
 import contextlib
 import io
@@ -19,9 +20,10 @@ import pytest
 import graspjax.cli.app
 from graspjax import cli
 from graspjax.io.config import config_from_dict
+from graspjax.optimize.problem import build_problem
 from graspjax.verify import physics
 
-_SWEEP = ["sweep", "--restarts", "8", "--seed", "3"]  # 7 feasible on the 2-core CPU (6 restarts: 3 today, too few)
+_SWEEP = ["sweep", "--restarts", "6", "--seed", "0"]  # 6 of 6 feasible on the 2-core CPU (module docstring)
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _RTOL_JSON = 1e-12  # rates and statistics in summary.json against the same ones from physics.npz
 _NPZ_FIELDS = {"restarts": (), "displacement": (6,), "rotation": (6,), "direction_ok": (6,), "success": (),
@@ -54,7 +56,7 @@ def _constructed_outcomes(d, monkeypatch):
     (d / "summary.json").write_text(json.dumps(summary))
     g = dict(np.load(d / "grasps.npz"))
     selected = np.flatnonzero(np.asarray(g.get("feasible_analytic", g["feasible"]), bool))
-    assert selected.size >= 4, "the default sweep's 8 restarts have fewer than 4 analytically feasible grasps"
+    assert selected.size >= 4, "the default sweep's 6 restarts have fewer than 4 analytically feasible grasps"
     order = np.argsort(g["objective"][selected], kind="stable")
     unstable, dropped, mjx_fail = order[:3]
     passed = np.asarray(g["contact_passed"], bool).copy()
@@ -119,7 +121,7 @@ def test_physics_npz_holds_every_simulated_grasp(evaluated):
     g, npz = evaluated["grasps"], evaluated["npz"]
     feasible = np.asarray(g.get("feasible_analytic", g["feasible"]), bool)
     selected = np.flatnonzero(feasible)
-    assert selected.size >= 1, "no analytically feasible grasp in the default sweep's 8 restarts"
+    assert selected.size >= 1, "no analytically feasible grasp in the default sweep's 6 restarts"
     assert set(npz) == set(_NPZ_FIELDS) | {"directions"}
     n = selected.size
     for name, trailing in _NPZ_FIELDS.items():
@@ -223,3 +225,65 @@ def test_bad_input_exits_2_not_1(tmp_path, capsys):
     assert cli.main(["evaluate", str(tmp_path)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("graspjax: error: ")
+
+
+@pytest.fixture(scope="module")
+def validated(sweep_dir, tmp_path_factory):
+    """``graspjax sweep --validate`` with the same arguments as ``sweep_dir``: (dir, stdout, stderr)."""
+    d = tmp_path_factory.mktemp("validated") / "out"
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        assert cli.main([*_SWEEP, "--out", str(d), "--validate", "--engine", "c", "--no-plots"]) == 0, err.getvalue()
+    return d, out.getvalue(), err.getvalue()
+
+
+def test_sweep_validate_simulates_every_feasible_grasp_as_evaluate_does(sweep_dir, validated):
+    """The sweep's arrays are those of the same sweep without --validate; the physics test ran on
+    exactly the feasible (MJX-clean) restarts, and its per-restart outcome and motions are those of
+    the C validator called directly on the same postures; the best grasp is the best-ranked among
+    those that held."""
+    d, out, err = validated
+    plain, g = dict(np.load(sweep_dir / "grasps.npz")), dict(np.load(d / "grasps.npz"))
+    added = {"physics_outcome", "physics_outcome_names", "physics_outcome_codes", "physics_displacement",
+             "physics_rotation"}
+    assert set(g) == set(plain) | added
+    for k in plain:  # the same sweep (the solve is deterministic): every array equal, NaN padding included
+        np.testing.assert_array_equal(g[k], plain[k], err_msg=k)
+    feasible = np.asarray(g["feasible"], bool)
+    assert feasible.sum() >= 1
+    oc = g["physics_outcome"]
+    names = dict(zip(g["physics_outcome_codes"].tolist(), g["physics_outcome_names"].tolist()))
+    assert names == {-1: "not_simulated", 0: "dropped", 1: "held", 2: "unstable"}
+    np.testing.assert_array_equal(oc == -1, ~feasible)  # simulated = feasible, nothing else
+    assert np.all(np.isnan(g["physics_displacement"][~feasible])) and np.all(np.isfinite(g["physics_displacement"][feasible]))
+    summary = json.loads((d / "summary.json").read_text())
+    cfg = config_from_dict(summary["config"])
+    prob = build_problem(cfg)
+    idx = np.flatnonzero(feasible)
+    rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, g["q"][idx], g["wrist"][idx], cfg.physics,
+                                  p_world_contact=g["p_world_contact"][idx], R_world_contact=g["R_world_contact"][idx])
+    np.testing.assert_array_equal(oc[idx] == 1, rep.success)
+    np.testing.assert_array_equal(oc[idx] == 2, rep.unstable)
+    np.testing.assert_allclose(g["physics_displacement"][idx], rep.displacement, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(g["physics_rotation"][idx], rep.rotation, rtol=0, atol=1e-12)
+    # best: lowest objective among held and resisting, then held, then resisting, then the rest
+    key = [(oc[i] != 1, g["unresisted"][i] > 0, g["objective"][i], i) for i in idx]
+    best = min(key)[3]
+    assert summary["best"]["restart"] == best and summary["best"]["physics_outcome"] == names[int(oc[best])]
+    phys = summary["physics"]
+    held = int(np.sum(oc == 1))
+    assert phys["grasps"] == idx.size == phys["validated_grasps_per_s"]["grasps"]
+    assert sum(phys["outcomes"].values()) == idx.size and phys["outcomes"]["held"] == held
+    assert phys["engine"] == "c" and phys["holding_grasps_per_s_end_to_end"]["held"] == held
+    assert phys["validated_grasps_per_s"]["value"] == pytest.approx(idx.size / phys["validated_grasps_per_s"]["wall_s"])
+    assert summary["timings_s"]["physics_s"] == pytest.approx(phys["validated_grasps_per_s"]["wall_s"])
+    assert f"{held} of {idx.size} simulated hold" in out and "validated grasps/s (physics step)" in out
+    assert "physics test (c): 100 % of" in err  # the progress bar's last line
+
+
+def test_sweep_validate_bad_engine_exits_2(capsys):
+    with pytest.raises(SystemExit) as exc:  # argparse's one-line error, before anything runs
+        cli.main(["sweep", "--validate", "--engine", "gpu"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--engine" in err[0] and "'gpu'" in err[0]

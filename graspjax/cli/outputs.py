@@ -15,6 +15,7 @@ import numpy as np
 
 from graspjax.cli.grasp import UsageError
 from graspjax.cli.outdir import OutputLock
+from graspjax.cli.progress import PhysicsProgress
 from graspjax.io.config import config_from_dict
 from graspjax.io.files import savez_atomic, to_jsonable, write_json_atomic
 from graspjax.io.plots import render_scene_png
@@ -157,7 +158,7 @@ def _evaluate(args, d: pathlib.Path) -> int:
           file=sys.stderr)
     t0 = time.perf_counter()
     rep = physics.validate_grasps(prob.hand, prob.obj, mass, grasps["q"][selected], grasps["wrist"][selected],
-                                  params, engine=engine)
+                                  params, engine=engine, progress=PhysicsProgress(selected.size, engine))
     wall = time.perf_counter() - t0
     # best first, positions in `selected`: as the sweep ranks (graspjax.optimize.sweep.rank_grasps); an
     # output written before grasps.npz had "unresisted" ranks by objective alone

@@ -302,7 +302,7 @@ class PhysicsConfig:
                               f"got {self.protocol!r}")
         if self.engine not in PHYSICS_ENGINES:
             raise ConfigError(f"{where}.engine: must be one of {', '.join(map(repr, PHYSICS_ENGINES))} "
-                              f"(auto: mjx on a GPU, else c), got {self.engine!r}")
+                              f"(auto: the engine measured faster for the device, c today), got {self.engine!r}")
 
 
 @dataclasses.dataclass(frozen=True)

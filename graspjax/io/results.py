@@ -24,10 +24,12 @@ from graspjax.io.files import (
 from graspjax.io.plots import plot_convergence, plot_grasp_3d
 from graspjax.optimize.checks import CHECK_TOL, CHECK_UNITS
 from graspjax.optimize.problem import COMPONENTS, build_problem
-from graspjax.optimize.sweep import GraspStatus
+from graspjax.optimize.sweep import GraspStatus, rank_grasps
 from graspjax.solvers.al_types import ALStatus
 from graspjax.verify.mjcf import write_scene_mjcf
 from graspjax.verify.mjx_check import ContactStatus
+from graspjax.verify.physics import physics_summary
+from graspjax.verify.physics_check import HELD, OUTCOME_NAMES
 
 
 def cpu_model() -> str:
@@ -141,7 +143,42 @@ def sweep_summary(result) -> dict:
         }
     if getattr(result, "contact_check", None) is not None:
         summary["contact_check"] = contact_check_summary(result)
+    if getattr(result, "physics", None) is not None:
+        summary["physics"] = physics_check_summary(result)
+        if b >= 0:
+            summary["best"]["physics_outcome"] = OUTCOME_NAMES[int(result.physics["outcome"][b])]
+        summary["test_pushes"]["rule"] += ("; with the physics test run (sweep --validate), the grasps that held in the "
+                                           "simulation rank first")
     return to_jsonable(summary)
+
+
+def physics_check_summary(result) -> dict:
+    """The ``physics`` block of ``summary.json`` after ``graspjax sweep --validate``
+    (:func:`graspjax.verify.physics_check.apply_physics_check`): the physics test's summary of the
+    simulated restarts (:func:`graspjax.verify.physics.physics_summary`, best k ranked as the sweep
+    ranks), the engine, and validated grasps per second -- of the physics step, and end to end
+    (holding grasps per second of the whole sweep: setup, compilation, solve, MJX check and physics)."""
+    info = result.physics
+    simulated = np.asarray(info["simulated"])
+    rank = np.asarray(rank_grasps(result.feasible, result.objective, result.unresisted,
+                                  held=np.asarray(info["outcome"]) == HELD))
+    pos = np.full(len(result.objective), -1)
+    pos[simulated] = np.arange(simulated.size)
+    block = physics_summary(info["report"], info["params"], order=pos[rank[np.isin(rank, simulated)]])
+    held = int(np.sum(np.asarray(info["outcome"]) == HELD))
+    wall, total = info["timings"]["physics_s"], result.timings.get("total_s", float("nan"))
+    block.update({
+        "engine": info["engine"], "object_mass_kg": info["mass"],
+        "selection": "the feasible restarts" + (" (analytically feasible and collision-free in MJX)"
+                                                  if result.contact_check is not None else ""),
+        "validated_grasps_per_s": {"value": simulated.size / wall if wall > 0 else None, "wall_s": wall,
+                                   "grasps": int(simulated.size),
+                                   "includes": "model build, squeeze targets and compilation (this call)"},
+        "holding_grasps_per_s_end_to_end": {"value": held / total if total > 0 else None, "held": held,
+                                            "total_s": total,
+                                            "includes": "setup, compilation, solve, MJX contact check and physics"},
+    })
+    return block
 
 
 def contact_check_summary(result) -> dict:
@@ -203,6 +240,13 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
         arrays["collision"] = np.asarray(info["collision"])
         arrays["feasible_analytic"] = np.asarray(info["feasible_analytic"])
         arrays.update({f"contact_{k}": np.asarray(v) for k, v in info["report"]._asdict().items()})
+    if getattr(result, "physics", None) is not None:  # sweep --validate: per restart, NaN / -1 where not simulated
+        info = result.physics
+        arrays["physics_outcome"] = np.asarray(info["outcome"], np.int8)
+        arrays["physics_outcome_names"] = np.asarray([OUTCOME_NAMES[k] for k in sorted(OUTCOME_NAMES)])
+        arrays["physics_outcome_codes"] = np.asarray(sorted(OUTCOME_NAMES), np.int8)
+        arrays["physics_displacement"] = np.asarray(info["displacement"])
+        arrays["physics_rotation"] = np.asarray(info["rotation"])
     if result.history is not None:
         arrays.update({f"history_{k}": np.asarray(v, np.float32) for k, v in result.history.items()})
         arrays["history_length"] = np.asarray(result.history_length)

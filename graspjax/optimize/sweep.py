@@ -65,17 +65,21 @@ def grasp_status(al_status, checks_feasible, gfo_status, kkt_stationarity, kkt_c
     return np.where(al_status == ALStatus.NAN, GraspStatus.NAN, out).astype(np.int32)
 
 
-def rank_grasps(feasible, objective, unresisted) -> np.ndarray:
+def rank_grasps(feasible, objective, unresisted, held=None) -> np.ndarray:
     """The feasible restarts, best first: those whose contacts resist all six physics-test pushes
     (``unresisted == 0``) by objective, then the others by objective (NumPy indices; stable).
+    With ``held`` (B,) bool (the physics test's verdicts, ``graspjax sweep --validate``), the
+    grasps that held in the simulation come first, ranked in the same way among themselves.
 
     A grasp that no forces in the cones can hold against some push fails the physics test whatever
     its objective (docs/checks-and-physics.md), so it never ranks above one that can.
     """
     feasible = np.asarray(feasible, bool)
     idx = np.flatnonzero(feasible)
-    key = np.lexsort((np.asarray(objective)[idx], np.asarray(unresisted)[idx] > 0))
-    return idx[key]
+    keys = [np.asarray(objective)[idx], np.asarray(unresisted)[idx] > 0]
+    if held is not None:
+        keys.append(~np.asarray(held, bool)[idx])
+    return idx[np.lexsort(keys)]
 
 
 class SweepResult(NamedTuple):
@@ -111,6 +115,10 @@ class SweepResult(NamedTuple):
       complete: False when the sweep was stopped (``sweep(stop=...)``): the arrays then hold
         the first restarts only, ``config.sweep.restarts`` the number asked for.
       devices: the devices the chunks ran on (names); sharding: "replicas" or "spmd".
+      physics: None, or after :func:`graspjax.verify.physics_check.apply_physics_check` a dict with
+        the physics test's ``outcome`` (B,) per restart, ``displacement``/``rotation`` (B, 6), the
+        :class:`PhysicsReport` of the simulated restarts, engine, protocol and timings; ``best``
+        is then chosen among the grasps that held.
     """
 
     config: SweepConfig
@@ -151,6 +159,7 @@ class SweepResult(NamedTuple):
     complete: bool = True
     devices: tuple = ()
     sharding: str = "replicas"
+    physics: dict | None = None
 
     @property
     def reproduction_only(self) -> bool:

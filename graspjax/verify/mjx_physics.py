@@ -74,6 +74,7 @@ from graspjax.verify.physics_model import (
     protocol_friction,
     protocol_mass,
     speed_bound,
+    world_steps,
 )
 from graspjax.verify.squeeze import _DIRECTION_VECTORS, internal_squeeze, simulation_friction, squeeze_targets
 
@@ -216,12 +217,13 @@ def _empty_report(hand, params):
 
 
 def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsConfig = PhysicsConfig(), *,
-                        p_world_contact=None, R_world_contact=None, batch: int | None = None) -> PhysicsReport:
+                        p_world_contact=None, R_world_contact=None, batch: int | None = None,
+                        progress=None) -> PhysicsReport:
     """Simulate every grasp in MJX with the six-push protocol (module docstring;
     docs/checks-and-physics.md): the MJX counterpart of :func:`graspjax.verify.physics.validate_grasps`.
 
     Args:
-      hand, obj, mass, q, wrist, params, p_world_contact, R_world_contact: as for
+      hand, obj, mass, q, wrist, params, p_world_contact, R_world_contact, progress: as for
         :func:`graspjax.verify.physics.validate_grasps` (``params.noslip_iterations`` and
         ``params.threads`` have no effect: MJX has no no-slip solver, and runs on JAX's device).
       batch: worlds simulated at a time (one world = the squeeze of one grasp or one push of
@@ -291,6 +293,8 @@ def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: Phy
     dtype = d0.qpos.dtype
     world_batch = int(batch) if batch is not None else min(6 * n, DEFAULT_BATCH)
     timings = {"compile_s": 0.0}
+    sim_steps = world_steps(params, n)
+    done_steps = [0]
 
     def simulate(qpos, qvel, warm, ctrl, force_wrist, duration):
         """Run all worlds (rows) for ``duration`` in chunks of ``world_batch``; NumPy outputs."""
@@ -308,6 +312,9 @@ def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: Phy
             if not timings["compile_s"]:
                 timings["compile_s"] = time.perf_counter() - t
             outs.append([o[: min(world_batch, rows - start)] for o in out])
+            done_steps[0] += steps * min(world_batch, rows - start)
+            if progress is not None:
+                progress(done_steps[0], sim_steps)
         return [np.concatenate(parts).astype(np.float64) if parts[0].dtype != bool else np.concatenate(parts)
                 for parts in zip(*outs)]
 
@@ -335,7 +342,6 @@ def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: Phy
     finite = np.isfinite(displacement) & np.isfinite(rotation)
     ok = finite & (displacement < params.max_displacement) & (rotation < params.max_rotation) & ~unstable[:, None]
     t_total = time.perf_counter() - t0
-    sim_steps = int(n * round(params.squeeze_time / params.timestep) + 6 * n * round(params.force_time / params.timestep))
     timings.update({"setup_s": t_setup, "simulate_s": t_total - t_setup, "total_s": t_total, "steps": sim_steps,
                     "engine": "mjx", "batch": world_batch, "dtype": str(dtype)})
     return PhysicsReport(displacement, rotation, ok, ok.all(axis=1),

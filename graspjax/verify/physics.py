@@ -102,6 +102,7 @@ from graspjax.verify.physics_model import (
     protocol_mass,
     resolve_engine,
     speed_bound,
+    world_steps,
 )
 from graspjax.verify.squeeze import (
     _DIRECTION_VECTORS,
@@ -156,7 +157,7 @@ def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geom: int, mu: flo
 
 def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsConfig = PhysicsConfig(), *,
                     p_world_contact=None, R_world_contact=None, engine: str = "c",
-                    batch: int | None = None) -> PhysicsReport:
+                    batch: int | None = None, progress=None) -> PhysicsReport:
     """Simulate every grasp in C MuJoCo with the six-push protocol (module docstring).
 
     Args:
@@ -171,6 +172,9 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
         on JAX's device: :func:`graspjax.verify.mjx_physics.validate_grasps_mjx`; docs/checks-and-physics.md,
         "Engines: C MuJoCo and MJX") or "auto" ("mjx" when JAX's default backend is a GPU, else "c").
       batch: ["mjx" only] worlds simulated at a time (memory bound); ignored by the C engine.
+      progress: optional callable ``progress(done, total)`` with the world-steps simulated so
+        far and in all (``timings["steps"]``), called after every rollout segment (C) or chunk
+        (MJX) -- for a progress bar (:class:`graspjax.cli.outputs` uses it).
     Returns:
       :class:`PhysicsReport`; with B = 0 grasps, one of empty arrays (nothing is simulated).
     Raises:
@@ -180,9 +184,9 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
 
     from mujoco import rollout
 
-    if resolve_engine(engine) == "mjx":  # "auto" (the [physics] table's default): MJX on a GPU, else C
+    if resolve_engine(engine) == "mjx":  # "auto" (the [physics] table's default): C today (resolve_engine)
         return validate_grasps_mjx(hand, obj, mass, q, wrist, params, p_world_contact=p_world_contact,
-                                   R_world_contact=R_world_contact, batch=batch)
+                                   R_world_contact=R_world_contact, batch=batch, progress=progress)
 
     params.validate("params")
     q, wrist = check_postures(hand, q, wrist)
@@ -247,6 +251,8 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
         return c
 
     qvel_adr = 1 + model.nq + model.jnt_dofadr[model.joint("object_free").id]
+    total_steps = world_steps(params, n)
+    done_steps = [0]
     v_bound = speed_bound(params)
     jump_bound = 2.0 * v_bound * params.timestep  # [m] per step: more is a reset, not motion
 
@@ -267,6 +273,9 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
             diverged |= ~finite | (vmax > v_bound) | ~(jump <= jump_bound)
             state = out[:, -1, :].copy()
             steps -= k
+            done_steps[0] += k * state.shape[0]
+            if progress is not None:
+                progress(done_steps[0], total_steps)
         return state, vmax, diverged
 
     def object_pose(state):
@@ -300,11 +309,10 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     finite = np.isfinite(displacement) & np.isfinite(rotation)
     ok = finite & (displacement < params.max_displacement) & (rotation < params.max_rotation) & ~unstable[:, None]
     t_total = time.perf_counter() - t0
-    sim_steps = int(n * round(params.squeeze_time / params.timestep) + 6 * n * round(params.force_time / params.timestep))
     return PhysicsReport(displacement, rotation, ok, ok.all(axis=1), np.linalg.norm(p_sq - p0, axis=-1),
                          initial_penetration, squeeze_penetration,
                          {"setup_s": t_setup, "simulate_s": t_total - t_setup, "total_s": t_total,
-                          "steps": sim_steps, "threads": threads}, max_speed, unstable,
+                          "steps": total_steps, "threads": threads}, max_speed, unstable,
                          squeeze_force, squeeze_use, internal_force, unresisted, clipped)
 
 

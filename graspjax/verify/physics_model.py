@@ -71,12 +71,12 @@ def protocol_friction(params: PhysicsConfig) -> tuple[float, float, float] | Non
 
 
 def resolve_engine(engine: str) -> str:
-    """"c" or "mjx" for an ``engine`` setting: "auto" is "mjx" when JAX's default backend is a GPU,
-    else "c" (C MuJoCo's multi-threaded rollouts beat MJX on a CPU by far)."""
+    """"c" or "mjx" for an ``engine`` setting. "auto" is the faster engine measured for the device:
+    today "c" everywhere -- C MuJoCo's multi-threaded rollouts beat MJX on a CPU by far, and on the
+    one GPU measured too (H100, 2026-12-24: the MJX validator below 3e3 world-steps/s, far slower
+    than C on the host's 16 cores; docs/checks-and-physics.md, "Engines"); "mjx" must be asked for."""
     if engine == "auto":
-        import jax
-
-        return "mjx" if jax.default_backend() == "gpu" else "c"
+        return "c"
     if engine not in ("c", "mjx"):
         raise ValueError(f"engine: must be 'c' (C MuJoCo), 'mjx' (MuJoCo's JAX engine) or 'auto', got {engine!r}")
     return engine
