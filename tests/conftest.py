@@ -64,7 +64,8 @@ def rng():
 # cylinder, 6 restarts, seed 3) share one pytest-xdist worker, so that graspjax's compiled-function
 # cache compiles it once; every other file is its own group (pytest-xdist's "loadfile", which keeps
 # the module-scoped fixtures in one process).
-_SHARED_WORKER = {"test_readme.py": "test_grasp_optimization.py", "test_evaluate.py": "test_grasp_optimization.py"}
+_SHARED_WORKER = {"test_readme.py": "test_grasp_optimization.py", "test_evaluate.py": "test_grasp_optimization.py",
+                  "test_report.py": "test_grasp_optimization.py"}
 
 # The `slow` marker (pyproject.toml): whole sweeps, subprocesses, multi-device runs and the heaviest
 # compilations, deselected by `python -m pytest -m "not slow"` (the quick loop, meant to stay under

@@ -8,6 +8,8 @@
                                    batched random-restart grasp optimization (thesis ch. 4-6)
     graspjax improve DIR           sequential grasp improvement (ch. 7) from a sweep's best grasp
     graspjax evaluate DIR          physics validation (C MuJoCo or MJX, six pushes) of a sweep's grasps
+    graspjax report DIR [--top K] [--out PATH]
+                                   one self-contained HTML page of a sweep's results (docs/report.md)
 
 Bad input exits with status 2 and one line on stderr (``--debug`` shows the traceback); options
 are never abbreviated (``--restart 5`` is an error, not ``--restarts 5``).
@@ -35,6 +37,7 @@ from graspjax.cli.grasp import (
     evaluate,
 )
 from graspjax.cli.outputs import _cmd_evaluate, _cmd_improve
+from graspjax.cli.report import _cmd_report
 from graspjax.cli.sweep import _cmd_sweep, _setup_devices
 from graspjax.io.checkpoint import CheckpointNote
 from graspjax.io.config import PHYSICS_ENGINES, PHYSICS_PROTOCOLS
@@ -121,12 +124,22 @@ def _parser() -> argparse.ArgumentParser:
                     "JAX_NUM_PROCESSES and JAX_PROCESS_ID (one command per host; process 0 writes --out)")
     sw.add_argument("--no-history", action="store_true", help="do not record the per-iteration history")
     sw.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    sw.add_argument("--report", action="store_true", help="also write OUT/report.html, the HTML report of the sweep "
+                    "(graspjax report, docs/report.md)")
     sw.add_argument("--thesis-constraints", action="store_true",
                     help="reproduction mode: the thesis' constraints only (point fingertips, non-penetration off; "
                     "links may pass through the object, docs/model.md §5)")
     sw.add_argument("--print-config", action="store_true", help="print the effective configuration and exit")
     sw.add_argument("--no-contact-check", action="store_true",
                     help="skip the MJX contact check of the grasps (contact_check.enabled = false)")
+    sw.add_argument("--validate", action="store_true",
+                    help="run the physics test (six pushes, [physics] table) on every feasible grasp inside the "
+                    "sweep (C MuJoCo on all cores by default, MJX in batches on the device with --engine mjx): per-grasp outcome in "
+                    "grasps.npz, the best grasps ranked among those that hold, validated grasps/s in the summary")
+    sw.add_argument("--engine", choices=PHYSICS_ENGINES, default=None,
+                    help="with --validate: the physics engine (c, mjx or auto; default: [physics] engine)")
+    sw.add_argument("--protocol", choices=tuple(PHYSICS_PROTOCOLS), default=None,
+                    help="with --validate: graspjax or dexgraspbench (default: [physics] protocol)")
     im = sub.add_parser("improve", help="run SGI (thesis ch. 7) from the best grasp of a sweep's output directory")
     im.add_argument("dir", help="a directory written by graspjax sweep")
     im.add_argument("--method", choices=("sign", "line_search"), default=None,
@@ -139,14 +152,19 @@ def _parser() -> argparse.ArgumentParser:
     ev.add_argument("--all", action="store_true", help="simulate every restart, not only the analytically feasible ones")
     ev.add_argument("--engine", choices=PHYSICS_ENGINES, default=None,
                     help="physics engine: c (C MuJoCo, all cores), mjx (MuJoCo's JAX engine, batched on the GPU) or "
-                    "auto (mjx on a GPU, else c); default: the sweep's [physics] engine")
+                    "auto (the engine measured faster for the device: c today, docs/checks-and-physics.md); default: the sweep's [physics] engine")
     ev.add_argument("--protocol", choices=tuple(PHYSICS_PROTOCOLS), default=None,
                     help="graspjax (the configured mass, μ 0.8) or dexgraspbench (0.1 kg, μ 0.6 and 0.02 torsional, "
                     "as published benchmarks); default: the sweep's [physics] protocol")
+    rp = sub.add_parser("report", help="write one self-contained HTML page of a sweep's results: the top grasps in "
+                        "3D, checks, physics outcome, convergence, histograms, every restart (docs/report.md)")
+    rp.add_argument("dir", help="a directory written by graspjax sweep (after graspjax evaluate: with the physics outcome)")
+    rp.add_argument("--top", type=int, default=12, help="how many of the best grasps to show in 3D (default 12)")
+    rp.add_argument("--out", help="the HTML file to write (default DIR/report.html)")
     mj = sub.add_parser("mjcf", help="write the hand's MJCF model")
     mj.add_argument("--out", required=True, help="output path (.xml)")
     mj.add_argument("--fingertip-radius", type=float, default=0.0)
-    for p in (g, mj, sw, im, ev):
+    for p in (g, mj, sw, im, ev, rp):
         p.error = _Parser.error.__get__(p)  # type: ignore[method-assign]
         # also after the command (graspjax sweep --no-compile-cache); SUPPRESS keeps the top-level value
         p.add_argument("--no-compile-cache", action="store_true", default=argparse.SUPPRESS,
@@ -197,6 +215,8 @@ def _main(args) -> int:
             return _cmd_improve(args)
         if args.cmd == "evaluate":
             return _cmd_evaluate(args)
+        if args.cmd == "report":
+            return _cmd_report(args)
         file = getattr(args, "file", None)
         reproduction = getattr(args, "reproduction", False)
         # a file's missing entries keep taking the thesis-mode grasp's values (point fingertips: what

@@ -6,6 +6,7 @@ output directory, are in :mod:`graspjax.cli.outputs`).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import pathlib
 import sys
@@ -14,6 +15,8 @@ import numpy as np
 
 from graspjax.cli.grasp import UsageError
 from graspjax.cli.outdir import OutputLock, prepare_output_dir
+from graspjax.cli.progress import PhysicsProgress
+from graspjax.cli.report import report_after_sweep
 from graspjax.io.checkpoint import Abandoned, ChunkStore, StopOnSignals, call_stoppable
 from graspjax.io.config import config_from_dict, config_to_dict, config_to_toml, load_config
 from graspjax.io.config_checks import MAX_RESTARTS
@@ -34,6 +37,8 @@ from graspjax.optimize.problem import COMPONENTS
 from graspjax.optimize.sharding import initialize_distributed, request_cpu_devices
 from graspjax.optimize.sweep import GraspStatus, sweep
 from graspjax.verify.contact_check import apply_contact_check
+from graspjax.verify.physics_check import HELD, OUTCOME_NAMES, apply_physics_check
+from graspjax.verify.physics_model import resolve_engine
 
 
 class _Progress:
@@ -70,10 +75,23 @@ def _print_sweep_table(result, paths) -> None:
         rows += [("best objective z", f"{zf.min():.6f}"), ("median objective z (feasible)", f"{np.median(zf):.6f}"),
                  ("lowest F [N] (feasible)", f"{Ff.min():.6f}"), ("median F [N] (feasible)", f"{np.median(Ff):.6f}"),
                  ("resist all six test pushes", f"{int(np.sum(feas & (result.unresisted == 0)))} of the feasible")]
+    if result.physics is not None:
+        ph = result.physics
+        oc = np.asarray(ph["outcome"])
+        sim = int(np.sum(oc != -1))
+        wall = ph["timings"]["physics_s"]
+        held = int(np.sum(oc == HELD))
+        rows += [(f"physics test ({ph['engine']}, {ph['params'].protocol})",
+                  f"{held} of {sim} simulated hold ({100.0 * held / max(sim, 1):.1f} %); "
+                  + ", ".join(f"{OUTCOME_NAMES[k]} {int(np.sum(oc == k))}" for k in (0, 2))),
+                 ("validated grasps/s (physics step)", f"{sim / wall:.3g} ({sim} in {wall:.1f} s, compilation included)"),
+                 ("holding grasps/s (end to end)", f"{held / result.timings['total_s']:.3g} "
+                  f"({held} in {result.timings['total_s']:.1f} s)")]
     rows += [("iterations (median / max / bound)", f"{int(np.median(result.inner_iterations))} / "
               f"{int(result.inner_iterations.max())} / {cfg.solver.outer_iterations * cfg.solver.inner_iterations}"),
              ("time [s] (setup / compile / solve / total)",
-              " / ".join(f"{result.timings.get(k, float('nan')):.1f}" for k in ("setup_s", "compile_s", "solve_s", "total_s")))]
+              " / ".join(f"{result.timings.get(k, float('nan')):.1f}" for k in ("setup_s", "compile_s", "solve_s", "total_s"))
+              + ("" if result.physics is None else f" (physics {result.timings['physics_s']:.1f} in the total)"))]
     width = max(len(a) for a, _ in rows)
     for a, b in rows:
         print(f"  {a:{width}s}  {b}")
@@ -81,6 +99,10 @@ def _print_sweep_table(result, paths) -> None:
         b = result.best
         print(f"\nbest grasp (restart {b}): " + ", ".join(f"{name} {result.components[b, i]:.5g}"
                                                         for i, name in enumerate(COMPONENTS)))
+        if result.physics is not None:
+            oc = int(result.physics["outcome"][b])
+            print("  held in all six pushes of the physics test; ranked first among the grasps that hold" if oc == HELD
+                  else f"  no feasible grasp held in the physics test: this one was {OUTCOME_NAMES[oc]}")
         if result.unresisted[b]:
             print(f"  no feasible grasp resists all six test pushes: this one leaves {int(result.unresisted[b])} "
                   "unresisted (it cannot pass the physics test)")
@@ -312,6 +334,20 @@ def _run_sweep(args, cfg, chunk, history, out, synergies, devices, stop, writer)
             result = call_stoppable(lambda r=result: apply_contact_check(r), stop)
         except Abandoned:
             stage = "during the MJX contact check"
+    if args.validate and result.complete and not stop() and stage is None:
+        import jax
+
+        params = cfg.physics if args.protocol is None else dataclasses.replace(cfg.physics, protocol=args.protocol)
+        engine = resolve_engine(args.engine or params.engine)
+        n_sim = int(np.sum(result.feasible))
+        print(f"graspjax sweep: physics test of the {n_sim} feasible grasps x 6 pushes in "
+              f"{'C MuJoCo' if engine == 'c' else 'MJX on ' + jax.default_backend()} ({params.protocol} protocol)",
+              file=sys.stderr)
+        try:
+            result = call_stoppable(lambda r=result: apply_physics_check(
+                r, params, engine=engine, progress=PhysicsProgress(n_sim, engine)), stop)
+        except Abandoned:
+            stage = "during the physics test"
     if not result.complete or stop():
         path = write_json_atomic(out / "summary.json", _incomplete_summary(result, out))
         done = len(result.objective)
@@ -337,4 +373,6 @@ def _run_sweep(args, cfg, chunk, history, out, synergies, devices, stop, writer)
     if "best_scene" in paths and not args.no_plots:
         _, msg = render_scene_png(paths["best_scene"], out / "best_mujoco.png")
         print(f"{msg}: {out / 'best_mujoco.png'}" if msg.startswith("rendered") else msg)
+    if getattr(args, "report", False):  # graspjax sweep --report: the HTML report (graspjax/cli/report.py)
+        return report_after_sweep(out)
     return 0
