@@ -550,8 +550,10 @@ def test_box_grasps_touch_faces_not_edges(tmp_path):
     """A box sweep's feasible grasps (face contacts by default) have every contact point on a face
     at least face_margin from its edges, checked in NumPy from the contact points alone; with
     edge_contacts = true the face rows are gone (the problem is the unconstrained one)."""
-    # 1 mm (the default before 5 mm): 8 restarts of seed 0 then give feasible grasps
-    cfg = load_config(CONFIGS / "box_4x6x8cm.toml").replace(sweep={"restarts": 8, "seed": 0},
+    # 1 mm (the default before 5 mm): 8 restarts of seed 0 then give feasible grasps (7 here). The
+    # face rows are the same with non-penetration on or off, so the thesis' constraints suffice:
+    # their program compiles in a third of the collision-free one's time (35 s against ~110 s in CI)
+    cfg = load_config(CONFIGS / "box_4x6x8cm.toml").replace(sweep={"restarts": 8, "seed": 0}, **THESIS,
                                                            constraints={"face_margin": 1e-3})
     res = sweep(cfg, history=False)
     assert res.feasible.any()

@@ -92,14 +92,18 @@ class GraspForces(NamedTuple):
     F_worst_push: jax.Array
 
 
+def _push_verdict(push):
+    """(unresisted, F_worst_push) from the six test pushes' GFO results (leading axes kept)."""
+    ok = GFOStatus.ok(push.status)
+    F_worst = jnp.where(jnp.all(ok, axis=-1), jnp.max(jnp.where(ok, push.F, 0.0), axis=-1), jnp.inf)
+    return jnp.sum(~ok, axis=-1).astype(jnp.int32), F_worst
+
+
 def push_resistance(prob: GraspProblem, p_world_contact, R_world_contact):
     """(unresisted, F_worst_push) of one grasp's contacts against the physics test's six pushes
     (:class:`GraspForces`): the exact-cone GFO (:func:`graspjax.solve_gfo`) of each push."""
     G = grasp_matrix(p_world_contact, None, prob.obj.position, frames=R_world_contact)
-    push = jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(prob.test_pushes)
-    ok = GFOStatus.ok(push.status)
-    F_worst = jnp.where(jnp.all(ok), jnp.max(jnp.where(ok, push.F, 0.0)), jnp.inf)
-    return jnp.sum(~ok).astype(jnp.int32), F_worst
+    return _push_verdict(jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(prob.test_pushes))
 
 
 class KKTResidual(NamedTuple):
@@ -127,29 +131,37 @@ class ChunkOutput(NamedTuple):
 
 
 def optimal_forces(prob: GraspProblem, ev: GraspEvaluation) -> GraspForces:
-    """The exact-cone GFO at the contacts of batched grasps (:class:`GraspForces`)."""
+    """The exact-cone GFO at the contacts of batched grasps (:class:`GraspForces`).
+
+    Every wrench a grasp is solved for -- the external wrench (not for "synergy", whose forces are
+    the solver's), the objective's disturbances and the six test pushes -- goes through one
+    vmapped :func:`graspjax.solve_gfo`: one interior-point program in the compiled sweep instead
+    of one per kind of wrench (each costs ~8 s of XLA compilation on a 2-core CPU)."""
     nc = prob.hand.n_fingers
-    unresisted, F_worst_push = jax.vmap(lambda p, R: push_resistance(prob, p, R))(ev.p_world_contact,
-                                                                                     ev.R_world_contact)
-    if prob.formulation == "synergy":
-        f = ev.f
-        F = force_norm(f.reshape(f.shape[:-2] + (-1,)))
-        return GraspForces(f, F, ev.components[..., 3], jnp.zeros(F.shape, jnp.int32), unresisted, F_worst_push)
+    main = prob.formulation != "synergy"
+    k = prob.n_disturbances
+    W = jnp.concatenate(([prob.w_ext[None]] if main else []) + ([prob.disturbances] if k else [])
+                        + [prob.test_pushes])  # (n_w, 6), static layout
 
     def one(p_c, R_c):
         G = grasp_matrix(p_c, None, prob.obj.position, frames=R_c)
-        sol = solve_gfo(G, prob.w_ext, prob.mu)
-        status = sol.status
-        F_push = jnp.zeros((), sol.F.dtype)
-        if prob.n_disturbances:
-            push = jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(prob.disturbances)
-            F_push = jnp.max(push.F)
-            bad = ~GFOStatus.ok(push.status)
-            status = jnp.where(GFOStatus.ok(status) & jnp.any(bad), jnp.max(jnp.where(bad, push.status, 0)), status)
-        return sol.f.reshape(nc, 3), sol.F, F_push, status
+        return jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(W)
 
-    f, F, F_push, status = jax.vmap(one)(ev.p_world_contact, ev.R_world_contact)
-    return GraspForces(f, F, F_push, status, unresisted, F_worst_push)
+    sol = jax.vmap(one)(ev.p_world_contact, ev.R_world_contact)  # fields (B, n_w, ...)
+    unresisted, F_worst_push = _push_verdict(jax.tree.map(lambda v: v[:, -6:], sol))
+    if not main:
+        f = ev.f
+        F = force_norm(f.reshape(f.shape[:-2] + (-1,)))
+        return GraspForces(f, F, ev.components[..., 3], jnp.zeros(F.shape, jnp.int32), unresisted, F_worst_push)
+    status = sol.status[:, 0]
+    F_push = jnp.zeros_like(sol.F[:, 0])
+    if k:
+        push_status = sol.status[:, 1 : 1 + k]
+        F_push = jnp.max(sol.F[:, 1 : 1 + k], axis=1)
+        bad = ~GFOStatus.ok(push_status)
+        status = jnp.where(GFOStatus.ok(status) & jnp.any(bad, axis=1),
+                           jnp.max(jnp.where(bad, push_status, 0), axis=1), status)
+    return GraspForces(sol.f[:, 0].reshape(-1, nc, 3), sol.F[:, 0], F_push, status, unresisted, F_worst_push)
 
 
 def kkt_residual(prob: GraspProblem, x, eq_multipliers, ineq_multipliers) -> KKTResidual:
