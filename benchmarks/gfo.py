@@ -2,7 +2,10 @@
 
 The reference is Clarabel through its own Python API (no cvxpy in the loop), on the same
 random 5-contact cylinder grasps, one core, in the same run; graspjax is timed per batch with
-compile time separately. Writes ``benchmarks/results/gfo_<backend>_<dtype>.json``.
+compile time separately. In float64 the former Newton solve (one dense LU of the 43 × 43 scaled
+KKT system, ``graspjax.solvers.socp.NEWTON_SOLVE = "dense"``) is timed in the same run as the
+baseline of the block elimination (docs/solver.md). Writes
+``benchmarks/results/gfo_<backend>_<dtype>.json``.
 
     python -m benchmarks.gfo                       # batches 1 ... 65536, float64
     python -m benchmarks.gfo --float32 --batches 1,4096
@@ -66,6 +69,7 @@ def main(argv=None) -> dict:
     import numpy as np
 
     import graspjax as gj
+    from graspjax.solvers import socp as _socp
 
     dtype = jnp.float32 if args.float32 else jnp.float64
     obj = gj.cylinder(0.02, 0.15)
@@ -97,10 +101,24 @@ def main(argv=None) -> dict:
 
         vjp_fn = jax.jit(jax.grad(total_force))
         tv = time_jitted(vjp_fn, G, repeats=args.repeats)
+        base = {}
+        if not args.float32:  # the dense-LU Newton solve, same problems, same process
+            _socp.NEWTON_SOLVE = "dense"
+            fn_d = jax.jit(lambda G: gj.solve_gfo(G, jnp.asarray(w, dtype), jnp.asarray(0.8, dtype)))
+            td = time_jitted(fn_d, G, repeats=args.repeats)
+            out_d = fn_d(G)
+            _socp.NEWTON_SOLVE = "structured"
+            ok = np.isfinite(np.asarray(out.F)) & np.isfinite(np.asarray(out_d.F))
+            base = {"dense_compile_s": td["compile_s"], "dense_median_s": td["median_s"],
+                    "speedup_vs_dense": td["median_s"] / t["median_s"],
+                    "same_status_as_dense": bool(np.array_equal(np.asarray(out.status), np.asarray(out_d.status))),
+                    "same_iterations_as_dense": bool(np.array_equal(np.asarray(out.iterations), np.asarray(out_d.iterations))),
+                    "max_rel_F_difference_vs_dense": float(np.max(np.abs(np.asarray(out.F)[ok] - np.asarray(out_d.F)[ok])
+                                                                  / np.asarray(out_d.F)[ok])) if ok.any() else None}
         rows.append({"batch": B, **t, "solve_plus_vjp_median_s": tv["median_s"],
                      "vjp_cost_in_solves": (tv["median_s"] - t["median_s"]) / t["median_s"], "solves_per_s": B / t["median_s"], "speedup_vs_clarabel": ref_s / (t["median_s"] / B),
                      "converged": int(np.sum(np.asarray(out.status) == 0)), "infeasible": int(np.sum(np.asarray(out.status) == 1)),
-                     "max_iterations": int(np.max(np.asarray(out.iterations)))})
+                     "max_iterations": int(np.max(np.asarray(out.iterations))), **base})
     payload = {"benchmark": "gfo", "dtype": str(jnp.dtype(dtype)), "machine": machine_info(),
                "clarabel": {"seconds_per_problem": ref_s, "problems": args.reference_problems,
                             "max_rel_F_difference_vs_graspjax": agreement, "solved": int(np.isfinite(F_ref).sum())},
@@ -111,7 +129,10 @@ def main(argv=None) -> dict:
     print(f"{'batch':>6s} {'compile s':>9s} {'median s':>10s} {'solves/s':>10s} {'x Clarabel':>10s} {'VJP/solve':>9s} {'conv':>6s} {'infeas':>6s} {'max it':>6s}")
     for r in rows:
         print(f"{r['batch']:6d} {r['compile_s']:9.2f} {r['median_s']:10.3g} {r['solves_per_s']:10.3g} {r['speedup_vs_clarabel']:10.2f} {r['vjp_cost_in_solves']:9.2f} "
-              f"{r['converged']:6d} {r['infeasible']:6d} {r['max_iterations']:6d}")
+              f"{r['converged']:6d} {r['infeasible']:6d} {r['max_iterations']:6d}"
+              + (f"  dense LU {r['dense_median_s']:.3g} s ({r['speedup_vs_dense']:.2f}x; same status "
+                 f"{r['same_status_as_dense']}, max rel F diff {r['max_rel_F_difference_vs_dense']:.1e})"
+                 if "dense_median_s" in r else ""))
     print(f"wrote {path}")
     return payload
 

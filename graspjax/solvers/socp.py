@@ -9,9 +9,11 @@ homogeneous self-dual embedding (Mehrotra predictor-corrector with Nesterov-Todd
 ECOS and Clarabel do), which certifies infeasibility (no force-closure force exists) instead
 of returning a plausible force.
 
-The Newton systems are solved in the scaled quasi-definite form [[δI, Aᵀ, Mᵀ], [A, -δI, 0],
-[M, 0, -I]] with M = W⁻¹ Gc by dense LU plus iterative refinement: the normal equations
-(Gcᵀ W⁻² Gc, condition up to 1e18 near the optimum) stalled at ~1e-9.
+The Newton systems are solved in float64 by block elimination (:func:`_structured_kkt`: each
+contact's 6 × 6 block in closed form, then a 13 × 13 LU for five contacts) with iterative
+refinement in the NT-scaled variables; in float32 by dense LU of the scaled quasi-definite form
+[[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc (:func:`_dense_kkt`). The normal equations
+(Gcᵀ W⁻² Gc, condition up to 1e18 near the optimum) stalled at ~1e-9 (docs/solver.md).
 
 Everything here is private: the public wrapper adds validation, batching, NaN masking of
 unsolved problems and implicit differentiation.
@@ -28,7 +30,11 @@ import jax.numpy as jnp
 from graspjax.solvers import linalg as _linalg
 from graspjax.status import Status
 
-_REFINEMENT_STEPS = 3
+_REFINEMENT_STEPS = 3  # iterative-refinement steps of each Newton solve
+# the float64 Newton solve: "structured" (_structured_kkt) or "dense" (_dense_kkt, the former
+# method, kept for float32 and as the baseline that benchmarks/gfo.py times in the same run);
+# read when solve_socp is traced
+NEWTON_SOLVE = "structured"
 
 
 class IPMStatus(Status):
@@ -170,16 +176,7 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
     e = cones.identity(dtype)
     degree = nc + 1
     eps = jnp.finfo(dtype).eps
-    reg = 1e3 * eps  # static regularization of the two Cholesky factorizations
-
-    def scale_blocks(W_a, W_b):
-        """Dense block-diagonal (m, m) from the two cone groups' (k, d, d) blocks."""
-        out = jnp.zeros((m, m), dtype)
-        out = out.at[: nc + 1, : nc + 1].set(W_a[0])
-        for i in range(nc):  # nc is static and small
-            j = nc + 1 + 3 * i
-            out = out.at[j : j + 3, j : j + 3].set(W_b[i])
-        return out
+    reg = 1e3 * eps  # static regularization δ of the Newton system (_structured_kkt)
 
     def residuals(state):
         x, y, z, s, tau, kappa = state[:6]
@@ -213,36 +210,16 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
 
         W_a, Wi_a, lam_a = nt_scaling(*(cones.split(s)[0], cones.split(z)[0]))
         W_b, Wi_b, lam_b = nt_scaling(*(cones.split(s)[1], cones.split(z)[1]))
-        W = scale_blocks(W_a, W_b)
-        W_inv = scale_blocks(Wi_a, Wi_b)
         lam = cones.join(lam_a, lam_b)
-        # Scaled quasi-definite KKT system in (dx, dy, dz̃ = W dz), solved densely with LU:
-        # [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc. Unlike the normal equations
-        # (cond up to 1e18 near the optimum) it stays well conditioned.
-        Mw = W_inv @ Gc
-        N = n + p + m
-        K = jnp.zeros((N, N), dtype)
-        K = K.at[:n, n : n + p].set(A.T).at[:n, n + p :].set(Mw.T)
-        K = K.at[n : n + p, :n].set(A).at[n + p :, :n].set(Mw)
-        K = K.at[n + p :, n + p :].set(-jnp.eye(m, dtype=dtype))
-        K_true = K
-        K = K.at[:n, :n].add(reg * jnp.eye(n, dtype=dtype)).at[n : n + p, n : n + p].add(-reg * jnp.eye(p, dtype=dtype))
-        lu = _linalg.lu_factor(K)
+        structured = dtype == jnp.float64 and NEWTON_SOLVE == "structured"
+        kkt = (_structured_kkt if structured else _dense_kkt)(G, mu, W_a, Wi_a, W_b, Wi_b, cones, reg)
 
-        def kkt(r1, r2, r3):
-            """K [dx; dy; dz] = [r1; r2; r3], K = [[0, Aᵀ, Gcᵀ], [A, 0, 0], [Gc, 0, -W²]]."""
-            rhs = jnp.concatenate([r1, r2, W_inv @ r3])
-            sol = _linalg.lu_solve(lu, rhs)
-            for _ in range(_REFINEMENT_STEPS):
-                sol = sol + _linalg.lu_solve(lu, rhs - K_true @ sol)
-            dx, dy, dzt = sol[:n], sol[n : n + p], sol[n + p :]
-            return dx, dy, W_inv @ dzt
+        def rhs(sigma, d_s):
+            return ((1 - sigma) * r_x, -(1 - sigma) * r_y,
+                    -(1 - sigma) * r_z - _blocks(cones, W_a, W_b, cones.map2(_jordan_solve, lam, d_s)))
 
-        x1, y1, z1 = kkt(-c, b, h)
-        denom = c @ x1 + b @ y1 + h @ z1 - kappa / tau
-
-        def direction(sigma, d_s, d_k):
-            x2, y2, z2 = kkt((1 - sigma) * r_x, -(1 - sigma) * r_y, -(1 - sigma) * r_z - W @ cones.map2(_jordan_solve, lam, d_s))
+        def direction(sol2, sigma, d_k):
+            x2, y2, z2 = sol2
             dtau = (-(1 - sigma) * r_t - d_k / tau - (c @ x2 + b @ y2 + h @ z2)) / denom
             dx, dy, dz = x2 + dtau * x1, y2 + dtau * y1, z2 + dtau * z1
             # Δs from the linearized primal residual (eq. (c)): keeps s + Gc x = h τ consistent
@@ -263,15 +240,19 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
 
         # predictor (affine scaling)
         d_s_aff = -_jordan_all(cones, lam, lam)
-        aff = direction(0.0, d_s_aff, -tau * kappa)
+        # the τ-direction (-c, b, h) and the predictor's right-hand side in one solve of two columns
+        both = jax.vmap(kkt)(*(jnp.stack(pair) for pair in zip((-c, b, h), rhs(0.0, d_s_aff))))
+        x1, y1, z1 = (v[0] for v in both)
+        denom = c @ x1 + b @ y1 + h @ z1 - kappa / tau
+        aff = direction(tuple(v[1] for v in both), 0.0, -tau * kappa)
         alpha_aff = jnp.minimum(1.0, step_length(aff[3], aff[2], aff[4], aff[5]))
         sigma = (1.0 - alpha_aff) ** 3
         # corrector (Mehrotra second-order term in the scaled space)
-        ds_scaled = W_inv @ aff[3]
-        dz_scaled = W @ aff[2]
+        ds_scaled = _blocks(cones, Wi_a, Wi_b, aff[3])
+        dz_scaled = _blocks(cones, W_a, W_b, aff[2])
         d_s = -_jordan_all(cones, lam, lam) + sigma * mu_gap * e - _jordan_all(cones, ds_scaled, dz_scaled)
         d_k = -tau * kappa + sigma * mu_gap - aff[4] * aff[5]
-        dx, dy, dz, ds, dtau, dkappa = direction(sigma, d_s, d_k)
+        dx, dy, dz, ds, dtau, dkappa = direction(kkt(*rhs(sigma, d_s)), sigma, d_k)
         alpha = jnp.minimum(1.0, 0.99 * step_length(ds, dz, dtau, dkappa))
         new = (x + alpha * dx, y + alpha * dy, z + alpha * dz, s + alpha * ds, tau + alpha * dtau, kappa + alpha * dkappa)
         converged, infeasible, *_ = metrics(new)
@@ -303,3 +284,139 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
 
 def _jordan_all(cones: Cones, u, v):
     return cones.map2(jordan_product, u, v)
+
+
+def _blocks(cones: Cones, M_a, M_b, v):
+    """Block-diagonal product: the (t, fn) cone's (1, d, d) block and the friction cones' (nc, 3, 3)
+    blocks applied to their parts of v (m,)."""
+    va, vb = cones.split(v)
+    return cones.join(jnp.einsum("kij,kj->ki", M_a, va), jnp.einsum("kij,kj->ki", M_b, vb))
+
+
+def _inv3(M):
+    """Inverses of (k, 3, 3) matrices by the adjugate (no LAPACK call), each scaled to unit largest
+    entry first so that the cubic determinant neither overflows nor underflows (float32 included)."""
+    scale = jnp.max(jnp.abs(M), axis=(1, 2))
+    scale = jnp.where(scale > 0, scale, 1.0)
+    M = M / scale[:, None, None]
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    d, e, f = M[:, 1, 0], M[:, 1, 1], M[:, 1, 2]
+    g, h, i = M[:, 2, 0], M[:, 2, 1], M[:, 2, 2]
+    adj = jnp.stack([jnp.stack([e * i - f * h, c * h - b * i, b * f - c * e], -1),
+                     jnp.stack([f * g - d * i, a * i - c * g, c * d - a * f], -1),
+                     jnp.stack([d * h - e * g, b * g - a * h, a * e - b * d], -1)], -2)
+    det = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    return adj / (det * scale)[:, None, None]
+
+
+def _structured_kkt(G, mu, W_a, Wi_a, W_b, Wi_b, cones: Cones, reg):
+    """``kkt(r1, r2, r3) -> (dx, dy, dz)``: the Newton system
+    K [dx; dy; dz] = [r1; r2; r3], K = [[0, Aᵀ, Gcᵀ], [A, 0, 0], [Gc, 0, -W²]], by block elimination
+    with the static regularization δ (+δ on the dx rows, -δ on the dy rows) and iterative
+    refinement in the NT-scaled variables (docs/solver.md, "the Newton system").
+
+    Each contact's forces f_i and friction-cone dual dz_i enter K through a 6 × 6 block
+    [[δI, -Dμ], [-Dμ, -W_i²]] (Dμ = diag(μ, 1, 1), the contact's rows of Gc), invertible in closed
+    form through the 3 × 3 matrix Q_i = Dμ + δ Dμ⁻¹ W_i² -- with W², never W⁻², so a friction cone
+    whose slack or dual goes to zero near the optimum makes no entry blow up. Eliminating the
+    contacts leaves one (1 + 6 + nc + 1)-square system in (dt, dy, dz of the (t, fn) cone): 13 × 13
+    for five contacts, factorized once per iteration in place of the dense 43 × 43 LU of
+    :func:`_dense_kkt`; K is never formed. The refinement residual is the scaled system's
+    (W⁻¹ r3 - W⁻¹ Gc dx + W dz: no W², whose huge and tiny terms cancel); refined in the unscaled
+    variables, 3 of 256 random grasps stalled short of convergence.
+    """
+    dtype = G.dtype
+    nc = cones.nc
+    n = 3 * nc + 1
+    N = 1 + 6 + nc + 1  # reduced unknowns: dt, dy (6), dz of the (t, fn) cone (nc + 1)
+    A = jnp.concatenate([G, jnp.zeros((6, 1), dtype)], axis=1)
+    Gc = cone_matrix(nc, mu, dtype)
+    W2_a, W2_b = jnp.einsum("kij,kjl->kil", W_a, W_a), jnp.einsum("kij,kjl->kil", W_b, W_b)
+    one = jnp.ones((), dtype)
+    d_mu = jnp.stack([mu * one, one, one])
+    Q_inv = _inv3(d_mu[None, :, None] * jnp.eye(3, dtype=dtype)[None] + reg * W2_b / d_mu[None, :, None])
+    # the contacts' coupling to the reduced unknowns: their force rows hold G_iᵀ (dy) and -1 (fn_i: dz_a[1+i])
+    C_f = jnp.zeros((nc, 3, N), dtype).at[:, :, 1:7].set(jnp.transpose(G.reshape(6, nc, 3), (1, 2, 0)))
+    C_f = C_f.at[jnp.arange(nc), 0, 8 + jnp.arange(nc)].set(-1.0)
+
+    def contact_solve(p, q):
+        """[[δI, -Dμ], [-Dμ, -W_i²]] [a; b] = [p; q] per contact; p, q (nc, 3, k)."""
+        b_ = -jnp.einsum("kij,kjl->kil", Q_inv, p + reg * q / d_mu[None, :, None])
+        a_ = -(q + jnp.einsum("kij,kjl->kil", W2_b, b_)) / d_mu[None, :, None]
+        return a_, b_
+
+    a_C, b_C = contact_solve(C_f, jnp.zeros_like(C_f))  # K_ii⁻¹ C_i (only the force rows of C_i are nonzero)
+    R = jnp.zeros((N, N), dtype)
+    R = R.at[0, 0].set(reg).at[0, 7].set(-1.0).at[7, 0].set(-1.0)
+    R = R.at[1:7, 1:7].set(-reg * jnp.eye(6, dtype=dtype)).at[7:, 7:].set(-W2_a[0])
+    R = R - jnp.einsum("kin,kim->nm", C_f, a_C)
+    lu = _linalg.lu_factor(R)
+
+    def solve(r1, r2, r3):
+        p = r1[: 3 * nc].reshape(nc, 3, 1)
+        q = r3[nc + 1 :].reshape(nc, 3, 1)
+        a_r, b_r = contact_solve(p, q)
+        g = jnp.concatenate([r1[n - 1 :], r2, r3[: nc + 1]]) - jnp.einsum("kin,ki->n", C_f, a_r[:, :, 0])
+        u = _linalg.lu_solve(lu, g)
+        f = a_r[:, :, 0] - jnp.einsum("kin,n->ki", a_C, u)
+        dz_b = b_r[:, :, 0] - jnp.einsum("kin,n->ki", b_C, u)
+        return jnp.concatenate([f.reshape(-1), u[:1]]), u[1:7], jnp.concatenate([u[7:], dz_b.reshape(-1)])
+
+    def kkt(r1, r2, r3):
+        # refinement in the NT-scaled variables dz̃ = W dz, as the dense scaled system was solved:
+        # its residual W⁻¹ r3 - W⁻¹ Gc dx + dz̃ has no W² (no cancellation of huge terms)
+        dx, dy, dz = solve(r1, r2, r3)
+        r3s = _blocks(cones, Wi_a, Wi_b, r3)
+        dzs = _blocks(cones, W_a, W_b, dz)
+
+        for _ in range(_REFINEMENT_STEPS):
+            e1 = r1 - (A.T @ dy + Gc.T @ _blocks(cones, Wi_a, Wi_b, dzs))
+            e2 = r2 - A @ dx
+            e3 = r3s - (_blocks(cones, Wi_a, Wi_b, Gc @ dx) - dzs)
+            cx, cy, cz = solve(e1, e2, _blocks(cones, W_a, W_b, e3))
+            dx, dy, dzs = dx + cx, dy + cy, dzs + _blocks(cones, W_a, W_b, cz)
+        return dx, dy, _blocks(cones, Wi_a, Wi_b, dzs)
+
+    return kkt
+
+
+def _dense_kkt(G, mu, W_a, Wi_a, W_b, Wi_b, cones: Cones, reg):
+    """``kkt(r1, r2, r3)`` as :func:`_structured_kkt` by one dense LU of the whole NT-scaled
+    quasi-definite system [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc, with iterative
+    refinement toward the unregularized matrix: the float32 path (in float32 the elimination of
+    :func:`_structured_kkt` left a lane of the tests short of convergence; the dense LU does not)."""
+    dtype = G.dtype
+    nc, m = cones.nc, cones.m
+    n, p = 3 * nc + 1, 6
+    A = jnp.concatenate([G, jnp.zeros((p, 1), dtype)], axis=1)
+    Gc = cone_matrix(nc, mu, dtype)
+
+    def scale_blocks(M_a, M_b):
+        """Dense block-diagonal (m, m) from the two cone groups' (k, d, d) blocks."""
+        out = jnp.zeros((m, m), dtype)
+        out = out.at[: nc + 1, : nc + 1].set(M_a[0])
+        for i in range(nc):  # nc is static and small
+            j = nc + 1 + 3 * i
+            out = out.at[j : j + 3, j : j + 3].set(M_b[i])
+        return out
+
+    W_inv = scale_blocks(Wi_a, Wi_b)
+    Mw = W_inv @ Gc
+    N = n + p + m
+    K = jnp.zeros((N, N), dtype)
+    K = K.at[:n, n : n + p].set(A.T).at[:n, n + p :].set(Mw.T)
+    K = K.at[n : n + p, :n].set(A).at[n + p :, :n].set(Mw)
+    K = K.at[n + p :, n + p :].set(-jnp.eye(m, dtype=dtype))
+    K_true = K
+    K = K.at[:n, :n].add(reg * jnp.eye(n, dtype=dtype)).at[n : n + p, n : n + p].add(-reg * jnp.eye(p, dtype=dtype))
+    lu = _linalg.lu_factor(K)
+
+    def kkt(r1, r2, r3):
+        rhs = jnp.concatenate([r1, r2, W_inv @ r3])
+        sol = _linalg.lu_solve(lu, rhs)
+        for _ in range(_REFINEMENT_STEPS):
+            sol = sol + _linalg.lu_solve(lu, rhs - K_true @ sol)
+        dx, dy, dzt = sol[:n], sol[n : n + p], sol[n + p :]
+        return dx, dy, W_inv @ dzt
+
+    return kkt
