@@ -2,9 +2,9 @@
 
 The reference is Clarabel through its own Python API (no cvxpy in the loop), on the same
 random 5-contact cylinder grasps, one core, in the same run; graspjax is timed per batch with
-compile time separately. In float64 the former Newton solve (one dense LU of the 43 × 43 scaled
-KKT system, ``graspjax.solvers.socp.NEWTON_SOLVE = "dense"``) is timed in the same run as the
-baseline of the block elimination (docs/solver.md). Writes
+compile time separately. In float64 the rows time the opt-in block-elimination Newton solve
+(``graspjax.solvers.socp.NEWTON_SOLVE = "structured"``) and, in the same run, the default dense LU
+of the 43 × 43 scaled KKT system as its baseline (``dense_*`` fields; docs/solver.md). Writes
 ``benchmarks/results/gfo_<backend>_<dtype>.json``.
 
     python -m benchmarks.gfo                       # batches 1 ... 65536, float64
@@ -89,6 +89,8 @@ def main(argv=None) -> dict:
     rows = []
     for B in [int(b) for b in args.batches.split(",")]:
         G = jnp.asarray(grasps(B), dtype)
+        if not args.float32:  # the block-elimination Newton solve (opt-in), against the dense default below
+            _socp.NEWTON_SOLVE = "structured"
         fn = jax.jit(lambda G: gj.solve_gfo(G, jnp.asarray(w, dtype), jnp.asarray(0.8, dtype)))
         print(f"  solve_gfo batch {B} ...", file=sys.stderr, flush=True)
         t = time_jitted(fn, G, repeats=args.repeats)
@@ -101,13 +103,14 @@ def main(argv=None) -> dict:
 
         vjp_fn = jax.jit(jax.grad(total_force))
         tv = time_jitted(vjp_fn, G, repeats=args.repeats)
+        out = jax.block_until_ready(out)
         base = {}
         if not args.float32:  # the dense-LU Newton solve, same problems, same process
             _socp.NEWTON_SOLVE = "dense"
             fn_d = jax.jit(lambda G: gj.solve_gfo(G, jnp.asarray(w, dtype), jnp.asarray(0.8, dtype)))
             td = time_jitted(fn_d, G, repeats=args.repeats)
             out_d = fn_d(G)
-            _socp.NEWTON_SOLVE = "structured"
+            _socp.NEWTON_SOLVE = "dense"  # the package default
             ok = np.isfinite(np.asarray(out.F)) & np.isfinite(np.asarray(out_d.F))
             base = {"dense_compile_s": td["compile_s"], "dense_median_s": td["median_s"],
                     "speedup_vs_dense": td["median_s"] / t["median_s"],

@@ -9,10 +9,11 @@ homogeneous self-dual embedding (Mehrotra predictor-corrector with Nesterov-Todd
 ECOS and Clarabel do), which certifies infeasibility (no force-closure force exists) instead
 of returning a plausible force.
 
-The Newton systems are solved in float64 by block elimination (:func:`_structured_kkt`: each
-contact's 6 × 6 block in closed form, then a 13 × 13 LU for five contacts) with iterative
-refinement in the NT-scaled variables; in float32 by dense LU of the scaled quasi-definite form
-[[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc (:func:`_dense_kkt`). The normal equations
+The Newton systems are solved by dense LU of the scaled quasi-definite form
+[[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc, plus iterative refinement (:func:`_dense_kkt`).
+In float64, ``NEWTON_SOLVE = "structured"`` selects block elimination instead
+(:func:`_structured_kkt`: each contact's 6 × 6 block in closed form, then a 13 × 13 LU for five
+contacts), faster but not yet robust on degenerate problems (docs/solver.md). The normal equations
 (Gcᵀ W⁻² Gc, condition up to 1e18 near the optimum) stalled at ~1e-9 (docs/solver.md).
 
 Everything here is private: the public wrapper adds validation, batching, NaN masking of
@@ -31,10 +32,12 @@ from graspjax.solvers import linalg as _linalg
 from graspjax.status import Status
 
 _REFINEMENT_STEPS = 3  # iterative-refinement steps of each Newton solve
-# the float64 Newton solve: "structured" (_structured_kkt) or "dense" (_dense_kkt, the former
-# method, kept for float32 and as the baseline that benchmarks/gfo.py times in the same run);
-# read when solve_socp is traced
-NEWTON_SOLVE = "structured"
+# the float64 Newton solve, read when solve_socp is traced: "dense" (_dense_kkt, the default) or
+# "structured" (_structured_kkt: 2.2-2.4x faster at batches >= 1024 on the 2-core CPU, but not robust
+# on degenerate problems -- a box grasp's push that the dense solve converges in 10 iterations ended
+# NUMERICAL_FAILURE after 20, and 1 of 4 096 random grasps; docs/solver.md). Opt-in until that is fixed;
+# benchmarks/gfo.py times both in one run.
+NEWTON_SOLVE = "dense"
 
 
 class IPMStatus(Status):
