@@ -103,14 +103,12 @@ def main(argv=None) -> dict:
 
         vjp_fn = jax.jit(jax.grad(total_force))
         tv = time_jitted(vjp_fn, G, repeats=args.repeats)
-        out = jax.block_until_ready(out)
         base = {}
         if not args.float32:  # the dense-LU Newton solve, same problems, same process
-            _socp.NEWTON_SOLVE = "dense"
+            _socp.NEWTON_SOLVE = "dense"  # the package default, left set for the next batch's reference
             fn_d = jax.jit(lambda G: gj.solve_gfo(G, jnp.asarray(w, dtype), jnp.asarray(0.8, dtype)))
             td = time_jitted(fn_d, G, repeats=args.repeats)
             out_d = fn_d(G)
-            _socp.NEWTON_SOLVE = "dense"  # the package default
             ok = np.isfinite(np.asarray(out.F)) & np.isfinite(np.asarray(out_d.F))
             base = {"dense_compile_s": td["compile_s"], "dense_median_s": td["median_s"],
                     "speedup_vs_dense": td["median_s"] / t["median_s"],

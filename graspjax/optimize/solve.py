@@ -148,7 +148,8 @@ def optimal_forces(prob: GraspProblem, ev: GraspEvaluation) -> GraspForces:
         return jax.vmap(lambda w: solve_gfo(G, w, prob.mu))(W)
 
     sol = jax.vmap(one)(ev.p_world_contact, ev.R_world_contact)  # fields (B, n_w, ...)
-    unresisted, F_worst_push = _push_verdict(jax.tree.map(lambda v: v[:, -6:], sol))
+    n_test = prob.test_pushes.shape[0]  # the last rows of W
+    unresisted, F_worst_push = _push_verdict(jax.tree.map(lambda v: v[:, -n_test:], sol))
     if not main:
         f = ev.f
         F = force_norm(f.reshape(f.shape[:-2] + (-1,)))

@@ -179,7 +179,7 @@ def solve_socp(G, w, mu, max_iterations: int, tol) -> IPMSolution:
     e = cones.identity(dtype)
     degree = nc + 1
     eps = jnp.finfo(dtype).eps
-    reg = 1e3 * eps  # static regularization δ of the Newton system (_structured_kkt)
+    reg = 1e3 * eps  # static regularization δ of the Newton system (_dense_kkt, _structured_kkt)
 
     def residuals(state):
         x, y, z, s, tau, kappa = state[:6]
@@ -384,10 +384,11 @@ def _structured_kkt(G, mu, W_a, Wi_a, W_b, Wi_b, cones: Cones, reg):
 
 
 def _dense_kkt(G, mu, W_a, Wi_a, W_b, Wi_b, cones: Cones, reg):
-    """``kkt(r1, r2, r3)`` as :func:`_structured_kkt` by one dense LU of the whole NT-scaled
-    quasi-definite system [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc, with iterative
-    refinement toward the unregularized matrix: the float32 path (in float32 the elimination of
-    :func:`_structured_kkt` left a lane of the tests short of convergence; the dense LU does not)."""
+    """``kkt(r1, r2, r3) -> (dx, dy, dz)`` for K = [[0, Aᵀ, Gcᵀ], [A, 0, 0], [Gc, 0, -W²]] (the default,
+    and always in float32) by one dense LU of the whole NT-scaled quasi-definite system
+    [[δI, Aᵀ, Mᵀ], [A, -δI, 0], [M, 0, -I]], M = W⁻¹ Gc, with iterative refinement toward the
+    unregularized matrix. Partial pivoting keeps it exact where :func:`_structured_kkt` is not
+    (degenerate problems, docs/solver.md)."""
     dtype = G.dtype
     nc, m = cones.nc, cones.m
     n, p = 3 * nc + 1, 6
