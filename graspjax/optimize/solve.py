@@ -30,6 +30,7 @@ from graspjax.optimize.problem import (
     variable_bounds_and_scale,
 )
 from graspjax.solvers import linalg as _linalg
+from graspjax.solvers import socp as _socp
 from graspjax.solvers.augmented_lagrangian import al_solve
 from graspjax.solvers.al_types import ALResult, ALSettings
 
@@ -204,7 +205,7 @@ def compiled_program(packed, static: ALSettings, x0):
     """The compiled program ``exe((prob, numbers), x0)`` for ``packed`` = (problem, traced numbers
     of :meth:`ALSettings.split`), from the bounded cache (compiled on a miss)."""
     key = (jax.tree.structure(packed), static, x0.shape, str(x0.dtype), tuple(sorted(d.id for d in x0.devices())),
-           _linalg.use_plain(),
+           _linalg.use_plain(), _socp.NEWTON_SOLVE,  # both read when the program is traced
            tuple((a.shape, str(a.dtype)) for a in jax.tree.leaves(packed)))
     if key in _COMPILED:
         _COMPILED.move_to_end(key)
