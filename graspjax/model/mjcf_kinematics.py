@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from graspjax._validation import as_array, vectorize
-from graspjax.model.kinematics import _homogeneous, _mm, _mv, rotation_xyz_fixed
+from graspjax.model.rotations import _homogeneous, _mm, _mv, rotation_xyz_fixed
 from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.solvers.linalg import full_precision
 
@@ -250,3 +250,80 @@ def geom_frames(hand: MJCFHand, q: jax.Array, wrist: jax.Array) -> jax.Array:
         return _homogeneous(_mm(Rs[gb], hand.geom_R), ps[gb] + _mv(Rs[gb], hand.geom_pos))
 
     return vectorize(core, "(n),(6)->(g,4,4)", q, wrist)
+
+
+def _contact_jacobian_core(hand: MJCFHand, q, wrist, R_world_contact, p_world_contact, contact):
+    J6 = _jacobian_core(hand, q, wrist, p_world_contact)  # (nt, 6, na) in {N}
+    v_c = jnp.einsum("tki,tkn->tin", R_world_contact, J6[:, :3, :])  # rows n̂ᵀv, t̂ᵀv, ôᵀv (eq. 2.15)
+    if contact == "hard":
+        blocks = v_c
+    elif contact == "soft":
+        w_n = jnp.einsum("tk,tkn->tn", R_world_contact[:, :, 0], J6[:, 3:, :])[:, None, :]
+        blocks = jnp.concatenate([v_c, w_n], axis=1)
+    else:  # frictionless
+        blocks = v_c[:, :1, :]
+    nt, m, na = blocks.shape
+    return blocks.reshape(nt * m, na)
+
+
+@full_precision
+def contact_jacobian(
+    hand: MJCFHand,
+    q: jax.Array,
+    wrist: jax.Array,
+    R_world_contact: jax.Array,
+    p_world_contact: jax.Array | None = None,
+    contact: str = "hard",
+) -> jax.Array:
+    """The hand Jacobian J in contact frames (eqs. 2.12-2.20) of a hand read from a file.
+
+    The counterpart of :func:`graspjax.model.kinematics.hand_jacobian` (same arguments, same row
+    layout: per contact i the rows n̂ᵀv, t̂ᵀv, ôᵀv of the contact point's velocity, plus n̂ᵀω for
+    "soft", only n̂ᵀv for "frictionless"), built from :func:`tip_jacobian`: the couplings are folded
+    in, and the columns are all na actuated joints (a joint that moves two fingers fills both
+    fingers' rows, so J need not be block diagonal).
+
+    Args:
+      hand: the hand; q: (..., na); wrist: (..., 6).
+      R_world_contact: (..., nt, 3, 3) contact frames, columns [n̂ t̂ ô], n̂ into the object.
+      p_world_contact: (..., nt, 3) contact points [m]; default p_tip + r n̂ (r the fingertip radius).
+      contact: "hard", "soft" or "frictionless".
+    Returns:
+      J: (..., m nt, na), m = 3, 4 or 1.
+    """
+    q, wrist = _check(hand, q, wrist)
+    R = as_array("R_world_contact", R_world_contact, (hand.n_fingers, 3, 3))
+    if p_world_contact is None:
+
+        def core(q_, w_, R_):
+            p_ = _tip_core(hand, q_, w_)[1] + hand.fingertip_radius[:, None] * R_[:, :, 0]
+            return _contact_jacobian_core(hand, q_, w_, R_, p_, contact)
+
+        return vectorize(core, "(n),(6),(t,3,3)->(r,n)", q, wrist, R)
+    p = as_array("p_world_contact", p_world_contact, (hand.n_fingers, 3))
+    return vectorize(lambda q_, w_, R_, p_: _contact_jacobian_core(hand, q_, w_, R_, p_, contact),
+                     "(n),(6),(t,3,3),(t,3)->(r,n)", q, wrist, R, p)
+
+
+def palm_front(hand: MJCFHand) -> float:
+    """[m] the front face (largest x, the palm normal of {W}) of the palm in the wrist frame
+    (host-side): where the start sampler puts the object's surface in front of the palm. The palm is
+    the largest box among the geoms that move with no finger (``geom_finger == -1``; the DLR/HIT II
+    file's palm box, not its thumb mount, which reaches 4 cm further); without such a box, every
+    such geom's extent along x; 0 if the hand has none."""
+    q0 = jnp.asarray(0.5 * (np.asarray(hand.q_min) + np.asarray(hand.q_max)))
+    T = np.asarray(geom_frames(hand, q0, jnp.zeros(6, q0.dtype)))
+    size = np.asarray(hand.geom_size)
+    palm = [k for k, f in enumerate(hand.geom_finger) if f == -1]
+    boxes = [k for k in palm if hand.geom_types[k] == "box"]
+    if boxes:
+        k = max(boxes, key=lambda k: float(np.prod(size[k])))
+        return float(T[k, 0, 3] + np.abs(T[k, 0, :3]) @ size[k])
+    front = []
+    for k in palm:
+        R, p, kind = T[k, :3, :3], T[k, :3, 3], hand.geom_types[k]
+        if kind == "sphere":
+            front.append(p[0] + size[k, 0])
+        else:  # capsule, cylinder: the axis' reach along x plus the radius
+            front.append(p[0] + abs(R[0, 2]) * size[k, 1] + size[k, 0])
+    return float(max(front)) if front else 0.0
