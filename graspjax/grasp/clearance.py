@@ -44,6 +44,11 @@ not the Hessian of the distance: use quasi-Newton methods (L-BFGS).
 Every function is pure and jittable. The cores are written for one posture; the public
 functions are batched over the leading axes of their array arguments with ``jnp.vectorize``
 (the hand model and the object are not batched: vmap over them yourself).
+
+A hand read from an MJCF file (:class:`~graspjax.model.mjcf_hand.MJCFHand`): :func:`clearances`,
+:func:`self_clearance` and the start sampler's margins dispatch it to
+:mod:`graspjax.grasp.mjcf_clearance` (its collision geoms; docs/adding-a-hand.md, "Clearance rows for
+a file hand"), which also defines :class:`Clearances`; :func:`clearance_vector` takes either hand's.
 """
 
 from __future__ import annotations
@@ -56,6 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from graspjax._validation import as_array, vectorize
+from graspjax.grasp import mjcf_clearance as _mjcf
 from graspjax.grasp.distances import (
     _box,
     _box_object_queries,
@@ -63,9 +69,11 @@ from graspjax.grasp.distances import (
     _segments_object_distance,
     _segments_segments_distance,
 )
+from graspjax.grasp.mjcf_clearance import Clearances
 from graspjax.model import objects as _objects
 from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import _finger_geometry_core, rotation_xyz_fixed
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import AnalyticObject, Box
 from graspjax.solvers.linalg import full_precision
 
@@ -200,44 +208,6 @@ def hand_capsules(hand: HandModel, q: jax.Array, wrist: jax.Array) -> HandCapsul
 # --- clearances ------------------------------------------------------------------------------
 
 
-class Clearances(NamedTuple):
-    """Clearances of one posture [m]: distance minus radii, >= 0 feasible, negative = overlap.
-
-    Capsule order per finger as :data:`CAPSULE_NAMES`. Shapes for nf fingers (batch axes lead):
-
-    ============= ============== ==================================================================
-    field         shape          meaning
-    ============= ============== ==================================================================
-    link_object   (..., nf, 3)   proximal, medial, distal capsules vs the object. With the distal
-                                 capsule ending at E - r_d û, distal >= 0 also says that the
-                                 fingertip approaches the surface from outside.
-    tip_object    (..., nf)      fingertip sphere vs the object: ≈ 0 at a contact, negative if it
-                                 sinks in (diagnostic; not in :func:`clearance_vector`).
-    mount_object  (..., nf)      mount capsules vs the object. For a finger whose base lies inside
-                                 the palm box (no mount in the MJCF) the zero-length mount is the
-                                 ball of radius ``link_radii[0]`` at the base, which the proximal
-                                 capsule contains: its value is >= the proximal entry of
-                                 ``link_object`` and never the binding constraint.
-    palm_object   (...)          palm box vs the object (:func:`box_object_distance`).
-    finger_finger (..., P)       every capsule of finger i vs every capsule of finger j, i < j; the
-                                 layout is :data:`FINGER_PAIR_INDEX` (P = 160 for five fingers).
-    link_palm     (..., nf, 3)   medial, distal and tip capsules vs the palm box (the proximal
-                                 links sit on the palm: excluded, as in the MJCF).
-    link_mount    (..., nf, nf, 3)  [i, j, k]: medial, distal, tip capsule k of finger i vs the
-                                 mount capsule of finger j (the MJCF's palm-body contacts with the
-                                 mounts; proximal links excluded as for the palm).
-    ============= ============== ==================================================================
-    """
-
-    link_object: jax.Array
-    tip_object: jax.Array
-    mount_object: jax.Array
-    palm_object: jax.Array
-    finger_finger: jax.Array
-    link_palm: jax.Array
-    link_mount: jax.Array
-
-
 def capsule_endpoints(caps: HandCapsules):
     """Coordinate-major endpoints: P0[:, i, k], P1[:, i, k] of capsule k of finger i (3, nf, 4),
     and M0, M1 of the mounts (3, nf)."""
@@ -290,6 +260,8 @@ def self_pairs(caps: HandCapsules, P0, P1, M0, M1) -> tuple[jax.Array, jax.Array
 
 
 def _clearances_core(hand: HandModel, obj, q: jax.Array, wrist: jax.Array) -> Clearances:
+    if isinstance(hand, MJCFHand):  # a hand read from a file: graspjax.grasp.mjcf_clearance
+        return _mjcf._clearances_mjcf_core(hand, obj, q, wrist)
     nf = hand.n_fingers
     caps = _hand_capsules_core(hand, q, wrist)
     radii, r_mount = caps.radii, caps.mount_radius
@@ -339,16 +311,23 @@ def _palm_margin(hand: HandModel, caps: HandCapsules) -> jax.Array:
 
 def _self_pair_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
     """min(``finger_finger``, ``link_mount``) of a posture (the wrist at the origin): the closed-form
-    part of the hand's self-clearance, no object and no iterative search."""
+    part of the hand's self-clearance, no object and no iterative search. For an MJCFHand:
+    min(``finger_finger``) (graspjax.grasp.mjcf_clearance; its box pairs are a search)."""
+    if isinstance(hand, MJCFHand):
+        return _mjcf._self_pair_margin_mjcf_core(hand, q)
     return _pair_margin(_self_caps(hand, q))
 
 
 def _link_palm_margin_core(hand: HandModel, q: jax.Array) -> jax.Array:
     """min(``link_palm``) of a posture (the wrist at the origin): the palm-box search alone."""
+    if isinstance(hand, MJCFHand):
+        return _mjcf._link_palm_margin_mjcf_core(hand, q)
     return _palm_margin(hand, _self_caps(hand, q))
 
 
 def _self_clearance_core(hand: HandModel, q: jax.Array) -> jax.Array:
+    if isinstance(hand, MJCFHand):
+        return _mjcf._self_clearance_mjcf_core(hand, q)
     caps = _self_caps(hand, q)
     return jnp.minimum(_pair_margin(caps), _palm_margin(hand, caps))
 
@@ -364,8 +343,12 @@ def clearances(hand: HandModel, obj: AnalyticObject, q: jax.Array, wrist: jax.Ar
       wrist: (..., 6) wrist pose (x, y, z, α, β, γ); leading axes broadcast with ``q``'s.
     Returns:
       :class:`Clearances` [m], >= 0 feasible. Differentiable in ``q``, ``wrist``, the hand's
-      and the object's fields (exact first derivatives).
+      and the object's fields (exact first derivatives). For an
+      :class:`~graspjax.model.mjcf_hand.MJCFHand` (a hand read from a file) the rows of
+      :func:`graspjax.grasp.mjcf_clearance.clearances_mjcf`: every field 1-D per posture.
     """
+    if isinstance(hand, MJCFHand):
+        return _mjcf.clearances_mjcf(hand, obj, q, wrist)
     _objects._check_object(obj)
     q, wrist = _check_posture(hand, q, wrist)
     signature = "(n),(6)->(f,k),(f),(f),(),(p),(f,k),(f,g,k)"
@@ -378,15 +361,17 @@ def clearance_vector(c: Clearances) -> jax.Array:
 
     Order: ``link_object`` (3 nf), ``mount_object`` (nf), ``palm_object`` (1),
     ``finger_finger`` (P), ``link_palm`` (3 nf), ``link_mount`` (3 nf²) -- 271 entries for
-    five fingers. ``tip_object`` is left out: at a contact it is 0 by construction.
+    five fingers. ``tip_object`` is left out: at a contact it is 0 by construction. The same
+    order for a file hand's rows (graspjax.grasp.mjcf_clearance; ``palm_object`` one per palm
+    geom, no mount rows).
 
     Args:
       c: :class:`Clearances` with any batch axes.
     Returns:
       (..., m) [m].
     """
-    batch = c.palm_object.shape
-    parts = [c.link_object, c.mount_object, c.palm_object[..., None], c.finger_finger, c.link_palm, c.link_mount]
+    batch = c.finger_finger.shape[:-1]  # (palm_object is (...) for the built-in hand, (..., n) for a file's)
+    parts = [c.link_object, c.mount_object, c.palm_object, c.finger_finger, c.link_palm, c.link_mount]
     return jnp.concatenate([x.reshape(batch + (-1,)) for x in parts], axis=-1)
 
 
@@ -409,6 +394,8 @@ def self_clearance(hand: HandModel, q: jax.Array) -> jax.Array:
     Returns:
       (...,) [m].
     """
+    if isinstance(hand, MJCFHand):  # min(finger_finger, link_palm): graspjax.grasp.mjcf_clearance
+        return _mjcf.self_clearance_mjcf(hand, q)
     if not isinstance(hand, HandModel):
         raise TypeError(f"hand: expected a HandModel, got {type(hand).__name__}")
     q = as_array("q", q, (hand.n_q,))

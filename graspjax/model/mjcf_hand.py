@@ -3,6 +3,9 @@
 The jitted kinematics of the tree are in :mod:`graspjax.model.mjcf_kinematics`, the couplings'
 reading in :mod:`graspjax.model.mjcf_couplings`.
 
+Longer than 500 lines: the loader reads the tree, the tips, the geoms and MuJoCo's collision-pair
+filter (``_collision_pairs``) from one compiled model, and the pytree documents every field.
+
 :func:`hand_from_mjcf` reads the *compiled* model (``mujoco.MjModel.from_xml_path``), so defaults,
 ``childclass``, ``fromto``, Euler angles and ``autolimits`` are resolved by MuJoCo itself, and builds
 an :class:`MJCFHand` pytree. The conventions it expects (docs/adding-a-hand.md):
@@ -100,7 +103,10 @@ class MJCFHand:
     ``finger_joints`` (per finger, the joints between the wrist and its tip), ``tip_body``,
     ``geom_names``, ``geom_ids``, ``geom_body``, ``geom_types``, ``geom_finger`` (the finger a geom moves with, -1
     for the palm and shared bodies), ``approximated_geoms`` (meshes replaced by bounding capsules),
-    ``wrist_body``, ``wrist_joints`` (ignored) and ``source``.
+    ``wrist_body``, ``wrist_joints`` (ignored), ``source``, ``tip_geom`` (per finger the index of its tip
+    sphere among the geoms, the sphere on the tip's body centred at the tip; -1 for none) and
+    ``geom_pairs`` (the pairs (k, l), k < l, of geom indices that MuJoCo's collision pipeline would
+    test, read from the file by :func:`_collision_pairs`; graspjax.grasp.mjcf_clearance uses them).
     """
 
     body_pos: jax.Array
@@ -143,6 +149,8 @@ class MJCFHand:
     wrist_body: str = _static()
     wrist_joints: tuple[str, ...] = _static()
     source: str = _static()
+    tip_geom: tuple[int, ...] = _static()
+    geom_pairs: tuple[tuple[int, int], ...] = _static()
 
     @property
     def n_fingers(self) -> int:
@@ -243,6 +251,49 @@ def _resolve_tips(model, tip_sites, hand_root_candidates):
     if len({(k, i) for k, i, _ in tips}) != len(tips):
         raise ValueError(f"tip_sites: names a tip twice: {list(tip_sites)}")
     return tips
+
+
+def _collision_pairs(model: mujoco.MjModel, wrist_id: int, bodies: Sequence[int],
+                     geom_ids: Sequence[int]) -> tuple[tuple[int, int], ...]:
+    """The pairs (k, l), k < l, of the hand's collision geoms (indices into ``geom_ids``) that MuJoCo's
+    ``mj_collision`` would test when the wrist body moves (as graspjax moves it with the wrist pose,
+    whatever joints or weld the file gives it).
+
+    MuJoCo's filters (engine_collision_driver.c: ``filterBodyPair``, ``filterGeomPair`` and the
+    ``<contact><exclude>`` signatures): contype/conaffinity compatible; not on the same weld body (a
+    body without joints is welded to its parent; here the wrist body is the root of its own weld); not
+    parent and child weld bodies (unless the file disables ``filterparent``); not an excluded body
+    pair. Explicit ``<contact><pair>`` elements between two hand geoms are added.
+    """
+    weld: dict[int, int] = {}
+    for b in bodies:  # parents first
+        weld[b] = b if (b == wrist_id or model.body_jntnum[b] > 0) else weld[int(model.body_parentid[b])]
+    weld_parent = {w: weld.get(int(model.body_parentid[w]), 0) for w in set(weld.values())}
+    filter_parent = not (model.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_FILTERPARENT))
+    excluded = {int(s) for s in model.exclude_signature}
+    index = {int(g): k for k, g in enumerate(geom_ids)}
+    explicit = {
+        tuple(sorted((index[int(g1)], index[int(g2)])))
+        for g1, g2 in zip(model.pair_geom1, model.pair_geom2)
+        if int(g1) in index and int(g2) in index
+    }
+    pairs = []
+    for k in range(len(geom_ids)):
+        for m in range(k + 1, len(geom_ids)):
+            g1, g2 = int(geom_ids[k]), int(geom_ids[m])
+            b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
+            w1, w2 = weld[b1], weld[b2]
+            compatible = (model.geom_contype[g1] & model.geom_conaffinity[g2]) or (
+                model.geom_contype[g2] & model.geom_conaffinity[g1])
+            collides = (
+                compatible
+                and w1 != w2
+                and not (filter_parent and (w1 == weld_parent[w2] or w2 == weld_parent[w1]))
+                and ((min(b1, b2) << 16) + max(b1, b2)) not in excluded
+            )
+            if collides or (k, m) in explicit:
+                pairs.append((k, m))
+    return tuple(pairs)
 
 
 def hand_from_mjcf(
@@ -430,12 +481,14 @@ def hand_from_mjcf(
 
     # the fingertip radius: a collision sphere centred at the tip, or a capsule ending at it
     radius = np.zeros(len(tips))
+    tip_geom = [-1] * len(tips)  # the tip sphere's index into the geoms, -1 for none
     for i, b in enumerate(tip_body_ids):
-        for kind, k, pos, R, size in zip(geom_types, geom_body, geom_pos, geom_R, geom_size):
+        for g, (kind, k, pos, R, size) in enumerate(zip(geom_types, geom_body, geom_pos, geom_R, geom_size)):
             if bodies[k] != b:
                 continue
             if kind == "sphere" and np.linalg.norm(pos - tip_pos[i]) < _TIP_MATCH_TOL:
                 radius[i] = size[0]
+                tip_geom[i] = g
                 break
             ends = [pos + s * size[1] * R[:, 2] for s in (-1.0, 1.0)]  # the outer end: farther from the body origin
             outer = ends[int(np.linalg.norm(ends[1]) >= np.linalg.norm(ends[0]))]
@@ -487,4 +540,6 @@ def hand_from_mjcf(
         wrist_body=body_names[0],
         wrist_joints=tuple(joint_name(j) for j in wrist_joints),
         source=src,
+        tip_geom=tuple(tip_geom),
+        geom_pairs=_collision_pairs(model, wrist_id, bodies, geom_ids),
     )
