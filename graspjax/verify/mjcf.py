@@ -33,7 +33,9 @@ import numpy as np
 from graspjax.io.files import write_text_atomic
 from graspjax.model.hand import HandModel, dlr_hit2
 from graspjax.model.meshes import mesh_geometry
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
+from graspjax.verify.wrist import WRIST_JOINTS, _wrist_joint_frames
 
 __all__ = [
     "hand_mjcf",
@@ -49,7 +51,6 @@ __all__ = [
 ]
 
 DEFAULT_MJCF_PATH = pathlib.Path(__file__).parents[1] / "assets" / "dlr_hit2.xml"
-WRIST_JOINTS = ("wrist_x", "wrist_y", "wrist_z", "wrist_rz", "wrist_ry", "wrist_rx")
 LINK_BODIES = ("knuckle", "proximal", "medial", "distal")
 # Knuckle bodies carry no geometry (joints 0 and 1 intersect); a small mass keeps MuJoCo happy.
 _KNUCKLE_MASS = 0.005
@@ -97,35 +98,6 @@ def hand_mjcf(hand: HandModel | None = None, *, model_name: str = "dlr_hit2") ->
     root = _hand_root(hand, model_name)
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
-
-
-def _wrist_joint_frames(wrist: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Wrist body frame and joint axes that bake the wrist pose ``wrist`` into qpos0.
-
-    All six wrist joints sit in one body; MuJoCo applies them in order, each about its axis in
-    the body's *current* frame. With the body at (p0, R0 = Rz(γ0) Ry(β0) Rx(α0)) and
-    displacements dx = qpos - ref, the frame must come out as Trans(p0 + dp) Rz(γ0 + dγ)
-    Ry(β0 + dβ) Rx(α0 + dα). Since Rz(γ0 + dγ) Ry(β0) Rx(α0) = R0 Rot((Ry(β0) Rx(α0))ᵀ e_z, dγ)
-    and so on, the local axes are R0ᵀ e_{x,y,z} for the slides (applied before any rotation)
-    and (Ry(β0) Rx(α0))ᵀ e_z, Rx(α0)ᵀ e_y, e_x for the hinges rz, ry, rx.
-
-    Returns:
-      p_world_wrist (3,), R_world_wrist (3, 3), axes (6, 3) in the order of WRIST_JOINTS.
-    """
-    alpha, beta, gamma = wrist[3], wrist[4], wrist[5]
-    Rx, Ry, Rz = _rot(0, alpha), _rot(1, beta), _rot(2, gamma)
-    R_world_wrist = Rz @ Ry @ Rx
-    e = np.eye(3)
-    axes = np.stack([*(R_world_wrist.T @ e[k] for k in range(3)), (Ry @ Rx).T @ e[2], Rx.T @ e[1], e[0]])
-    return np.asarray(wrist[:3], dtype=np.float64), R_world_wrist, axes
-
-
-def _rot(axis: int, angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    i, j = [(1, 2), (2, 0), (0, 1)][axis]
-    R = np.eye(3)
-    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
-    return R
 
 
 def _hand_root(hand: HandModel, model_name: str, q_pose=None, wrist_pose=None) -> ET.Element:
@@ -356,7 +328,7 @@ def object_geom_attributes(obj) -> dict[str, str]:
 
 
 def scene_mjcf(
-    hand: HandModel,
+    hand: HandModel | MJCFHand,
     obj,
     q,
     wrist,
@@ -394,8 +366,16 @@ def scene_mjcf(
     The viewer starts simulating with ctrl = 0, which drives the finger servos towards their
     lower limits: press Space to pause, or load a keyframe (it sets ctrl as well).
 
+    A hand read from an MJCF file (:class:`graspjax.model.mjcf_hand.MJCFHand`) gets its file
+    itself (:func:`graspjax.verify.mjcf_file_models.scene_root`: asset paths made absolute, the hand alone,
+    its wrist joints replaced by six posed ones as above, its actuators and couplings kept), the
+    same object, markers, weld and keyframes; its finger joints keep the file's ``ref``s (a joint
+    equality's meaning depends on them), so the viewer opens with the wrist in the grasp pose and
+    the fingers at the file's qpos0: load keyframe ``grasp`` (qpos from the couplings, ctrl = the
+    position servos' joint targets).
+
     Args:
-      hand: the hand model.
+      hand: the hand model (a :class:`HandModel` or an :class:`MJCFHand`).
       obj: a Cylinder, Sphere, Box or Ellipsoid (its pose and size as in graspjax).
       q: (nq,) joint angles of the grasp [rad]; wrist: (6,) its wrist pose (x, y, z, α, β, γ).
       name: the MJCF model name.
@@ -419,12 +399,23 @@ def scene_mjcf(
         contacts = _finite_vector("contacts", contacts, (None, 3))
     geom = object_geom_attributes(obj)
 
-    root = _hand_root(hand, name, q, wrist)
+    keys = f"Keyframes: grasp{', initial' if q_initial is not None else ''}. "
+    file_hand = isinstance(hand, MJCFHand)
+    if file_hand:  # the user's file itself, the wrist posed by six joints (graspjax.verify.mjcf_file_models)
+        from graspjax.verify import mjcf_file_models as file_models
+
+        root, wrist_body = file_models.scene_root(hand, wrist)
+        root.set("model", name)
+        root.insert(0, ET.Comment(
+            f" graspjax grasp scene of the hand in {hand.source}: the wrist body has six joints with ref = the grasp's "
+            "wrist pose, the fingers open at the file's reference configuration (qpos0); load keyframe grasp for the "
+            f"grasp. {keys}View: python -m mujoco.viewer --mjcf=<this file> (Space pauses). "))
+    else:
+        root, wrist_body = _hand_root(hand, name, q, wrist), "wrist"
+        root.insert(0, ET.Comment(
+            f" graspjax grasp scene: the hand's joints have ref = the grasp posture, so the model opens in it (qpos0). "
+            f"{keys}View: python -m mujoco.viewer --mjcf=<this file> (Space pauses; the servos' ctrl starts at 0). "))
     add_object_assets(root, obj)
-    root.insert(0, ET.Comment(
-        f" graspjax grasp scene: the hand's joints have ref = the grasp posture, so the model opens in it (qpos0). "
-        f"Keyframes: grasp{', initial' if q_initial is not None else ''}. "
-        "View: python -m mujoco.viewer --mjcf=<this file> (Space pauses; the servos' ctrl starts at 0). "))
     ET.SubElement(root, "statistic", center=geom["pos"], extent=_fmt(_CAMERA_EXTENT))
     world = root.find("worldbody")
     body = ET.SubElement(world, "body", name="object", pos=geom.pop("pos"), quat=geom.pop("quat"))
@@ -436,19 +427,28 @@ def scene_mjcf(
             ET.SubElement(world, "geom", name=contact_name, type="sphere", size=_fmt(_CONTACT_MARKER_RADIUS),
                           pos=_fmt(p_world_contact), rgba=_CONTACT_RGBA, contype="0", conaffinity="0", group="0")
     # stiffer than the default solref 0.02 (the sag under gravity goes with its square); >= 2 timesteps
-    ET.SubElement(root.find("equality"), "weld", name="wrist_hold", body1="wrist", solref="0.005 1")
+    equality = root.find("equality")
+    equality = ET.SubElement(root, "equality") if equality is None else equality
+    ET.SubElement(equality, "weld", name="wrist_hold", body1=wrist_body, solref="0.005 1")
 
     # qpos of the keyframes through the compiled model, so they follow its joint order
-    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
+    xml = ET.tostring(root, encoding="unicode")
+    model = file_models.compile_checked(hand, xml, "grasp scene") if file_hand else mujoco.MjModel.from_xml_string(xml)
     keyframe = ET.SubElement(root, "keyframe")
     postures = [("grasp", q, wrist)] + ([("initial", q_initial, wrist_initial)] if q_initial is not None else [])
     for key_name, q_key, wrist_key in postures:
-        ET.SubElement(keyframe, "key", name=key_name, qpos=_fmt(qpos_from_q(model, hand, q_key, wrist_key)), ctrl=_fmt(q_key))
+        if file_hand:
+            qpos, ctrl = file_models.scene_key(model, hand, q_key, wrist_key)
+            key = ET.SubElement(keyframe, "key", name=key_name, qpos=_fmt(qpos))
+            if model.nu:
+                key.set("ctrl", _fmt(ctrl))
+        else:
+            ET.SubElement(keyframe, "key", name=key_name, qpos=_fmt(qpos_from_q(model, hand, q_key, wrist_key)), ctrl=_fmt(q_key))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write_scene_mjcf(path, hand: HandModel, obj, q, wrist, **kw) -> pathlib.Path:
+def write_scene_mjcf(path, hand: HandModel | MJCFHand, obj, q, wrist, **kw) -> pathlib.Path:
     """Write :func:`scene_mjcf` to ``path`` atomically (:func:`graspjax.io.files.write_text_atomic`).
 
     Keywords as for :func:`scene_mjcf`. Returns the path.

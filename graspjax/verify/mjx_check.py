@@ -52,6 +52,13 @@ overlap); ``q`` (..., 15) in docs/model.md §2 order, ``wrist`` (..., 6) = (x, y
 
 The check model itself (its geoms, pruned pairs and device copy) is built by
 :mod:`graspjax.verify.mjx_model`.
+
+A hand read from an MJCF file (:class:`graspjax.model.mjcf_hand.MJCFHand`) is checked the same
+way on a model of its file (:mod:`graspjax.verify.mjcf_file`): ``q`` (..., na) in
+``hand.actuated_joint_names`` order sets every hand joint through its couplings; the pairs are
+MuJoCo's filtering of the file's geoms (parent-child, the file's ``<exclude>``s) with every
+collision geom made to collide; its boxes against a cylinder, ellipsoid or mesh are measured with
+:func:`graspjax.box_object_distance` at their frames of :func:`graspjax.model.mjcf_kinematics.geom_frames`.
 """
 
 from __future__ import annotations
@@ -68,8 +75,10 @@ import numpy as np
 from graspjax._validation import is_concrete
 from graspjax.grasp.distances import box_object_distance
 from graspjax.io import trace_cache as _trace_cache
+from graspjax.model import mjcf_kinematics
 from graspjax.model.hand import HandModel
 from graspjax.model.kinematics import rotation_xyz_fixed
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.solvers.linalg import full_precision
 from graspjax.status import StatusFlags
 from graspjax.verify.mjx_model import (
@@ -145,6 +154,9 @@ def _qpos(hm: HandMJX, q: jax.Array, wrist: jax.Array) -> jax.Array:
     t = hm._tables
     qpos = jnp.asarray(hm.model.qpos0, q.dtype)
     qpos = qpos.at[t["wrist_adr"]].set(wrist[t["wrist_src"]])
+    if "joint_matrix" in t:  # a hand from an MJCF file: every joint, couplings applied
+        hand_qpos = jnp.asarray(t["joint_offset"], q.dtype) + jnp.asarray(t["joint_matrix"], q.dtype) @ q
+        return qpos.at[t["joint_adr"]].set(hand_qpos)
     return qpos.at[t["finger_adr"]].set(q[t["finger_src"]])
 
 
@@ -170,6 +182,11 @@ def _distances(hm: HandMJX, mjx_model, data0, obj, q: jax.Array, wrist: jax.Arra
         p_world_palm = wrist[:3] + R_world_wrist @ hm.hand.palm_center
         body = body.at[t["palm_analytic"]].set(box_object_distance((R_world_wrist, p_world_palm),
                                                                    hm.hand.palm_half_extents, obj))
+    if t.get("analytic_geoms"):  # a file hand's boxes against a cylinder, ellipsoid or mesh
+        rows, geoms = (np.asarray(x) for x in zip(*t["analytic_geoms"]))
+        T_world_geom = mjcf_kinematics.geom_frames(hm.hand, q, wrist)[geoms]
+        half = jnp.asarray(hm.hand.geom_size)[geoms]
+        body = body.at[rows].set(box_object_distance((T_world_geom[:, :3, :3], T_world_geom[:, :3, 3]), half, obj))
     return pair_dist, body, contact
 
 
@@ -216,11 +233,12 @@ class MJXClearance:
         return int(np.count_nonzero(t["finger_finger"] | t["finger_palm"]) + len(t["body_pair"]))
 
 
-def mjx_clearance(hand: HandModel, obj, *, report_range: float = DEFAULT_REPORT_RANGE) -> MJXClearance:
+def mjx_clearance(hand: HandModel | MJCFHand, obj, *, report_range: float = DEFAULT_REPORT_RANGE) -> MJXClearance:
     """Host-side set-up of MJX's distances as the optimizer's non-penetration constraints.
 
     The palm–object pair that MJX 3.17 lacks for cylinders and ellipsoids is measured with
-    :func:`graspjax.box_object_distance` (as in the check, ``unsupported="analytic"``).
+    :func:`graspjax.box_object_distance` (as in the check, ``unsupported="analytic"``); for a hand
+    from an MJCF file every box of the hand against such an object.
     """
     mjx = _import_mjx()
     hm = make_hand_mjx(hand, obj, unsupported="analytic", report_range=report_range)

@@ -2,7 +2,12 @@
 collision pairs pruned to those that can touch (contype/conaffinity bit classes, the palm against
 cylinders and ellipsoids measured analytically where MJX lacks the pair), put on the device.
 
-graspjax.verify.mjx_check runs the batched check on it."""
+graspjax.verify.mjx_check runs the batched check on it.
+
+A hand read from an MJCF file (:class:`graspjax.model.mjcf_hand.MJCFHand`) gets a check model built
+from its file (:mod:`graspjax.verify.mjcf_file`) with the same bits, margins, probes and classes:
+its fingertip geoms are "tip", geoms moving with one finger "link", every other collision geom
+"palm"; every box of it against a cylinder, an ellipsoid or a mesh is measured analytically."""
 
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ import mujoco
 import numpy as np
 
 from graspjax.model.hand import HandModel
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
 from graspjax.verify.mjcf import (
     WRIST_JOINTS,
@@ -86,18 +92,46 @@ def _object_fingerprint(obj) -> dict[str, np.ndarray]:
     return {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
 
 
-def check_model_xml(hand: HandModel, obj, *, report_range: float = DEFAULT_REPORT_RANGE,
-                    palm_object: bool = True, probes: bool = False) -> str:
+def check_model_xml(hand: HandModel | MJCFHand, obj, *, report_range: float = DEFAULT_REPORT_RANGE,
+                    palm_object: bool = True, probes: bool = False, no_object: tuple = ()) -> str:
     """MJCF of the check model: :func:`graspjax.hand_mjcf` plus the object (a static primitive
     ``object``), geom margins ``report_range / 2``, contact bits (see the module docstring) and,
     with ``probes``, one probe sphere ``{finger}_probe`` of radius r + report_range per finger.
 
-    ``palm_object=False`` removes the palm–object pair (contype/conaffinity bits).
+    ``palm_object=False`` removes the palm–object pair (contype/conaffinity bits). A hand read from
+    an MJCF file (:class:`MJCFHand`) gets its file, stripped to the hand's kinematics and collision
+    geoms (:func:`graspjax.verify.mjcf_file_models.check_model_root`), the same bits and margins, and
+    ``no_object`` names its geoms whose object pair is removed (boxes against a cylinder;
+    ``palm_object=False``: every geom of class "palm").
     """
-    root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_check"))
     # mujoco-mjx 3.17 collides meshes without margins only: for a mesh the pairs report
     # penetrations (dist < 0) and the probes' overlap (a fingertip within report_range), not gaps
     margin = "0" if isinstance(obj, Mesh) else repr(0.5 * float(report_range))
+    if isinstance(hand, MJCFHand):
+        from graspjax.verify import mjcf_file_models
+
+        classes = mjcf_file_models.check_geom_classes(hand)
+        no_object = set(no_object) | ({n for n, (c, _) in classes.items() if c == "palm"} if not palm_object else set())
+        tips = {n for n, (c, _) in classes.items() if c == "tip" and n.startswith("gj_")}
+        r_probe = np.asarray(hand.fingertip_radius, np.float64) + float(report_range)
+
+        def bits(name):
+            if name in tips:  # a sphere added inside a capsule's end: the fingertip against the object
+                return _PROBE_BITS
+            return _PALM_NO_OBJECT_BITS if name in no_object else _HAND_BITS
+
+        root = mjcf_file_models.check_model_root(hand, bits=bits, margin=margin, probe_bits=_PROBE_BITS,
+                                          r_probe=r_probe if probes else None)
+        root.set("model", "file_hand_check")
+        attrs = object_geom_attributes(obj)
+        add_object_assets(root, obj)
+        world = root.find("worldbody")
+        body = ET.SubElement(world, "body", name="object", pos=attrs.pop("pos"), quat=attrs.pop("quat"))
+        ET.SubElement(body, "geom", {"name": "object", "class": "main", "contype": str(_OBJECT_BITS[0]),
+                                     "conaffinity": str(_OBJECT_BITS[1]), "margin": margin, "gap": "0", **attrs})
+        ET.indent(root)
+        return ET.tostring(root, encoding="unicode") + "\n"
+    root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_check"))
     for geom in root.iter("geom"):
         if geom.get("name") == "floor":
             continue
@@ -131,14 +165,16 @@ class HandMJX:
     compiled check functions (one compilation per batch shape).
 
     Attributes:
-      hand: the hand model; object_type: "cylinder" | "sphere" | "box" | "ellipsoid".
+      hand: the hand model (a :class:`HandModel` or a hand read from an MJCF file, :class:`MJCFHand`);
+        object_type: "cylinder" | "sphere" | "box" | "ellipsoid".
       model: the C ``MjModel`` of the same XML (names, and the reference in the tests).
       mjx_model: ``mjx.put_model(model)``.
       pair_geoms: (P, 2) geom ids of the checked pairs; pair_names: their geom names.
       pair_kind: (P,) "closed_form" | "convex" | "sdf" per pair (what MJX's dist means).
       pair_class: (P,) "finger_finger" | "finger_palm" | "tip_object" | "body_object" | "probe".
       body_geom_names: the non-fingertip hand geoms of ``object_penetration``.
-      analytic_pairs: pairs measured with graspjax.grasp.clearance instead of MJX (see module doc).
+      analytic_pairs: pairs measured with graspjax.grasp.clearance instead of MJX (see module doc):
+        the palm for the built-in hand, every box of a file hand against a cylinder, ellipsoid or mesh.
       probes: whether fingertip distances come from probe spheres (box objects).
       report_range, penetration_tol, tip_gap_tol: [m]; fast_compile: see :func:`make_hand_mjx`.
     """
@@ -177,13 +213,43 @@ def _geom_class(name: str, hand: HandModel) -> tuple[str, int]:
     return "link", i
 
 
+def _file_analytic_pairs(missing, classify, unsupported: str) -> list[tuple[str, str]]:
+    """A file hand's geom pairs MJX lacks, as (hand geom, "object") pairs measured with
+    :func:`graspjax.box_object_distance`: each must be a box of the hand against the object (boxes
+    against a cylinder, an ellipsoid or a mesh); ``ValueError`` naming them otherwise, or with
+    ``unsupported="raise"``."""
+    if not missing:
+        return []
+    pairs, other = [], []
+    for a, ta, b, tb in missing:
+        for hand_geom, t, obj_geom in ((a, ta, b), (b, tb, a)):
+            if obj_geom == "object" and t == "box" and classify(hand_geom)[0] in ("palm", "link"):
+                pairs.append((hand_geom, "object"))
+                break
+        else:
+            other.append(f"{a} ({ta}) – {b} ({tb})")
+    names = ", ".join(f"{a} ({ta}) – {b} ({tb})" for a, ta, b, tb in missing)
+    if other:
+        raise ValueError(f"hand: MJX (mujoco-mjx {mujoco.__version__}) has no collision function for the geom pair(s) "
+                         f"{', '.join(other)}, and graspjax measures only a box of the hand against the object "
+                         "analytically; use other primitives for these geoms")
+    if unsupported == "raise":
+        raise ValueError(
+            f"obj: MJX (mujoco-mjx {mujoco.__version__}) has no collision function for the geom pair(s) {names}; "
+            "pass unsupported='analytic' to measure the box–object pairs with graspjax.box_object_distance "
+            "instead (reported in HandMJX.analytic_pairs)")
+    return sorted(set(pairs), key=pairs.index)
+
+
 def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_range: float = DEFAULT_REPORT_RANGE,
                   penetration_tol: float = DEFAULT_PENETRATION_TOL, tip_gap_tol: float = DEFAULT_TIP_GAP_TOL,
                   fast_compile: bool = False) -> HandMJX:
     """Host-side set-up of the MJX check for one hand and one object (§ module docstring).
 
     Args:
-      hand: the hand model; needs fingertip spheres (``fingertip_radius > 0``).
+      hand: the hand model; needs fingertip spheres (``fingertip_radius > 0``). A hand read from an
+        MJCF file (:class:`MJCFHand`) gets the check model of its file
+        (:func:`check_model_xml`; docs/adding-a-hand.md, "Verification for a file hand").
       obj: a Cylinder, Sphere, Box or Ellipsoid; baked into the model (its type, size, pose).
       unsupported: "raise" (default) -- a ``ValueError`` naming any geom pair MJX has no
         collision function for; "analytic" -- measure such pairs (palm–cylinder,
@@ -201,12 +267,13 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
     mjx = _import_mjx()
     from mujoco.mjx._src import collision_driver
 
-    if not isinstance(hand, HandModel):
-        raise TypeError(f"hand: expected a HandModel, got {type(hand).__name__}")
+    file_hand = isinstance(hand, MJCFHand)
+    if not isinstance(hand, (HandModel, MJCFHand)):
+        raise TypeError(f"hand: expected a HandModel or an MJCFHand, got {type(hand).__name__}")
     kind = _object_type(obj)
     if unsupported not in ("raise", "analytic"):
         raise ValueError(f"unsupported: must be 'raise' or 'analytic', got {unsupported!r}")
-    if not float(hand.fingertip_radius) > 0:
+    if not np.all(np.asarray(hand.fingertip_radius, np.float64) > 0):
         raise ValueError("hand.fingertip_radius: the contact check needs fingertip spheres (> 0); a point fingertip "
                          "cannot touch the object without its distal link entering it")
     for name, value in (("report_range", report_range), ("penetration_tol", penetration_tol),
@@ -222,7 +289,17 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
 
     probes = kind in ("box", "mesh")
     xml = check_model_xml(hand, obj, report_range=report_range, probes=probes)
-    model = mujoco.MjModel.from_xml_string(xml)
+    if file_hand:
+        from graspjax.verify import mjcf_file, mjcf_file_models
+
+        table = mjcf_file_models.check_geom_classes(hand)
+        classify = table.__getitem__
+        model = mjcf_file.compile_checked(hand, xml, "MJX check model")
+    else:
+        def classify(name):
+            return _geom_class(name, hand)
+
+        model = mujoco.MjModel.from_xml_string(xml)
     analytic = []
     missing = []
     for g1, g2, _ in collision_driver.geom_pairs(model):
@@ -230,10 +307,21 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         if not collision_driver.has_collision_fn(mujoco.mjtGeom(t1), mujoco.mjtGeom(t2)):
             missing.append((model.geom(g1).name, mujoco.mjtGeom(t1).name[7:].lower(),
                             model.geom(g2).name, mujoco.mjtGeom(t2).name[7:].lower()))
-    if kind == "mesh" and not any("palm" in (a, b) for a, _, b, _ in missing):
+    if kind == "mesh" and not file_hand and not any("palm" in (a, b) for a, _, b, _ in missing):
         # mujoco-mjx 3.17 has box-mesh only without geom margins ("margin/gap not implemented")
         missing.append(("palm", "box", "object", "mesh"))
-    if missing:
+    if file_hand:
+        if kind == "mesh":  # every box of the hand: box-mesh needs margins MJX 3.17 lacks
+            listed = {a if b == "object" else b for a, _, b, _ in missing}
+            missing += [(model.geom(g).name, "box", "object", "mesh") for g in range(model.ngeom)
+                        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and model.geom(g).name not in listed
+                        and classify(model.geom(g).name)[0] in ("palm", "link")]
+        analytic = _file_analytic_pairs(missing, classify, unsupported)
+        if analytic:
+            xml = check_model_xml(hand, obj, report_range=report_range, probes=probes,
+                                  no_object=tuple(a for a, _ in analytic))
+            model = mjcf_file.compile_checked(hand, xml, "MJX check model")
+    elif missing:
         names = ", ".join(f"{a} ({ta}) – {b} ({tb})" for a, ta, b, tb in missing)
         pairs = {tuple(sorted((a, b))) for a, _, b, _ in missing}
         if unsupported == "raise" or pairs != {("object", "palm")}:
@@ -263,7 +351,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         n1, n2 = model.geom(g1).name, model.geom(g2).name
         t = {int(model.geom_type[g1]), int(model.geom_type[g2])}
         kinds.append("convex" if t & _CONVEX_TYPES else "sdf" if t & _SDF_TYPES else "closed_form")
-        (c1, _), (c2, _) = _geom_class(n1, hand), _geom_class(n2, hand)
+        (c1, _), (c2, _) = classify(n1), classify(n2)
         cs = {c1, c2}
         if "object" in cs:
             other = c2 if c1 == "object" else c1
@@ -275,7 +363,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         names.append((n1, n2))
 
     hand_geoms = [model.geom(g).name for g in range(model.ngeom) if model.geom(g).name not in ("floor", "object")]
-    body_geoms = [n for n in hand_geoms if _geom_class(n, hand)[0] in ("palm", "mount", "link")]
+    body_geoms = [n for n in hand_geoms if classify(n)[0] in ("palm", "mount", "link")]
     nf = hand.n_fingers
     tip_source = "probe" if probes else "tip_object"
     tip_pair = np.full(nf, -1, dtype=np.int32)
@@ -283,24 +371,35 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
     for k, ((n1, n2), cls) in enumerate(zip(names, classes)):
         other = n2 if n1 == "object" else n1
         if cls == tip_source:
-            tip_pair[_geom_class(other, hand)[1]] = k
+            tip_pair[classify(other)[1]] = k
         elif cls == "body_object":
             body_pair[body_geoms.index(other)] = k
     if np.any(tip_pair < 0):
         raise AssertionError("every fingertip must have an object pair")  # pragma: no cover
     palm_analytic = -1
-    if analytic:
+    if analytic and not file_hand:
         palm_analytic = body_geoms.index("palm")
-    if np.any(np.delete(body_pair, [palm_analytic] if palm_analytic >= 0 else []) < 0):
+    # a file hand's boxes measured analytically: (row of body_geoms, index into hand.geom_names)
+    names_in_hand = [mjcf_file.model_name(n) for n in hand.geom_names] if file_hand else []
+    analytic_geoms = tuple((body_geoms.index(a), names_in_hand.index(a)) for a, _ in analytic) if file_hand else ()
+    no_pair = [palm_analytic] if palm_analytic >= 0 else [r for r, _ in analytic_geoms]
+    if np.any(np.delete(body_pair, no_pair) < 0):
         raise AssertionError("every non-fingertip geom must have an object pair")  # pragma: no cover
 
     # qpos layout: wrist joints (x, y, z, γ, β, α) and the four joints per finger (q3 = q2)
     wrist_adr = np.array([model.joint(n).qposadr[0] for n in WRIST_JOINTS], dtype=np.int32)
     finger_adr, finger_src = [], []
-    for i, finger in enumerate(hand.finger_names):
-        for j, name in enumerate(finger_joint_names(finger)):
-            finger_adr.append(model.joint(name).qposadr[0])
-            finger_src.append(3 * i + min(j, 2))
+    if file_hand:  # every hand joint: qpos = coupling_offset + coupling_matrix q
+        joint_tables = dict(
+            joint_adr=np.array([model.joint(mjcf_file.model_name(n)).qposadr[0] for n in hand.joint_names], np.int32),
+            joint_offset=np.asarray(hand.coupling_offset, np.float64),
+            joint_matrix=np.asarray(hand.coupling_matrix, np.float64), analytic_geoms=analytic_geoms)
+    else:
+        joint_tables = {}
+        for i, finger in enumerate(hand.finger_names):
+            for j, name in enumerate(finger_joint_names(finger)):
+                finger_adr.append(model.joint(name).qposadr[0])
+                finger_src.append(3 * i + min(j, 2))
     tables = dict(
         slot_pair=slot_pair, n_pairs=len(pair_list),
         convex=np.array([k == "convex" for k in kinds]),
@@ -311,6 +410,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         finger_adr=np.array(finger_adr, dtype=np.int32), finger_src=np.array(finger_src, dtype=np.int32),
         probe_offset=float(report_range) if probes else 0.0,
         slot_geoms=np.array(slots, dtype=np.int32),
+        **joint_tables,
     )
     return HandMJX(hand=hand, object_type=kind, object_fields=fields, model=model, mjx_model=mjx.put_model(model),
                    xml=xml, pair_geoms=np.array(pair_list, dtype=np.int32), pair_names=tuple(names),

@@ -56,6 +56,7 @@ import mujoco
 import numpy as np
 
 from graspjax.model.hand import HandModel
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import Cylinder, Ellipsoid
 from graspjax.solvers.linalg import full_precision
 from graspjax.verify.mjcf import finger_joint_names
@@ -116,7 +117,13 @@ def _proxy_vertices(obj) -> np.ndarray | None:
 def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = PhysicsConfig()) -> str:
     """MJCF of the MJX validation scene: :func:`graspjax.verify.physics.physics_model_xml` with the
     collision pairs pruned (contype/conaffinity bits, module docstring) and, for cylinders and
-    ellipsoids, the palm's convex proxy of the object (geom ``object_proxy``, massless)."""
+    ellipsoids, the palm's convex proxy of the object (geom ``object_proxy``, massless).
+
+    Raises:
+      ValueError for a hand read from an MJCF file (not yet supported: the pruning reads the
+      built-in hand's geom names).
+    """
+    _refuse_file_hand(hand)
     xml = physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp, impratio=params.impratio,
                             noslip_iterations=0, friction=protocol_friction(params))
     root = ET.fromstring(xml)
@@ -204,6 +211,11 @@ def _simulate_batch(m, d0, qpos, qvel, warm, ctrl, xfrc, nsteps, *, tables_key):
 # --- host side ----------------------------------------------------------------------------------
 
 
+def _refuse_file_hand(hand) -> None:
+    if isinstance(hand, MJCFHand):
+        raise ValueError("engine='mjx' does not yet support a hand from an MJCF file; use engine='c'")
+
+
 def _check_inputs(hand, q, wrist, batch):
     q, wrist = check_postures(hand, q, wrist)
     if batch is not None and not (isinstance(batch, (int, np.integer)) and batch >= 1):
@@ -235,8 +247,10 @@ def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: Phy
       squeeze's last step; ``timings`` has ``engine`` "mjx", ``batch`` and ``compile_s`` (the
       first chunk's call, compilation included, when the batch shape is new) instead of ``threads``.
     Raises:
-      ValueError naming the argument for wrong shapes, NaN/inf or a bad ``batch``.
+      ValueError naming the argument for wrong shapes, NaN/inf or a bad ``batch``, and for a hand
+      read from an MJCF file (:class:`MJCFHand`; not yet supported, use the C engine).
     """
+    _refuse_file_hand(hand)
     mjx = _import_mjx()
     t0 = time.perf_counter()
     params.validate("params")

@@ -71,6 +71,12 @@ external force ``xfrc_applied``) are constant per phase, so each phase is one ro
 over short segments of steps (memory stays bounded). The squeeze phase is simulated once per
 grasp and its final state starts the six force trials.
 
+A hand read from an MJCF file (:class:`graspjax.model.mjcf_hand.MJCFHand`) is simulated in a model
+of its file (:func:`graspjax.verify.physics_model.physics_model_xml`): its own geoms, masses, joint
+damping and coupling equalities, one position servo per actuated joint with gain ``kp`` (the file's
+servos kept, missing ones added), its wrist fixed; q sets every hand joint through the couplings,
+the squeeze commands the actuated joints (engine "c" only: "mjx" raises ``ValueError``).
+
 SI units, radians; frames in names (``T_world_wrist``, ``p_wrist_object``).
 
 The squeeze's targets and internal forces are in :mod:`graspjax.verify.squeeze`.
@@ -85,6 +91,7 @@ import numpy as np
 
 from graspjax.io.config import PhysicsConfig
 from graspjax.model.hand import HandModel
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.verify.mjcf import finger_joint_names
 from graspjax.verify.mjx_physics import validate_grasps_mjx
 from graspjax.verify.physics_model import (
@@ -155,7 +162,38 @@ def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geom: int, mu: flo
 
 
 
-def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: PhysicsConfig = PhysicsConfig(), *,
+def _file_hand_layout(model, hand: MJCFHand):
+    """(qpos addresses of a file hand's joints in ``model``, q (nq,) -> their qpos (couplings applied))."""
+    from graspjax.verify import mjcf_file
+
+    adr = np.array([model.joint(mjcf_file.model_name(n)).qposadr[0] for n in hand.joint_names])
+    return adr, lambda q_: mjcf_file.hand_qpos(hand, q_)
+
+
+def _file_actuator_src(model, hand: MJCFHand) -> np.ndarray:
+    """(nu,) the index into q of each actuator's joint (every actuator is a servo on an actuated joint)."""
+    from graspjax.verify import mjcf_file
+
+    actuated = [model.joint(mjcf_file.model_name(n)).id for n in hand.actuated_joint_names]
+    src = np.array([actuated.index(int(model.actuator_trnid[a, 0])) for a in range(model.nu)])
+    if sorted(src.tolist()) != list(range(hand.n_q)):
+        raise AssertionError("one servo per actuated joint")  # pragma: no cover (physics_model_root)
+    return src
+
+
+def _tip_geom_ids(model, hand) -> np.ndarray:
+    """(nf,) geom id of each fingertip (the sphere ``<finger>_tip``; for a file hand its fingertip geom,
+    :func:`graspjax.verify.mjcf_file.tip_geoms`), -1 where there is none."""
+    if not isinstance(hand, MJCFHand):
+        return np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{f}_tip") for f in hand.finger_names])
+    from graspjax.verify import mjcf_file
+
+    return np.array([-1 if t is None else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM,
+                                                             mjcf_file.model_name(hand.geom_names[t[0]]))
+                     for t in mjcf_file.tip_geoms(hand)])
+
+
+def validate_grasps(hand: HandModel | MJCFHand, obj, mass: float, q, wrist, params: PhysicsConfig = PhysicsConfig(), *,
                     p_world_contact=None, R_world_contact=None, engine: str = "c",
                     batch: int | None = None, progress=None) -> PhysicsReport:
     """Simulate every grasp in C MuJoCo with the six-push protocol (module docstring).
@@ -205,9 +243,16 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     data = datas[0]
     body = model.body("object").id
     free_adr = model.joint("object_free").qposadr[0]
-    finger_adr = np.array([model.joint(name).qposadr[0] for f in hand.finger_names for name in finger_joint_names(f)])
-    finger_src = np.array([3 * i + min(j, 2) for i in range(hand.n_fingers) for j in range(4)])
-    actuator_src = np.array([3 * i + j for i in range(hand.n_fingers) for j in range(3)])  # actuator order = q order
+    if isinstance(hand, MJCFHand):  # every hand joint from q through the couplings; one servo per actuated joint
+        finger_adr, hand_qpos = _file_hand_layout(model, hand)
+        actuator_src = _file_actuator_src(model, hand)
+    else:
+        finger_adr = np.array([model.joint(name).qposadr[0] for f in hand.finger_names for name in finger_joint_names(f)])
+        finger_src = np.array([3 * i + min(j, 2) for i in range(hand.n_fingers) for j in range(4)])
+        actuator_src = np.array([3 * i + j for i in range(hand.n_fingers) for j in range(3)])  # actuator order = q order
+
+        def hand_qpos(q_):
+            return q_[finger_src]
     assert model.nu == hand.n_q
 
     # object pose in the wrist frame: T_W_O = (T_N_W)^-1 T_N_O (of the geom frame, see physics_model_xml)
@@ -222,7 +267,7 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
     initial_penetration = np.zeros(n)
     for b in range(n):
         mujoco.mj_resetData(model, data)
-        data.qpos[finger_adr] = q[b, finger_src]
+        data.qpos[finger_adr] = hand_qpos(q[b])
         data.qpos[free_adr:free_adr + 3] = p_wrist_object[b]
         data.qpos[free_adr + 3:free_adr + 7] = _quat(R_wrist_geom[b])
         initial_penetration[b] = _deepest_penetration(model, data)
@@ -238,7 +283,7 @@ def validate_grasps(hand: HandModel, obj, mass: float, q, wrist, params: Physics
         internal_force = unresisted = clipped = None
     targets = q_squeeze[:, actuator_src]
     obj_geom = model.geom("object").id
-    tip_geoms = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{f}_tip") for f in hand.finger_names])
+    tip_geoms = _tip_geom_ids(model, hand)
 
     spec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
     nctrl = model.nu + 6 * model.nbody

@@ -20,6 +20,7 @@ import numpy as np
 
 from graspjax.io.config import PHYSICS_PROTOCOLS, PhysicsConfig
 from graspjax.model.hand import HandModel
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.kinematics import rotation_xyz_fixed
 from graspjax.verify.mjcf import add_object_assets, hand_mjcf, object_geom_attributes
 
@@ -143,7 +144,7 @@ def speed_bound(params: PhysicsConfig) -> float:
     return 2.0 * params.force_accel * (params.force_time + params.squeeze_time) + 1.0
 
 
-def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None,
+def physics_model_xml(hand: HandModel | MJCFHand, obj, mass: float, *, timestep: float = 0.002, kp: float | None = None,
                       impratio: float = 1.0, noslip_iterations: int = 0, friction=None) -> str:
     """MJCF of the validation scene (module docstring): the hand welded at the origin of the
     wrist frame, gravity off, elliptic friction cones (the optimizer's Coulomb cones, docs/model.md §4;
@@ -155,9 +156,17 @@ def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.
     the object's included (:func:`protocol_friction`).
 
     The object's pose is set per grasp through its free joint ``object_free`` (qpos).
+
+    A hand read from an MJCF file (:class:`MJCFHand`) gets its file (:func:`_file_physics_model_xml`):
+    its own geoms, masses, joint damping and couplings, one position servo per actuated joint (the
+    file's, else added; gain ``kp``, default the file's or the built-in MJCF's 2 N m/rad) and the
+    same options and object.
     """
     if not (np.isfinite(mass) and mass > 0):
         raise ValueError(f"mass: must be finite and > 0, got {mass!r}")
+    if isinstance(hand, MJCFHand):
+        return _file_physics_model_xml(hand, obj, mass, timestep=timestep, kp=kp, impratio=impratio,
+                                       noslip_iterations=noslip_iterations, friction=friction)
     root = ET.fromstring(hand_mjcf(hand, model_name="dlr_hit2_physics"))
     option = root.find("option")
     option.set("gravity", "0 0 0")
@@ -178,6 +187,54 @@ def physics_model_xml(hand: HandModel, obj, mass: float, *, timestep: float = 0.
     body = ET.SubElement(world, "body", name="object", pos="0 0 0")
     ET.SubElement(body, "freejoint", name="object_free")
     ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
+    if friction is not None:  # MuJoCo takes the larger friction of a pair's geoms: set every one
+        value = " ".join(repr(float(v)) for v in friction)
+        for geom in root.iter("geom"):
+            geom.set("friction", value)
+    ET.indent(root)
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+# the protocol's solver settings, set explicitly for a file hand (the built-in MJCF has MuJoCo's defaults)
+_FILE_OPTIONS = {"integrator": "implicitfast", "solver": "Newton", "iterations": "100", "tolerance": "1e-08"}
+
+
+def _file_physics_model_xml(hand: MJCFHand, obj, mass: float, *, timestep, kp, impratio, noslip_iterations,
+                            friction) -> str:
+    """:func:`physics_model_xml` of a hand read from an MJCF file: the file itself
+    (:func:`graspjax.verify.mjcf_file_models.physics_model_root`: the hand alone, its wrist fixed at the
+    identity, one position servo per actuated joint with gain ``kp``, the couplings as the file's
+    equalities), the protocol's options (those of the built-in scene, the integrator and solver
+    included), and the object as for the built-in hand. So that the hand's contact parameters rule
+    every hand–object contact as in the built-in scene (whose object shares its geoms' defaults),
+    the object geom has a lower ``priority`` than every hand geom (MuJoCo then takes condim,
+    friction, solref and solimp from the hand's geom), the least friction of the hand's collision
+    geoms and contype = conaffinity = the union of their bits (it collides with every one of them)."""
+    from graspjax.verify import mjcf_file_models
+    from graspjax.verify.mjcf import _ACTUATOR_KP
+
+    root, _ = mjcf_file_models.physics_model_root(hand, kp=kp, default_kp=_ACTUATOR_KP)
+    root.set("model", "file_hand_physics")
+    options = root.findall("option") or [ET.SubElement(root, "option")]
+    for option in options:
+        for attr, value in {**_FILE_OPTIONS, "gravity": "0 0 0", "timestep": repr(float(timestep)), "cone": "elliptic",
+                            "impratio": repr(float(impratio)), "noslip_iterations": str(int(noslip_iterations))}.items():
+            option.set(attr, value)
+    original = mujoco.MjModel.from_xml_path(hand.source)
+    ids = np.asarray(hand.geom_ids, dtype=int)
+    bits = int(np.bitwise_or.reduce(original.geom_contype[ids] | original.geom_conaffinity[ids]))
+    priority = int(np.min(original.geom_priority[ids])) - 1
+    attrs = object_geom_attributes(obj)
+    attrs.pop("pos"), attrs.pop("quat")
+    add_object_assets(root, obj)
+    world = root.find("worldbody")
+    body = ET.SubElement(world, "body", name="object", pos="0 0 0")
+    ET.SubElement(body, "freejoint", name="object_free")
+    object_friction = (" ".join(repr(float(v)) for v in np.min(original.geom_friction[ids], axis=0)) if friction is None
+                       else " ".join(repr(float(v)) for v in friction))
+    ET.SubElement(body, "geom", {"name": "object", "class": "main", "mass": repr(float(mass)), "rgba": "0.35 0.55 0.85 1",
+                                 "contype": str(bits), "conaffinity": str(bits), "priority": str(priority),
+                                 "friction": object_friction, "margin": "0", "gap": "0", **attrs})
     if friction is not None:  # MuJoCo takes the larger friction of a pair's geoms: set every one
         value = " ".join(repr(float(v)) for v in friction)
         for geom in root.iter("geom"):

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from graspjax.model.hand import HandModel
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.kinematics import fingertip_positions
 from graspjax.model.objects import PUSH_DIRECTIONS
 from graspjax.model.surfaces import surface_normal
@@ -92,6 +93,8 @@ def _squeeze_targets_jit():
 
 
     def one(hand, obj, q_, w_, squeeze):
+        if isinstance(hand, MJCFHand):
+            return _file_squeeze_step(hand, obj, q_, w_, squeeze)
         tips = fingertip_positions(hand, q_, w_)
         n_in = surface_normal(obj, tips)
         J = jax.jacfwd(fingertip_positions, argnums=1)(hand, q_, w_)  # (nf, 3, nq)
@@ -104,12 +107,30 @@ def _squeeze_targets_jit():
     return jax.jit(jax.vmap(one, in_axes=(None, None, 0, 0, None)))
 
 
+def _file_squeeze_step(hand, obj, q_, w_, squeeze):
+    """:func:`squeeze_targets`' step for a hand read from an MJCF file: per finger the damped
+    least-squares step of its tip with its 3 x na Jacobian (``tip_jacobian``; zero in the columns of
+    joints that do not move it), summed over the fingers (for the DLR/HIT II file the same 3 x 3
+    blocks as the built-in step)."""
+    import jax.numpy as jnp
+
+    from graspjax.model import mjcf_kinematics
+
+    tips = mjcf_kinematics.tip_positions(hand, q_, w_)
+    n_in = surface_normal(obj, tips)
+    J = mjcf_kinematics.tip_jacobian(hand, q_, w_)[:, :3, :]  # (nt, 3, na)
+    JJt = J @ jnp.swapaxes(J, -1, -2) + 1e-6 * jnp.eye(3)[None]
+    dq = jnp.swapaxes(J, -1, -2) @ jnp.linalg.solve(JJt, squeeze * n_in[..., None])  # (nt, na, 1)
+    return jnp.clip(q_ + jnp.sum(dq[..., 0], axis=0), hand.q_min, hand.q_max)
+
+
 def simulation_friction(model) -> float:
     """The sliding friction coefficient μ between the hand and the object in a model of
     :func:`physics_model_xml`: MuJoCo takes the larger of the two geoms' coefficients; the least
     of these over the hand's geoms (0.8 for the DLR/HIT II's MJCF)."""
     obj_geom = model.geom("object").id
-    hand = [g for g in range(model.ngeom) if g != obj_geom]
+    # the geoms that can touch it (a visual geom's friction plays no part)
+    hand = [g for g in range(model.ngeom) if g != obj_geom and (model.geom_contype[g] or model.geom_conaffinity[g])]
     return float(np.min(np.maximum(model.geom_friction[hand, 0], model.geom_friction[obj_geom, 0])))
 
 
@@ -167,7 +188,8 @@ def _internal_squeeze_jit(has_p: bool, has_R: bool):
     def one(hand, obj, q_, w_, p_in, R_in, mass, accel, mu, kp, factor):
         tips = fingertip_positions(hand, q_, w_)
         n_in = surface_normal(obj, tips)
-        p = p_in if has_p else tips + hand.fingertip_radius * n_in
+        radius = hand.fingertip_radius[:, None] if isinstance(hand, MJCFHand) else hand.fingertip_radius  # (nt,) for a file hand
+        p = p_in if has_p else tips + radius * n_in
         R = R_in if has_R else contact_frames(n_in)
         G = grasp_matrix(p, None, obj.position, frames=R)  # (6, 3 nf)
         u = jnp.asarray(_DIRECTION_VECTORS, G.dtype)
