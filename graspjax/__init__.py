@@ -45,6 +45,7 @@ from graspjax.io.config_checks import ConfigError  # noqa: E402
 from graspjax.io.files import CheckpointError  # noqa: E402
 from graspjax.io.results import load_sweep_outputs  # noqa: E402
 from graspjax.model.hand import HandModel, dlr_hit2, make_hand  # noqa: E402
+from graspjax.model.mjcf_hand import MJCFHand, hand_from_mjcf  # noqa: E402
 from graspjax.model.kinematics import (  # noqa: E402
     IKSolution,
     fingertip_positions,
@@ -85,7 +86,7 @@ from graspjax.verify.physics import PhysicsReport, validate_grasps  # noqa: E402
 
 __all__ = [
     # model
-    "HandModel", "dlr_hit2", "make_hand",
+    "HandModel", "dlr_hit2", "make_hand", "MJCFHand", "hand_from_mjcf",
     "fingertip_positions", "hand_jacobian", "inverse_kinematics", "IKSolution",
     "Cylinder", "Sphere", "Box", "Ellipsoid", "cylinder", "sphere", "box", "ellipsoid",
     "signed_distance", "surface_frame", "weight_wrench", "load_synergies",

@@ -128,7 +128,7 @@ def test_stages_import_only_earlier_stages():
 def test_public_api_is_explicit():
     names = graspjax.__all__
     assert len(names) == len(set(names))
-    assert 40 <= len(names) <= 62, len(names)  # issue 34: the names a user needs, about 40-60
+    assert 40 <= len(names) <= 64, len(names)  # issue 34: the names a user needs, about 40-60 (+2 for issue 38's file hands)
     for n in names:
         assert hasattr(graspjax, n), n
     src = (PACKAGE / "__init__.py").read_text()

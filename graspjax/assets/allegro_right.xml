@@ -27,9 +27,13 @@
 
   Collision geometry [GJ, sized from URDF]: the palm and the knuckle links (URDF links 0, 4, 8, 12) are
   the URDF's collision boxes; the phalanges (URDF links 1-3, 5-7, 9-11, 13-15) are capsules of radius
-  0.012 m running from joint to joint (to the tip sphere centre for the distal links) -- the URDF's
-  boxes are 0.0196 x 0.0275 m in cross-section, so 0.012 m lies between their inscribed (0.0098 m) and
-  half-width (0.01375 m) radii; fingertips are spheres of radius 0.012 m [URDF]. Masses [MASS] are put
+  0.0098 m running from joint to joint (to the tip sphere centre for the distal links): the inscribed
+  radius of the URDF's 0.0196 x 0.0275 m box cross-section [URDF], so along the boxes' wider side the
+  capsules are up to 4 mm thinner than the URDF's boxes. Fingertips are spheres of radius 0.012 m
+  [URDF], wider than the links as on the DLR/HIT II [GJ]: with links as wide as the tip (0.012 m, this
+  file's first version), a distal link's clearance row is zero wherever the fingertip's pad touches, the
+  same surface as the contact equality, and the optimizer stalled there (3 of 32 collision-free
+  restarts on the 4 cm cylinder feasible, against 28 of 32 with 0.0098 m; 2026-12-25, 2-core CPU). Masses [MASS] are put
   on the collision geoms, so MuJoCo computes each link's inertia from its primitive (the published
   inertia tensors are not all positive definite, as the Drake port of the description notes).
 -->
@@ -46,7 +50,7 @@
       <!-- kp = 10 N m/rad [MENAG]; the servo's ctrlrange is its joint's range -->
       <position kp="10" inheritrange="1"/>
       <default class="phalanx">
-        <geom type="capsule" size="0.012"/>
+        <geom type="capsule" size="0.0098"/>
       </default>
       <default class="knuckle">
         <!-- URDF link_0.0 collision box 0.0196 x 0.0275 x 0.0164 at (0, 0, 0.0082) [URDF]; 0.0119 kg [MASS] -->

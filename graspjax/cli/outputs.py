@@ -23,7 +23,7 @@ from graspjax.io.results import load_sweep_outputs
 from graspjax.model.hand import FINGER_NAMES
 from graspjax.model.surfaces import surface_coordinates
 from graspjax.optimize.improvement import default_steps, grasp_state, improve
-from graspjax.optimize.problem import build_problem
+from graspjax.optimize.problem import build_problem, hand_from_config, tip_spheres
 from graspjax.optimize.sweep import rank_grasps
 from graspjax.verify import mjx_check, mjx_model, physics
 
@@ -62,6 +62,9 @@ def _cmd_improve(args) -> int:
     cfg = config_from_dict(summary["config"], str(d / "summary.json"))
     if cfg.object.type not in ("cylinder", "sphere", "ellipsoid"):
         raise UsageError(f"object.type {cfg.object.type!r}: SGI needs surface coordinates (cylinder, sphere, ellipsoid)")
+    if cfg.hand.mjcf:
+        raise UsageError(f"hand.mjcf {cfg.hand.mjcf}: SGI (thesis ch. 7) moves contacts through the built-in hand's "
+                         "closed-form inverse kinematics, which a hand from a file has not")
     best = summary["best"]
     try:
         restart = int(best["restart"])
@@ -133,14 +136,15 @@ def _evaluate(args, d: pathlib.Path) -> int:
     if missing:
         raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (no {', '.join(missing)})")
     n = len(grasps["objective"])
-    if grasps["q"].shape != (n, 15) or grasps["wrist"].shape != (n, 6) or grasps["feasible"].shape != (n,):
+    cfg = config_from_dict(summary["config"], str(d / "summary.json"))
+    nq = hand_from_config(cfg).n_q
+    if grasps["q"].shape != (n, nq) or grasps["wrist"].shape != (n, 6) or grasps["feasible"].shape != (n,):
         raise UsageError(f"{d / 'grasps.npz'}: not a sweep's grasps (q {grasps['q'].shape}, wrist "
                          f"{grasps['wrist'].shape}, feasible {grasps['feasible'].shape} for {n} restarts)")
-    cfg = config_from_dict(summary["config"], str(d / "summary.json"))
     prob = build_problem(cfg)
     feasible_analytic = np.asarray(grasps.get("feasible_analytic", grasps["feasible"]), bool)
     passed = grasps.get("contact_passed")
-    if passed is None and cfg.hand.fingertip_radius > 0:
+    if passed is None and tip_spheres(cfg):
         cc = cfg.contact_check
         hm = mjx_model.make_hand_mjx(prob.hand, prob.obj, unsupported=cc.unsupported, report_range=cc.report_range,
                                      penetration_tol=cc.penetration_tol, tip_gap_tol=cc.tip_gap_tol)

@@ -30,10 +30,9 @@ from graspjax.io.results import (
     sweep_summary,
     write_sweep_outputs,
 )
-from graspjax.model.hand import FINGER_NAMES
 from graspjax.model.synergies import load_synergies
 from graspjax.optimize.checks import CHECK_TOL
-from graspjax.optimize.problem import COMPONENTS
+from graspjax.optimize.problem import COMPONENTS, finger_columns, hand_from_config, tip_spheres
 from graspjax.optimize.sharding import initialize_distributed, request_cpu_devices
 from graspjax.optimize.sweep import GraspStatus, sweep
 from graspjax.verify.contact_check import apply_contact_check
@@ -109,14 +108,17 @@ def _print_sweep_table(result, paths) -> None:
         else:
             print(f"  resists all six test pushes (worst push's optimal F {result.F_worst_push[b]:.4f} N); "
                   "ranked first among those that do")
-        print(f"  {'finger':8s} {'q0':>8s} {'q1':>8s} {'q2':>8s}   {'contact x':>9s} {'y':>9s} {'z':>9s}   {'fn [N]':>7s} {'|ft| [N]':>8s}")
+        columns = finger_columns(hand_from_config(cfg))
+        width_q = max(len(cols) for _, cols in columns)
+        print(f"  {'finger':8s} " + " ".join(f"{'q' + str(k):>8s}" for k in range(width_q))
+              + f"   {'contact x':>9s} {'y':>9s} {'z':>9s}   {'fn [N]':>7s} {'|ft| [N]':>8s}")
 
-        for i, name in enumerate(FINGER_NAMES):
-            qq = result.q[b, 3 * i: 3 * i + 3]
+        for i, (name, cols) in enumerate(columns):
+            qq = result.q[b, cols]
             c = result.p_world_contact[b, i]
             f = result.f[b, i]
-            print(f"  {name:8s} {qq[0]:8.4f} {qq[1]:8.4f} {qq[2]:8.4f}   {c[0]:9.5f} {c[1]:9.5f} {c[2]:9.5f}   "
-                  f"{f[0]:7.4f} {float(np.hypot(f[1], f[2])):8.4f}")
+            print(f"  {name:8s} " + " ".join(f"{v:8.4f}" for v in qq) + " " * (9 * (width_q - len(cols)))
+                  + f"   {c[0]:9.5f} {c[1]:9.5f} {c[2]:9.5f}   {f[0]:7.4f} {float(np.hypot(f[1], f[2])):8.4f}")
         w = result.wrist[b]
         print(f"  wrist (x, y, z [m], α, β, γ [rad]): {' '.join(f'{v:.5f}' for v in w)}")
         chk = result.checks
@@ -292,7 +294,7 @@ def _cmd_sweep(args) -> int:
     synergies = None
     if cfg.problem.formulation == "synergy":  # the posture CSV, before anything is announced or compiled
         try:
-            synergies = load_synergies(cfg.hand.synergies, cfg.hand.n_synergies)
+            synergies = load_synergies(cfg.hand.synergies, cfg.hand.n_synergies, hand_from_config(cfg).n_q)
         except ValueError as exc:
             raise UsageError(f"{source or 'the built-in default'}: {exc}") from None
     devices = _devices_to_use(args, cfg.sweep.restarts, chunk)
@@ -328,7 +330,7 @@ def _run_sweep(args, cfg, chunk, history, out, synergies, devices, stop, writer)
         return 0
     stage = None
     if result.complete and not stop() and cfg.contact_check.enabled and not args.no_contact_check \
-            and cfg.hand.fingertip_radius > 0:
+            and tip_spheres(cfg):
         print("graspjax sweep: MJX contact check of every restart (includes its compilation)", file=sys.stderr)
         try:
             result = call_stoppable(lambda r=result: apply_contact_check(r), stop)

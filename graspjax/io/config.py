@@ -24,7 +24,10 @@ table                     keys
                           minimizes C, so -1 asks for a large ratio along that direction)
 ``[hand]``                ``fingertip_radius`` [m], ``synergies`` ("builtin" or a CSV path of
                           postures, one row of 15 joint angles [rad] per posture), ``n_synergies``,
-                          ``stiffness`` k [N/m] (K = k I, ch. 5)
+                          ``stiffness`` k [N/m] (K = k I, ch. 5); ``mjcf`` (a hand from an MJCF
+                          file, relative to the configuration file; docs/adding-a-hand.md),
+                          ``tip_sites``, ``wrist_body``; the finger succession's ``finger_row``
+                          (fingers along the wrist's +y), ``thumb``, ``finger_order`` (on/off)
 ``[object]``              ``type`` (cylinder, sphere, box, ellipsoid, mesh), ``radius``, ``height``,
                           ``half_extents``, ``semi_axes``, ``position``, ``orientation`` (X-Y-Z fixed
                           angles [rad]), ``mass`` [kg]; for a mesh ``file`` (OBJ/STL/PLY, relative
@@ -119,6 +122,18 @@ class HandConfig:
     synergies: str = "builtin"
     n_synergies: int = 5
     stiffness: float = 1e5
+    # a hand from an MJCF file (docs/adding-a-hand.md; relative to the configuration file; "": the
+    # built-in DLR/HIT II), its tip sites (default: the sites named <finger>_tip) and wrist body
+    mjcf: str = ""
+    tip_sites: tuple = ()
+    wrist_body: str = ""
+    # the finger succession (eqs. 4.7, 4.14): the fingers in their row along the wrist's +y axis, and
+    # the thumb (kept finger_gap from every other contact); defaults: the DLR/HIT II's index, middle,
+    # ring, pinky and thumb; for a file hand its fingers in file order less the one named "thumb" or
+    # "th" (none: no thumb row); finger_order = false drops the rows
+    finger_row: tuple = ()
+    thumb: str = ""
+    finger_order: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -357,6 +372,9 @@ def _number(value, where: str) -> float:
     return value
 
 
+_STRING_LISTS = {("hand", "tip_sites"), ("hand", "finger_row")}
+
+
 def _convert(table: str, key: str, value, default, where: str):
     if (table, key) == ("solver", "penalty"):  # "auto" or a number
         if value == "auto":
@@ -364,6 +382,12 @@ def _convert(table: str, key: str, value, default, where: str):
         if isinstance(value, str):
             raise ConfigError(f'{where}: expected "auto" or a number, got the string {value!r}')
         return _number(value, where)
+    if (table, key) in _STRING_LISTS:
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) and v for v in value):
+            raise ConfigError(f"{where}: expected a list of names (strings)")
+        if len(set(value)) != len(value):
+            raise ConfigError(f"{where}: names must be distinct")
+        return tuple(value)
     shape = _LIST_SHAPES.get((table, key))
     if shape is not None:
         if not isinstance(value, (list, tuple)):
@@ -476,10 +500,11 @@ def load_config(path: str | pathlib.Path | None) -> SweepConfig:
         return SweepConfig()
     path = str(path)
     user = read_toml(path)
-    obj = user.get("object")
-    if isinstance(obj, dict) and isinstance(obj.get("file"), str) and obj["file"]:
-        # a mesh file is relative to the configuration file (kept absolute from here on)
-        obj["file"] = str((pathlib.Path(path).resolve().parent / pathlib.Path(obj["file"]).expanduser()).resolve())
+    for table, key in (("object", "file"), ("hand", "mjcf")):
+        values = user.get(table)
+        if isinstance(values, dict) and isinstance(values.get(key), str) and values[key]:
+            # a mesh or hand file is relative to the configuration file (kept absolute from here on)
+            values[key] = str((pathlib.Path(path).resolve().parent / pathlib.Path(values[key]).expanduser()).resolve())
     return config_from_dict(user, path)
 
 

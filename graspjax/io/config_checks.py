@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+import pathlib
 
 from graspjax.model import hand as hm
 from graspjax.model.meshes import load_mesh
@@ -56,6 +57,94 @@ def _dlr_reach(fingertip_radius: float) -> tuple[float, float, float, float]:
     return span, float(np.max(p[:, 0] + reach)), float(np.max(p[:, 2] + reach)), front
 
 
+@functools.lru_cache(maxsize=16)
+def _file_hand(path: str, mtime_ns: int, tip_sites: tuple, wrist_body: str):
+    """(hand, error message) of hand_from_mjcf (host-side, cached per file version and options)."""
+    from graspjax.model.mjcf_hand import hand_from_mjcf
+
+    try:
+        hand = hand_from_mjcf(path, tip_sites=tip_sites or None, wrist_body=wrist_body or None)
+    except ValueError as exc:
+        return None, str(exc), None
+    return hand, "", _file_hand_reach(hand)
+
+
+def file_hand(cfg: "SweepConfig", fail):  # noqa: F821
+    """The ``[hand] mjcf`` hand (MJCFHand, float64), or ``fail("hand.mjcf", ...)`` with the loader's message."""
+    import pathlib
+
+    path = pathlib.Path(cfg.hand.mjcf)
+    if not path.is_file():
+        fail("hand.mjcf", f"{path}: no such MJCF file")
+    hand, message, reach = _file_hand(str(path), path.stat().st_mtime_ns, cfg.hand.tip_sites, cfg.hand.wrist_body)
+    if hand is None:
+        fail("hand.mjcf", message)
+    return hand, reach
+
+
+def _file_hand_reach(hand) -> tuple[float, float, float, float]:
+    """_dlr_reach for a hand from a file (host-side, C MuJoCo): per finger, the base is its first
+    joint's anchor and the reach the length of the chain anchor → anchor → … → tip (plus slide
+    ranges and the tip radius), an upper bound of the tip's distance from the base at any posture;
+    the palm's front face from its collision geoms (graspjax.model.mjcf_kinematics.palm_front)."""
+    import mujoco
+    import numpy as np
+
+    from graspjax.model.mjcf_kinematics import palm_front
+
+    model = mujoco.MjModel.from_xml_path(hand.source)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    wb = data.body(hand.wrist_body)
+    R_wb, p_wb = wb.xmat.reshape(3, 3), wb.xpos.copy()
+    bases, reach = [], []
+    for i, joints in enumerate(hand.finger_joints):
+        pts = [R_wb.T @ (data.joint(j).xanchor - p_wb) for j in joints]
+        tip = data.site(hand.tip_names[i]) if hand.tip_kinds[i] == "site" else data.body(hand.tip_names[i])
+        pts.append(R_wb.T @ (tip.xpos - p_wb))
+        slide = sum(float(np.ptp(model.joint(j).range)) for j in joints if model.joint(j).type == mujoco.mjtJoint.mjJNT_SLIDE)
+        bases.append(pts[0])
+        reach.append(float(np.sum(np.linalg.norm(np.diff(np.asarray(pts), axis=0), axis=1))) + slide
+                     + float(np.asarray(hand.fingertip_radius)[i]))
+    b, r = np.asarray(bases), np.asarray(reach)
+    n = len(r)
+    span = max((float(np.linalg.norm(b[i] - b[j]) + r[i] + r[j]) for i in range(n) for j in range(i + 1, n)), default=0.0)
+    return span, float(np.max(b[:, 0] + r)), float(np.max(b[:, 2] + r)), palm_front(hand)
+
+
+def _check_file_hand(cfg: "SweepConfig", fail):  # noqa: F821
+    """A ``[hand] mjcf`` configuration: the file loads, the formulation and keys fit a file hand."""
+    import numpy as np
+
+    hand, reach = file_hand(cfg, fail)
+    if cfg.problem.formulation in ("surface", "bilevel"):
+        fail("problem.formulation", f"{cfg.problem.formulation!r} needs the built-in hand's closed-form inverse "
+             "kinematics; a hand from an MJCF file takes 'joint' (4b) or 'synergy'")
+    if cfg.problem.formulation == "synergy" and cfg.hand.synergies == "builtin":
+        fail("hand.synergies", f"the built-in posture set is the DLR/HIT II's 15 joints; a hand from a file needs a CSV "
+             f"of its own postures ({hand.n_q} joint angles per row, in the order {', '.join(hand.actuated_joint_names)})")
+    if cfg.hand.n_synergies > hand.n_q:
+        fail("hand.n_synergies", f"must be between 1 and the hand's {hand.n_q} actuated joints")
+    if cfg.problem.non_penetration and float(np.min(np.asarray(hand.fingertip_radius))) <= 0:
+        fail("hand.mjcf", f"{hand.source}: non-penetration needs a collision sphere at every fingertip (finger radii "
+             f"{np.asarray(hand.fingertip_radius).tolist()} m); a point fingertip cannot touch the object without "
+             "its link entering it")
+    return hand, reach
+
+
+def _succession(cfg: "SweepConfig", fail, names: tuple[str, ...], default_thumb: str):  # noqa: F821
+    """The finger row's length and names, checking [hand] finger_row and thumb against the hand's fingers."""
+    for n in cfg.hand.finger_row:
+        if n not in names:
+            fail("hand.finger_row", f"no finger {n!r} (the hand's fingers: {', '.join(names)})")
+    if cfg.hand.thumb and cfg.hand.thumb not in names:
+        fail("hand.thumb", f"no finger {cfg.hand.thumb!r} (the hand's fingers: {', '.join(names)})")
+    thumb = cfg.hand.thumb or default_thumb
+    if thumb in cfg.hand.finger_row:
+        fail("hand.thumb", f"{thumb!r} is also in hand.finger_row")
+    return list(cfg.hand.finger_row) or [n for n in names if n != thumb]
+
+
 def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
     """The object out of the hand's reach (cheap, conservative bounds from the finger lengths):
     wider than any thumb-finger span, or placed by [sweep] beyond every fingertip at the start."""
@@ -66,17 +155,26 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
              f"where the hand works (within {MAX_OBJECT_DISTANCE:g} m of it: the random starts, the scenes' floor "
              "and camera); positions are metres, not millimetres")
     r = cfg.hand.fingertip_radius
-    if r >= 0.105:  # dlr_hit2 itself rejects it with the finger length in the message
-        fail("hand.fingertip_radius", "must be smaller than the fingers (0.105 m long)")
-    span, max_x, max_z, front = _dlr_reach(r)
+    if cfg.hand.mjcf:
+        hand, (span, max_x, max_z, front) = _check_file_hand(cfg, fail)
+        name = pathlib.Path(hand.source).name
+        row = _succession(cfg, fail, hand.finger_names, next((t for t in ("thumb", "th") if t in hand.finger_names), ""))
+    else:
+        if r >= 0.105:  # dlr_hit2 itself rejects it with the finger length in the message
+            fail("hand.fingertip_radius", "must be smaller than the fingers (0.105 m long)")
+        span, max_x, max_z, front = _dlr_reach(r)
+        name = "the DLR/HIT II"
+        row = _succession(cfg, fail, hm.FINGER_NAMES, "thumb")
+    if not cfg.hand.finger_order:
+        row = []
     if o.type == "mesh":
-        _check_mesh_reach(cfg, fail, span, max_x, max_z, front)
+        _check_mesh_reach(cfg, fail, span, max_x, max_z, front, name, row)
         return
     key, width = {"cylinder": ("radius", 2 * o.radius), "sphere": ("radius", 2 * o.radius),
                   "box": ("half_extents", 2 * min(o.half_extents)), "ellipsoid": ("semi_axes", 2 * min(o.semi_axes))}[o.type]
     if width > span:
         fail(f"object.{key}", f"the {o.type} is out of the hand's reach: its smallest width {width:.4g} m exceeds "
-             f"the largest thumb-finger span of the DLR/HIT II ({span:.3f} m; metres, not millimetres?)")
+             f"the largest finger-finger span of {name} ({span:.3f} m; metres, not millimetres?)")
     lo_standoff, lo_reach = cfg.sweep.standoff[0], cfg.sweep.reach[0]
     if front + lo_standoff > max_x:
         fail("sweep.standoff", f"every start puts the object's surface {lo_standoff} m or more in front of the palm, "
@@ -87,10 +185,10 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
     # with the default 16 mm: 48 mm > 40 mm)
     extent = {"cylinder": math.hypot(o.height, 2 * o.radius), "sphere": 2 * o.radius,
               "box": 2 * math.sqrt(math.fsum(v * v for v in o.half_extents)), "ellipsoid": 2 * max(o.semi_axes)}[o.type]
-    gap = cfg.constraints.finger_gap
-    if 3 * gap > extent:
-        fail("constraints.finger_gap", f"the finger succession (thesis eqs. 4.7, 4.14) puts index, middle, ring and pinky "
-             f"3 x {gap:g} m = {3 * gap:.4g} m apart, more than the {o.type}'s largest extent ({extent:.4g} m): "
+    gap, k = cfg.constraints.finger_gap, max(len(row) - 1, 0)
+    if k * gap > extent:
+        fail("constraints.finger_gap", f"the finger succession (thesis eqs. 4.7, 4.14) puts {', '.join(row)} "
+             f"{k} x {gap:g} m = {k * gap:.4g} m apart, more than the {o.type}'s largest extent ({extent:.4g} m): "
              "no grasp satisfies it; use a smaller finger_gap or a larger object")
     size = width / 2 if o.type in ("cylinder", "sphere") else \
         max(o.half_extents if o.type == "box" else o.semi_axes)
@@ -120,7 +218,7 @@ def _check_mesh(cfg: "SweepConfig", fail):  # noqa: F821
         fail("object.file", str(exc))
 
 
-def _check_mesh_reach(cfg, fail, span, max_x, max_z, front) -> None:
+def _check_mesh_reach(cfg, fail, span, max_x, max_z, front, name, row) -> None:
     """_check_reach for a mesh: its smallest bounding-box width against the thumb-finger span,
     its diagonal against the finger succession, its largest half width against the reach."""
     import numpy as np
@@ -130,16 +228,16 @@ def _check_mesh_reach(cfg, fail, span, max_x, max_z, front) -> None:
     width = float(extents.min())
     if width > span:
         fail("object.file", f"the mesh is out of the hand's reach: its smallest width {width:.4g} m exceeds the "
-             f"largest thumb-finger span of the DLR/HIT II ({span:.3f} m; a file in millimetres needs scale = 0.001)")
+             f"largest finger-finger span of {name} ({span:.3f} m; a file in millimetres needs scale = 0.001)")
     lo_standoff, lo_reach = cfg.sweep.standoff[0], cfg.sweep.reach[0]
     if front + lo_standoff > max_x:
         fail("sweep.standoff", f"every start puts the object's surface {lo_standoff} m or more in front of the palm, "
              f"beyond every fingertip (they reach {max_x - front:.3f} m in front of it)")
     extent = float(np.linalg.norm(extents))
-    gap = cfg.constraints.finger_gap
-    if 3 * gap > extent:
-        fail("constraints.finger_gap", f"the finger succession (thesis eqs. 4.7, 4.14) puts index, middle, ring and "
-             f"pinky 3 x {gap:g} m = {3 * gap:.4g} m apart, more than the mesh's largest extent ({extent:.4g} m)")
+    gap, k = cfg.constraints.finger_gap, max(len(row) - 1, 0)
+    if k * gap > extent:
+        fail("constraints.finger_gap", f"the finger succession (thesis eqs. 4.7, 4.14) puts {', '.join(row)} "
+             f"{k} x {gap:g} m = {k * gap:.4g} m apart, more than the mesh's largest extent ({extent:.4g} m)")
     if lo_reach - 0.5 * float(extents.max()) > max_z:
         fail("sweep.reach", f"every start puts the object's centre {lo_reach} m along the fingers, beyond every "
              f"fingertip (they reach {max_z:.3f} m)")
@@ -188,10 +286,10 @@ def check_values(cfg: "SweepConfig", source: str) -> None:  # noqa: F821 (graspj
         fail("objective.task", "the bilevel formulation supports the force and manipulability terms only")
     if cfg.hand.fingertip_radius < 0:
         fail("hand.fingertip_radius", "must be >= 0")
-    if cfg.problem.non_penetration and cfg.hand.fingertip_radius <= 0:
+    if cfg.problem.non_penetration and cfg.hand.fingertip_radius <= 0 and not cfg.hand.mjcf:  # a file hand: its tips
         fail("hand.fingertip_radius", "non-penetration needs a fingertip sphere (> 0): a point fingertip cannot "
              "touch the object without its distal link entering it")
-    if not 1 <= cfg.hand.n_synergies <= 15:
+    if not 1 <= cfg.hand.n_synergies <= (15 if not cfg.hand.mjcf else 1000):  # a file hand: <= its n_q, below
         fail("hand.n_synergies", "must be between 1 and 15")
     if cfg.hand.stiffness <= 0:
         fail("hand.stiffness", "must be > 0")

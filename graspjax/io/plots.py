@@ -6,6 +6,9 @@ violation on a log scale; median, 10-90 % band and best restart for a batch), th
 
 matplotlib is imported on first use; the figures are ``matplotlib.figure.Figure`` objects drawn
 by the Agg canvas (no pyplot, no global backend state). SI units: m, N, rad.
+
+Longer than 500 lines: the two figures share the hand's drawn points (the built-in hand's DH chain
+and a file hand's joint anchors), the object's surface patches and the axis set-up.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import numpy as np
 
 from graspjax.io.files import _write_atomic, savefig_atomic
 from graspjax.model.hand import HandModel
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.kinematics import (
     FRAME_BASE,
     FRAME_J2,
@@ -251,6 +255,8 @@ def _hand_points(hand: HandModel, q, wrist) -> dict[str, np.ndarray]:
     segments (nf, 2, 3); the palm box corners (8, 3)."""
     q = np.asarray(q, dtype=np.float64)
     wrist = np.asarray(wrist, dtype=np.float64)
+    if isinstance(hand, MJCFHand):
+        return _file_hand_points(hand, q, wrist)
     T_world_frames = np.asarray(link_frames(hand, q, wrist))  # (nf, 6, 4, 4)
     chain = T_world_frames[..., :3, 3][:, [FRAME_BASE, FRAME_J2, FRAME_J3, FRAME_TIP]]  # (nf, 4, 3)
     T_world_wrist = np.asarray(wrist_transform(wrist))
@@ -258,6 +264,30 @@ def _hand_points(hand: HandModel, q, wrist) -> dict[str, np.ndarray]:
     p_wrist_palm_corners = np.asarray(hand.palm_center) + _BOX_SIGNS * np.asarray(hand.palm_half_extents)
     p_wrist_mounts = np.asarray(hand.mount_segments())
     return dict(chain=chain, mounts=p_wrist_mounts @ R.T + p, palm=p_wrist_palm_corners @ R.T + p)
+
+
+def _file_hand_points(hand, q, wrist) -> dict[str, np.ndarray]:
+    """_hand_points for a hand from an MJCF file: per finger its chain of joint anchors and the tip
+    (graspjax.model.mjcf_kinematics), the corners of its largest palm box (none: an empty array),
+    no mounts."""
+    import jax.numpy as jnp
+
+    from graspjax.model import mjcf_kinematics as mk
+
+    dt = hand.body_pos.dtype
+    qj, wj = jnp.asarray(q, dt), jnp.asarray(wrist, dt)
+    _, p_tip, anchors, _ = (np.asarray(a, np.float64) for a in mk._tip_core(hand, qj, wj))
+    names = list(hand.joint_names)
+    chain = [np.concatenate([anchors[[names.index(j) for j in joints]], p_tip[i][None]])
+             for i, joints in enumerate(hand.finger_joints)]
+    T = np.asarray(mk.geom_frames(hand, qj, wj), np.float64)
+    size = np.asarray(hand.geom_size, np.float64)
+    boxes = [g for g, (kind, f) in enumerate(zip(hand.geom_types, hand.geom_finger)) if kind == "box" and f == -1]
+    palm = np.zeros((0, 3))
+    if boxes:
+        g = max(boxes, key=lambda g: float(np.prod(size[g])))
+        palm = (_BOX_SIGNS * size[g]) @ T[g, :3, :3].T + T[g, :3, 3]
+    return dict(chain=chain, mounts=np.zeros((0, 2, 3)), palm=palm)
 
 
 def _object_mesh(obj, n: int = 28) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
@@ -307,7 +337,7 @@ def _draw_hand(ax, points, *, final: bool):
         if np.linalg.norm(seg[1] - seg[0]) > 1e-9:
             ax.plot(*seg.T, color="0.35", lw=lw, ls=ls, alpha=alpha)
     palm = points["palm"]
-    for a, b in _BOX_EDGES:
+    for a, b in _BOX_EDGES if len(palm) else ():
         ax.plot(*palm[[a, b]].T, color="0.2" if final else "0.5", lw=1.4 if final else 1.0, ls=ls, alpha=alpha)
 
 
@@ -388,9 +418,9 @@ def plot_grasp_3d(
             f_max = float(np.nanmax(magnitude)) if np.any(np.isfinite(magnitude)) else 0.0
             force_scale = 0.03 / f_max if f_max > 0 else 0.0
         arrows = force_scale * forces
-    cloud = [final["chain"].reshape(-1, 3), final["palm"], *(np.stack(p, -1).reshape(-1, 3) for p in mesh)]
+    cloud = [*(np.reshape(c, (-1, 3)) for c in final["chain"]), final["palm"], *(np.stack(p, -1).reshape(-1, 3) for p in mesh)]
     if initial is not None:
-        cloud += [initial["chain"].reshape(-1, 3), initial["palm"]]
+        cloud += [*(np.reshape(c, (-1, 3)) for c in initial["chain"]), initial["palm"]]
     if contacts is not None:
         cloud.append(contacts)
     if arrows is not None:

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from graspjax.grasp.clearance import hand_capsules, palm_box
+from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.io.report_geometry import (
     box_mesh,
     capsule_mesh,
@@ -44,11 +45,57 @@ def _mesh_trace(go, verts, faces, **kw):
     return go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=idx[:, 0], j=idx[:, 1], k=idx[:, 2], **kw)
 
 
+def _builtin_hand_parts(hand, q, wrist):
+    """Per shown grasp: the triangle meshes of each finger (link capsules, fingertip sphere) and of
+    the palm box with the mounts, for the built-in hand (graspjax.grasp.clearance.hand_capsules)."""
+    import jax
+
+    caps = jax.jit(hand_capsules)(hand, q, wrist)  # one compiled program (op by op: ~13 s on 2 cores)
+    palms = jax.jit(jax.vmap(palm_box, in_axes=(None, 0)))(hand, wrist)
+    segments, radii = np.asarray(caps.segments), np.asarray(caps.radii)
+    mounts, mount_r = (np.asarray(caps.mount_segments), float(np.asarray(caps.mount_radius).reshape(-1)[0]))
+    fingers, palm = [], []
+    for k in range(len(q)):
+        fingers.append([[capsule_mesh(a, b, rad) for (a, b), rad in zip(segments[k, i], radii[k, i]) if rad > 0]
+                        for i in range(hand.n_fingers)])
+        parts = [capsule_mesh(a, b, mount_r) for a, b in mounts[k] if np.linalg.norm(b - a) > 1e-9]
+        c_palm, f_palm = box_mesh(np.asarray(palms.half_extents[k]))
+        parts.append((c_palm @ np.asarray(palms.rotation[k]).T + np.asarray(palms.position[k]), f_palm))
+        palm.append(parts)
+    return fingers, palm, [segments.reshape(-1, 3), mounts.reshape(-1, 3)]
+
+
+def _file_hand_parts(hand, q, wrist):
+    """_builtin_hand_parts for a hand from an MJCF file: its collision geoms at their world poses
+    (graspjax.model.mjcf_kinematics.geom_frames): capsules, spheres, boxes; cylinders drawn as capsules."""
+    import jax
+
+    from graspjax.model.mjcf_kinematics import geom_frames
+
+    T = np.asarray(jax.jit(geom_frames)(hand, q, wrist))  # (k, ng, 4, 4)
+    size = np.asarray(hand.geom_size, np.float64)
+    fingers, palm = [], []
+    for k in range(len(q)):
+        per = [[] for _ in range(hand.n_fingers)]
+        rest = []
+        for g, (kind, finger) in enumerate(zip(hand.geom_types, hand.geom_finger)):
+            R, p = T[k, g, :3, :3], T[k, g, :3, 3]
+            if kind == "box":
+                c, f = box_mesh(size[g])
+                mesh = (c @ R.T + p, f)
+            else:
+                half = 0.0 if kind == "sphere" else size[g, 1]
+                mesh = capsule_mesh(p - half * R[:, 2], p + half * R[:, 2], size[g, 0])
+            (per[finger] if finger >= 0 else rest).append(mesh)
+        fingers.append(per)
+        palm.append(rest)
+    return fingers, palm, [T[..., :3, 3].reshape(-1, 3)]
+
+
 def view_figure(hand, obj, grasps: dict, shown: np.ndarray, mu: float):
     """The 3D view: the object (shared by all) and, per shown grasp, one trace per finger (links and
     fingertip) and the :data:`GRASP_PARTS`; the first grasp's visible, its friction cones on demand.
     Returns (figure, owner per trace: -1 shared or k, kind per trace, force scale [m/N])."""
-    import jax
     import plotly.graph_objects as go
 
     col = _Trace()
@@ -69,10 +116,10 @@ def view_figure(hand, obj, grasps: dict, shown: np.ndarray, mu: float):
         "object",
     )
     q, wrist = grasps["q"][shown], grasps["wrist"][shown]
-    caps = jax.jit(hand_capsules)(hand, q, wrist)  # one compiled program (op by op: ~13 s on 2 cores)
-    palms = jax.jit(jax.vmap(palm_box, in_axes=(None, 0)))(hand, wrist)
-    segments, radii = np.asarray(caps.segments), np.asarray(caps.radii)
-    mounts, mount_r = (np.asarray(caps.mount_segments), float(np.asarray(caps.mount_radius).reshape(-1)[0]))
+    if isinstance(hand, MJCFHand):
+        finger_parts, palm_parts, hand_points = _file_hand_parts(hand, q, wrist)
+    else:
+        finger_parts, palm_parts, hand_points = _builtin_hand_parts(hand, q, wrist)
     p, R, f_world = (grasps["p_world_contact"][shown], grasps["R_world_contact"][shown], grasps["f_world"][shown])
     f_contact = grasps["f"][shown]
     magnitude = np.linalg.norm(f_world, axis=-1)
@@ -82,8 +129,7 @@ def view_figure(hand, obj, grasps: dict, shown: np.ndarray, mu: float):
     for k, r in enumerate(shown):
         first = k == 0
         for i, name in enumerate(names):
-            parts = [capsule_mesh(a, b, rad) for (a, b), rad in zip(segments[k, i], radii[k, i]) if rad > 0]
-            v, f = merge_meshes(parts)
+            v, f = merge_meshes(finger_parts[k][i])
             col.add(
                 _mesh_trace(
                     go,
@@ -99,10 +145,7 @@ def view_figure(hand, obj, grasps: dict, shown: np.ndarray, mu: float):
                 k,
                 "finger",
             )
-        parts = [capsule_mesh(a, b, mount_r) for a, b in mounts[k] if np.linalg.norm(b - a) > 1e-9]
-        c_palm, f_palm = box_mesh(np.asarray(palms.half_extents[k]))
-        parts.append((c_palm @ np.asarray(palms.rotation[k]).T + np.asarray(palms.position[k]), f_palm))
-        v, f = merge_meshes(parts)
+        v, f = merge_meshes(palm_parts[k])
         col.add(
             _mesh_trace(
                 go,
@@ -200,8 +243,7 @@ def view_figure(hand, obj, grasps: dict, shown: np.ndarray, mu: float):
     # equal scales and one fixed box for every grasp, so stepping through them does not move the view
     cloud = [
         v_obj,
-        segments.reshape(-1, 3),
-        mounts.reshape(-1, 3),
+        *hand_points,
         p.reshape(-1, 3),
         (p + scale * f_world).reshape(-1, 3),
     ]

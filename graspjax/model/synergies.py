@@ -261,9 +261,10 @@ def load_postures(source="builtin", n_q: int = 15) -> np.ndarray:
     return X
 
 
-def load_synergies(source="builtin", ns: int = 5) -> tuple[np.ndarray, np.ndarray]:
-    """(W (ns, nq), mean posture (nq,)) from :func:`load_postures` (host-side, float64)."""
-    X = load_postures(source)
+def load_synergies(source="builtin", ns: int = 5, n_q: int = 15) -> tuple[np.ndarray, np.ndarray]:
+    """(W (ns, nq), mean posture (nq,)) from :func:`load_postures` (host-side, float64); n_q: the
+    hand's actuated joints (a CSV for a hand from a file has one column per joint)."""
+    X = load_postures(source, n_q)
     if not 1 <= ns <= X.shape[1]:
         raise ValueError(f"hand.n_synergies: expected 1 <= ns <= {X.shape[1]}, got {ns}")
     mean = X.mean(axis=0)

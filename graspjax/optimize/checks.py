@@ -17,8 +17,8 @@ from graspjax.model.kinematics import (
 )
 from graspjax.model.objects import Box
 from graspjax.model.surfaces import signed_distance, surface_normal
-from graspjax.optimize.formulations import _safe_norm
-from graspjax.optimize.problem import _NEIGHBOURS, GraspProblem
+from graspjax.optimize.formulations import _others, _safe_norm, tip_radius
+from graspjax.optimize.problem import GraspProblem
 from graspjax.solvers.linalg import full_precision
 
 CHECK_TOL = 1e-6  # [m], [N], [rad]: tolerance of the independent checks
@@ -45,10 +45,10 @@ class GraspChecks(NamedTuple):
 
 def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance: bool):
     hand, obj = prob.hand, prob.obj
-    r = hand.fingertip_radius
+    r = tip_radius(hand)
     tips = fingertip_positions(hand, q, wrist)
     lim = jnp.max(jnp.maximum(hand.q_min - q, q - hand.q_max))
-    surf = jnp.max(jnp.abs(signed_distance(obj, tips) - r))
+    surf = jnp.max(jnp.abs(signed_distance(obj, tips) - r[:, 0]))
     n = surface_normal(obj, tips)
     c = tips + r * n
     f_world = jnp.einsum("cij,cj->ci", R_world_contact, f)
@@ -59,8 +59,10 @@ def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance
     moment = jnp.sum(jnp.cross(c - obj.position[None, :], f_world), axis=0) + prob.w_ext[3:]
     eq = jnp.maximum(jnp.max(jnp.abs(force)), jnp.max(jnp.abs(moment)))
     y_w = rotation_xyz_fixed(wrist[3:])[:, 1]
-    order = jnp.stack([prob.finger_gap - (c[i] - c[j]) @ y_w for i, j in _NEIGHBOURS])
-    order = jnp.maximum(jnp.max(order), jnp.max(prob.finger_gap - _safe_norm(c[1:] - c[0][None, :])))
+    rows = [jnp.reshape(prob.finger_gap - (c[i] - c[j]) @ y_w, (1,)) for i, j in prob.neighbours]
+    if prob.thumb >= 0:
+        rows.append(prob.finger_gap - _safe_norm(_others(c, prob.thumb) - c[prob.thumb][None, :]))
+    order = jnp.max(jnp.concatenate(rows)) if rows else jnp.asarray(-jnp.inf, q.dtype)
     if check_clearance:
         clear = -jnp.min(clearance_vector(clearances(hand, obj, q, wrist)))
     else:

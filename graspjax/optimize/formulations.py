@@ -68,7 +68,6 @@ from graspjax.model.surfaces import signed_distance, surface_frame, surface_norm
 from graspjax.model.synergies import synergy_force_terms
 from graspjax.optimize.problem import (
     _CONE_SMOOTHING,
-    _NEIGHBOURS,
     LENGTH_SCALE,
     RIM_MARGIN,
     SYNERGY_TASK_EPS,
@@ -108,7 +107,7 @@ def _contacts_from_tips(prob: GraspProblem, tips):
     the collision-free 4b restarts).
     """
     obj = prob.obj
-    r = prob.hand.fingertip_radius
+    r = tip_radius(prob.hand)  # (nc, 1) or (1, 1)
     if isinstance(obj, Cylinder):
         rel = (tips - obj.position[None, :]) @ obj.rotation  # object frame, axis local y
         radial = rel * jnp.asarray([1.0, 0.0, 1.0], tips.dtype)[None, :]
@@ -122,7 +121,7 @@ def _contacts_from_tips(prob: GraspProblem, tips):
         sd = signed_distance(obj, tips)
     p_c = tips + r * n
     R_c = contact_frames(n)
-    return p_c, R_c, (sd - r) / LENGTH_SCALE
+    return p_c, R_c, (sd - r[:, 0]) / LENGTH_SCALE
 
 
 class Decoded(NamedTuple):
@@ -266,10 +265,12 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
         F_push = t
 
     # finger succession (eqs. 4.7, 4.14): order along the wrist's y axis (index at +y) and spacing
+    # (the row and the thumb per hand: prob.neighbours, prob.thumb)
     y_world_wrist = rotation_xyz_fixed(wrist[3:])[:, 1]
-    for i, j in _NEIGHBOURS:
+    for i, j in prob.neighbours:
         g_parts.append(jnp.reshape((prob.finger_gap - (p_c[i] - p_c[j]) @ y_world_wrist) / LENGTH_SCALE, (1,)))
-    g_parts.append((prob.finger_gap - _safe_norm(p_c[1:] - p_c[0][None, :])) / LENGTH_SCALE)
+    if prob.thumb >= 0:
+        g_parts.append((prob.finger_gap - _safe_norm(_others(p_c, prob.thumb) - p_c[prob.thumb][None, :])) / LENGTH_SCALE)
     if prob.non_penetration and prob.mjx_clearance is not None:
         g_parts.append(-clearance_distances(prob.mjx_clearance, obj, q, wrist) / LENGTH_SCALE)
     elif prob.non_penetration:
@@ -295,6 +296,17 @@ def evaluate_grasp(prob: GraspProblem, x) -> GraspEvaluation:
     h = jnp.concatenate(h_parts) if h_parts else jnp.zeros((0,), dtype)
     g = jnp.concatenate([jnp.reshape(v, (-1,)) for v in g_parts])
     return GraspEvaluation(q, wrist, tips, p_c, R_c, f, comps, z, h, g)
+
+
+def tip_radius(hand) -> jax.Array:
+    """The fingertip radius as a column, (nc, 1) for a file hand's per-finger radii or (1, 1) for the
+    built-in hand's one, so that ``tips + tip_radius(hand) * n`` broadcasts over (nc, 3)."""
+    return jnp.reshape(hand.fingertip_radius, (-1, 1))
+
+
+def _others(p, k: int):
+    """The rows of p except row k (k static; a slice for the DLR/HIT II's thumb, row 0)."""
+    return p[1:] if k == 0 else jnp.concatenate([p[:k], p[k + 1:]])
 
 
 def face_excess(obj: Box, tips, margin):

@@ -6,6 +6,8 @@ constants of the constraint scaling (lengths in ``LENGTH_SCALE`` = 1 cm, forces 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import pathlib
 from typing import NamedTuple
 
 import jax
@@ -19,6 +21,7 @@ from graspjax.model.kinematics import (
     hand_jacobian,
 )
 from graspjax.model.meshes import mesh
+from graspjax.model.mjcf_hand import MJCFHand, hand_from_mjcf
 from graspjax.model.objects import (
     Cylinder,
     box,
@@ -37,7 +40,7 @@ COMPONENTS = ("F", "inv_M", "C", "F_push")  # objective terms: F, M_ref / M, C, 
 
 _CONE_SMOOTHING = 1e-8  # [N]
 
-_NEIGHBOURS = ((1, 2), (2, 3), (3, 4))  # index-middle, middle-ring, ring-pinky along wrist +y
+_NEIGHBOURS = ((1, 2), (2, 3), (3, 4))  # index-middle, middle-ring, ring-pinky along wrist +y (the DLR/HIT II)
 
 RIM_MARGIN = 1e-3  # [m] lateral contacts stay this far (plus the fingertip radius) from a cylinder's rims
 
@@ -54,7 +57,7 @@ class GraspProblem:
     Build it with :func:`build_problem`. Array fields may be traced and differentiated.
     """
 
-    hand: HandModel
+    hand: HandModel | MJCFHand  # the built-in DLR/HIT II or a hand from an MJCF file
     obj: object
     mu: jax.Array  # ()
     w_ext: jax.Array  # (6,) the weight (m g, 0) at the centre of mass
@@ -80,6 +83,11 @@ class GraspProblem:
     use_task: bool = dataclasses.field(metadata=dict(static=True), default=False)
     # problem.clearance = "mjx": MJX's distances as the non-penetration rows (static, by identity)
     mjx_clearance: object = dataclasses.field(metadata=dict(static=True), default=None)
+    # the finger succession (eqs. 4.7, 4.14): neighbouring pairs (i, j) of the row along the wrist's
+    # +y (contact i at least finger_gap beyond j) and the thumb's index (-1: none; its contact at
+    # least finger_gap from every other); the DLR/HIT II's by default, () and -1 drop the rows
+    neighbours: tuple = dataclasses.field(metadata=dict(static=True), default=_NEIGHBOURS)
+    thumb: int = dataclasses.field(metadata=dict(static=True), default=0)
 
     @property
     def n_base(self) -> int:
@@ -143,7 +151,7 @@ def reference_log_manipulability(hand: HandModel) -> jax.Array:
     Jitted: run op by op it cost every first :func:`build_problem` of a process about 3 s of
     eager dispatch (2-core CPU), more than compiling it.
     """
-    q = hand.q_mid
+    q = 0.5 * (hand.q_min + hand.q_max)
     R = jnp.broadcast_to(jnp.eye(3, dtype=q.dtype), (hand.n_fingers, 3, 3))
     return log_manipulability(hand_jacobian(hand, q, jnp.zeros(6, q.dtype), R))
 
@@ -157,7 +165,8 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
       synergies: optional (W (ns, nq), q_mean (nq,)) overriding ``cfg.hand.synergies``.
     """
     dtype = jnp.zeros(()).dtype if dtype is None else dtype
-    hand = dlr_hit2(cfg.hand.fingertip_radius, dtype=dtype)
+    hand = hand_from_config(cfg, dtype)
+    neighbours, thumb = finger_succession(cfg, hand)
     obj = _obj_from_config(cfg, dtype)
     t = cfg.task
 
@@ -169,10 +178,10 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
             jnp.asarray(t.velocity_weights, dtype).reshape(-1), jnp.asarray(t.velocity_signs, dtype).reshape(-1))
     if cfg.problem.formulation == "synergy":
         if synergies is None:
-            synergies = load_synergies(cfg.hand.synergies, cfg.hand.n_synergies)
+            synergies = load_synergies(cfg.hand.synergies, cfg.hand.n_synergies, hand.n_q)
         W, q_mean = (jnp.asarray(a, dtype) for a in synergies)
     else:
-        W, q_mean = jnp.zeros((0, hand.n_q), dtype), hand.q_mid
+        W, q_mean = jnp.zeros((0, hand.n_q), dtype), jnp.asarray(0.5 * (np.asarray(hand.q_min) + np.asarray(hand.q_max)), dtype)
     return GraspProblem(
         hand=hand,
         obj=obj,
@@ -196,7 +205,58 @@ def build_problem(cfg: SweepConfig, *, dtype=None, synergies=None) -> GraspProbl
         use_jacobian=cfg.objective.manipulability > 0 or cfg.objective.task > 0,
         use_task=cfg.objective.task > 0,
         mjx_clearance=_mjx_clearance(cfg, hand, obj),
+        neighbours=neighbours,
+        thumb=thumb,
     )
+
+
+def hand_from_config(cfg: SweepConfig, dtype=None):
+    """The configuration's hand: the built-in DLR/HIT II, or ``[hand] mjcf``'s file
+    (:func:`graspjax.model.mjcf_hand.hand_from_mjcf`, cached per file content and options)."""
+    dtype = jnp.zeros(()).dtype if dtype is None else dtype
+    if not cfg.hand.mjcf:
+        return dlr_hit2(cfg.hand.fingertip_radius, dtype=dtype)
+    path = pathlib.Path(cfg.hand.mjcf)
+    return _file_hand(str(path), path.stat().st_mtime_ns, cfg.hand.tip_sites, cfg.hand.wrist_body, jnp.dtype(dtype).name)
+
+
+@functools.lru_cache(maxsize=16)
+def _file_hand(path: str, mtime_ns: int, tip_sites: tuple, wrist_body: str, dtype: str) -> MJCFHand:
+    return hand_from_mjcf(path, tip_sites=tip_sites or None, wrist_body=wrist_body or None, dtype=jnp.dtype(dtype))
+
+
+def tip_spheres(cfg: SweepConfig) -> bool:
+    """Whether the configuration's fingertips are spheres, which the MJX contact check needs (a point
+    fingertip cannot touch the object without its link entering it). A file hand's radii come from
+    its tip geoms; ``fingertip_radius = 0`` (as ``--thesis-constraints`` sets) marks the thesis'
+    reproduction for either hand, whose contact check is skipped."""
+    if cfg.hand.fingertip_radius <= 0:
+        return False
+    return not cfg.hand.mjcf or float(np.min(np.asarray(hand_from_config(cfg).fingertip_radius))) > 0
+
+
+def finger_columns(hand) -> list[tuple[str, list[int]]]:
+    """(finger name, the indices into q of its actuated joints) per finger, for tables: the built-in
+    hand's three per finger, a file hand's actuated joints on each finger's chain (host-side)."""
+    if isinstance(hand, MJCFHand):
+        names = hand.actuated_joint_names
+        return [(f, [names.index(j) for j in joints if j in names]) for f, joints in zip(hand.finger_names, hand.finger_joints)]
+    return [(f, [3 * i, 3 * i + 1, 3 * i + 2]) for i, f in enumerate(hand.finger_names)]
+
+
+def finger_succession(cfg: SweepConfig, hand) -> tuple[tuple, int]:
+    """(neighbours, thumb) of the finger succession rows for the configuration's hand
+    (``[hand] finger_row``, ``thumb``, ``finger_order``; defaults in graspjax.io.config.HandConfig)."""
+    if not cfg.hand.finger_order:
+        return (), -1
+    names = list(hand.finger_names)
+    if cfg.hand.thumb:
+        thumb = cfg.hand.thumb
+    else:
+        thumb = next((t for t in ("thumb", "th") if t in names), "")
+    row = list(cfg.hand.finger_row) or [n for n in names if n != thumb]
+    idx = [names.index(n) for n in row]
+    return tuple(zip(idx[:-1], idx[1:])), (names.index(thumb) if thumb else -1)
 
 
 def _mjx_clearance(cfg: SweepConfig, hand, obj):

@@ -16,6 +16,8 @@ from graspjax.io.config import SweepConfig
 from graspjax.model.kinematics import (
     fingertip_positions,
 )
+from graspjax.model.mjcf_hand import MJCFHand
+from graspjax.model.mjcf_kinematics import palm_front
 from graspjax.model.objects import Cylinder
 from graspjax.model.surfaces import closest_surface_point, surface_coordinates, surface_frame
 from graspjax.optimize.formulations import _split_coords
@@ -65,13 +67,20 @@ def _random_wrists(prob: GraspProblem, cfg: SweepConfig, rng: np.random.Generato
                                        getattr(obj, "semi_axes", getattr(obj, "half_extents", 0.02)))))
     z_w = np.cross(x_w, y_w)
     R = np.stack([x_w, y_w, z_w], axis=-1)  # columns: the wrist axes in the world
-    palm_front = float(prob.hand.palm_center[0] + prob.hand.palm_half_extents[0])
+    palm_front = _palm_front(prob.hand)
     standoff = rng.uniform(*s.standoff, n)
     reach = rng.uniform(*s.reach, n)
     spread = rng.uniform(-0.01, 0.01, n)
     p_wrist_centre = np.stack([palm_front + size + standoff, spread, reach], axis=-1)  # the centre in {W}
     p_world_wrist = centre - np.einsum("nij,nj->ni", R, p_wrist_centre)
     return np.concatenate([p_world_wrist, _angles_from_rotation(R)], axis=-1)
+
+
+def _palm_front(hand) -> float:
+    """[m] x of the palm's front face in {W}: the built-in hand's palm box, or a file hand's palm geoms."""
+    if isinstance(hand, MJCFHand):
+        return palm_front(hand)
+    return float(hand.palm_center[0] + hand.palm_half_extents[0])
 
 
 def initial_guesses(prob: GraspProblem, cfg: SweepConfig, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
