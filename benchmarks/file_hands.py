@@ -1,0 +1,137 @@
+"""Issue 38: hands from MJCF files through the whole sweep.
+
+    python -m benchmarks.file_hands [--restarts 1024] [--chunk N] [--best-k 10] [--parts dlr,allegro] [--out DIR]
+
+``dlr``: the default sweep (4b, collision-free, ⌀4 cm cylinder) with the built-in DLR/HIT II and with
+the same hand loaded from the MJCF file ``graspjax mjcf`` writes (``[hand] mjcf``), same seed and
+restarts: feasible counts, best F, how many restarts end with the same status and feasibility, and the
+largest differences of objective, q and wrist between the two (the arithmetic differs: closed-form
+planar chain against a product of rotations, so the lanes' iterates drift apart at rounding level and
+may end in different local optima).
+
+``allegro``: ``configs/allegro_cylinder_4cm.toml``, ``allegro_cylinder_6cm.toml``, ``allegro_sphere_4cm.toml``:
+feasible fraction (after the MJX contact check), best F, MJX pass of the analytically feasible, and the
+C physics test (six pushes, the configuration's protocol) of the best ``--best-k`` feasible grasps by
+objective. JSON: benchmarks/results/file_hands_<backend>_<restarts>.json with the machine block.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import tempfile
+import time
+
+import numpy as np
+
+from benchmarks._common import CONFIGS, device_info, log, machine_info, write_json
+
+ALLEGRO = ("allegro_cylinder_4cm.toml", "allegro_cylinder_6cm.toml", "allegro_sphere_4cm.toml")
+
+
+def _sweep(cfg, restarts: int, chunk: int | None):
+    import graspjax as gj
+    from graspjax.verify.contact_check import apply_contact_check
+
+    t = time.perf_counter()
+    res = gj.sweep(cfg, restarts=restarts, seed=0, history=False, chunk=chunk)
+    res = apply_contact_check(res)
+    return res, time.perf_counter() - t
+
+
+def _row(res, wall: float) -> dict:
+    feas = np.asarray(res.feasible, bool)
+    F = np.asarray(res.components)[:, 0]
+    return {"restarts": int(feas.size), "feasible": int(feas.sum()), "feasible_fraction": float(feas.mean()),
+            "feasible_analytic": int(np.sum(res.contact_check["feasible_analytic"])) if res.contact_check else None,
+            "best_F_N": float(F[res.best]) if res.best >= 0 else None,
+            "median_F_feasible_N": float(np.median(F[feas])) if feas.any() else None,
+            "converged": int(np.sum(np.asarray(res.grasp_status) == 0)),
+            "timings_s": {k: float(v) for k, v in res.timings.items()}, "wall_s": wall}
+
+
+def _dlr(restarts: int, chunk: int | None) -> dict:
+    import graspjax as gj
+    from graspjax.verify.mjcf import write_hand_mjcf
+
+    base = gj.SweepConfig()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_hand_mjcf(pathlib.Path(tmp) / "dlr_hit2.xml", gj.dlr_hit2(base.hand.fingertip_radius))
+        runs = {}
+        for name, cfg in (("builtin", base), ("file", base.replace(hand={"mjcf": str(path)}))):
+            log(f"dlr {name}: {restarts} restarts")
+            runs[name] = _sweep(cfg, restarts, chunk)
+    a, b = runs["builtin"][0], runs["file"][0]
+    out = {name: _row(r, w) for name, (r, w) in runs.items()}
+
+    def diff(x, y):
+        x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+        both = np.isfinite(x) & np.isfinite(y)
+        return float(np.max(np.abs(x - y)[both])) if both.any() else 0.0
+
+    same_status = np.asarray(a.grasp_status) == np.asarray(b.grasp_status)
+    out["compare"] = {"same_status": int(same_status.sum()), "same_feasible": int(np.sum(a.feasible == b.feasible)),
+                      "bit_identical_x": int(np.sum(np.all(np.asarray(a.x) == np.asarray(b.x), axis=1))),
+                      "max_abs_objective_diff": diff(a.objective, b.objective),
+                      "max_abs_q_diff_rad": diff(a.q, b.q), "max_abs_wrist_diff": diff(a.wrist, b.wrist),
+                      "same_best": bool(a.best == b.best)}
+    both = np.asarray(a.feasible, bool) & np.asarray(b.feasible, bool)
+    if both.any():
+        out["compare"]["max_abs_objective_diff_both_feasible"] = diff(np.asarray(a.objective)[both],
+                                                                       np.asarray(b.objective)[both])
+    return out
+
+
+def _allegro(restarts: int, chunk: int | None, best_k: int) -> dict:
+    from graspjax.io.config import load_config
+    from graspjax.optimize.problem import build_problem
+    from graspjax.verify import physics
+
+    out = {}
+    for name in ALLEGRO:
+        cfg = load_config(CONFIGS / name)
+        log(f"{name}: {restarts} restarts")
+        res, wall = _sweep(cfg, restarts, chunk)
+        row = _row(res, wall)
+        cc = res.contact_check
+        fa = np.asarray(cc["feasible_analytic"], bool)
+        row["mjx_pass_of_feasible_analytic"] = int(np.sum(fa & np.asarray(cc["passed"], bool)))
+        feas = np.flatnonzero(res.feasible)
+        top = feas[np.argsort(np.asarray(res.objective)[feas], kind="stable")[:best_k]]
+        if top.size:
+            prob = build_problem(cfg)
+            t = time.perf_counter()
+            rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[top], res.wrist[top], cfg.physics,
+                                          p_world_contact=res.p_world_contact[top],
+                                          R_world_contact=res.R_world_contact[top])
+            row["physics_best_k"] = {"k": int(top.size), "held": int(np.sum(rep.success)),
+                                     "restarts": top.tolist(), "wall_s": time.perf_counter() - t,
+                                     "max_displacement_m": np.asarray(rep.displacement).max(axis=1).tolist()}
+        out[name] = row
+    return out
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--restarts", type=int, default=1024)
+    ap.add_argument("--chunk", type=int, default=None)
+    ap.add_argument("--best-k", type=int, default=10)
+    ap.add_argument("--parts", default="dlr,allegro")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # as every benchmark (graspjax.sweep runs in float64 anyway)
+    payload = {"machine": machine_info(), "device": device_info(), "restarts": args.restarts, "seed": 0}
+    parts = args.parts.split(",")
+    if "dlr" in parts:
+        payload["dlr_builtin_vs_file"] = _dlr(args.restarts, args.chunk)
+    if "allegro" in parts:
+        payload["allegro"] = _allegro(args.restarts, args.chunk, args.best_k)
+    path = write_json(f"file_hands_{jax.default_backend()}_{args.restarts}", payload, args.out)
+    log(f"wrote {path}")
+    return payload
+
+
+if __name__ == "__main__":
+    main()
