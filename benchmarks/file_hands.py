@@ -82,7 +82,7 @@ def _dlr(restarts: int, chunk: int | None) -> dict:
     return out
 
 
-def _allegro(restarts: int, chunk: int | None, best_k: int) -> dict:
+def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: None) -> dict:
     from graspjax.io.config import load_config
     from graspjax.optimize.problem import build_problem
     from graspjax.verify import physics
@@ -95,7 +95,7 @@ def _allegro(restarts: int, chunk: int | None, best_k: int) -> dict:
         row = _row(res, wall)
         cc = res.contact_check
         fa = np.asarray(cc["feasible_analytic"], bool)
-        row["mjx_pass_of_feasible_analytic"] = int(np.sum(fa & np.asarray(cc["passed"], bool)))
+        row["mjx_pass_of_feasible_analytic"] = int(np.sum(fa & ~np.asarray(cc["collision"], bool)))
         feas = np.flatnonzero(res.feasible)
         top = feas[np.argsort(np.asarray(res.objective)[feas], kind="stable")[:best_k]]
         if top.size:
@@ -108,6 +108,7 @@ def _allegro(restarts: int, chunk: int | None, best_k: int) -> dict:
                                      "restarts": top.tolist(), "wall_s": time.perf_counter() - t,
                                      "max_displacement_m": np.asarray(rep.displacement).max(axis=1).tolist()}
         out[name] = row
+        save(out)  # each object's row as soon as it is measured
     return out
 
 
@@ -124,11 +125,13 @@ def main(argv=None) -> dict:
     jax.config.update("jax_enable_x64", True)  # as every benchmark (graspjax.sweep runs in float64 anyway)
     payload = {"machine": machine_info(), "device": device_info(), "restarts": args.restarts, "seed": 0}
     parts = args.parts.split(",")
+    name = f"file_hands_{jax.default_backend()}_{args.restarts}"
+    if "allegro" in parts:
+        payload["allegro"] = _allegro(args.restarts, args.chunk, args.best_k,
+                                      save=lambda part: write_json(name, {**payload, "allegro": part}, args.out))
     if "dlr" in parts:
         payload["dlr_builtin_vs_file"] = _dlr(args.restarts, args.chunk)
-    if "allegro" in parts:
-        payload["allegro"] = _allegro(args.restarts, args.chunk, args.best_k)
-    path = write_json(f"file_hands_{jax.default_backend()}_{args.restarts}", payload, args.out)
+    path = write_json(name, payload, args.out)
     log(f"wrote {path}")
     return payload
 
