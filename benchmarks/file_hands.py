@@ -11,8 +11,8 @@ may end in different local optima).
 
 ``allegro``: ``configs/allegro_cylinder_4cm.toml``, ``allegro_cylinder_6cm.toml``, ``allegro_sphere_4cm.toml``:
 feasible fraction (after the MJX contact check), best F, MJX pass of the analytically feasible, and the
-C physics test (six pushes, the configuration's protocol) of the best ``--best-k`` feasible grasps by
-objective. JSON: benchmarks/results/file_hands_<backend>_<restarts>.json with the machine block.
+C physics test (six pushes, the configuration's protocol) of the best ``--best-k`` feasible grasps
+as the product ranks them (those resisting all six test pushes first). JSON: benchmarks/results/file_hands_<backend>_<restarts>.json with the machine block.
 """
 
 from __future__ import annotations
@@ -82,13 +82,14 @@ def _dlr(restarts: int, chunk: int | None) -> dict:
     return out
 
 
-def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: None) -> dict:
+def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: None, configs=ALLEGRO) -> dict:
     from graspjax.io.config import load_config
     from graspjax.optimize.problem import build_problem
+    from graspjax.optimize.sweep import rank_grasps
     from graspjax.verify import physics
 
     out = {}
-    for name in ALLEGRO:
+    for name in configs:
         cfg = load_config(CONFIGS / name)
         log(f"{name}: {restarts} restarts")
         res, wall = _sweep(cfg, restarts, chunk)
@@ -96,8 +97,10 @@ def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: No
         cc = res.contact_check
         fa = np.asarray(cc["feasible_analytic"], bool)
         row["mjx_pass_of_feasible_analytic"] = int(np.sum(fa & ~np.asarray(cc["collision"], bool)))
-        feas = np.flatnonzero(res.feasible)
-        top = feas[np.argsort(np.asarray(res.objective)[feas], kind="stable")[:best_k]]
+        # the best ten as the product ranks them (graspjax.optimize.sweep.rank_grasps): those whose
+        # contacts resist all six test pushes first, each group by objective
+        top = rank_grasps(res.feasible, res.objective, res.unresisted)[:best_k]
+        row["resist_all_six_of_feasible"] = int(np.sum(np.asarray(res.feasible, bool) & (np.asarray(res.unresisted) == 0)))
         if top.size:
             prob = build_problem(cfg)
             t = time.perf_counter()
@@ -105,6 +108,7 @@ def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: No
                                           p_world_contact=res.p_world_contact[top],
                                           R_world_contact=res.R_world_contact[top])
             row["physics_best_k"] = {"k": int(top.size), "held": int(np.sum(rep.success)),
+                                     "unresisted_pushes": np.asarray(res.unresisted)[top].tolist(),
                                      "restarts": top.tolist(), "wall_s": time.perf_counter() - t,
                                      "max_displacement_m": np.asarray(rep.displacement).max(axis=1).tolist()}
         out[name] = row
@@ -118,6 +122,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--chunk", type=int, default=None)
     ap.add_argument("--best-k", type=int, default=10)
     ap.add_argument("--parts", default="dlr,allegro")
+    ap.add_argument("--configs", default=",".join(ALLEGRO), help="the Allegro configurations (configs/)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     import jax
@@ -128,7 +133,8 @@ def main(argv=None) -> dict:
     name = f"file_hands_{jax.default_backend()}_{args.restarts}"
     if "allegro" in parts:
         payload["allegro"] = _allegro(args.restarts, args.chunk, args.best_k,
-                                      save=lambda part: write_json(name, {**payload, "allegro": part}, args.out))
+                                      save=lambda part: write_json(name, {**payload, "allegro": part}, args.out),
+                                      configs=tuple(args.configs.split(",")))
     if "dlr" in parts:
         payload["dlr_builtin_vs_file"] = _dlr(args.restarts, args.chunk)
     path = write_json(name, payload, args.out)
