@@ -19,7 +19,8 @@ from graspjax.verify.mjcf import write_hand_mjcf
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ALLEGRO = ROOT / "graspjax" / "assets" / "allegro_right.xml"
 
-SAME_TOL = 1e-12  # built-in vs file DLR/HIT II: the same rows up to FK round-off (FK agrees to ~1e-16 m)
+SAME_TOL = 1e-12  # built-in vs file DLR/HIT II: the same rows up to FK round-off (FK agrees to ~1e-16 m;
+# relative for M_ref/M, whose values reach hundreds at random starts)
 
 
 @pytest.fixture(scope="module")
@@ -35,20 +36,35 @@ def _thesis(cfg: SweepConfig) -> SweepConfig:
 _evaluate = jax.jit(jax.vmap(evaluate_grasp, in_axes=(None, 0)))
 
 
-def test_the_dlr_from_its_file_gives_the_built_in_rows(dlr_file):
-    """Objective, equality and inequality rows of 4b (thesis constraints) at random starts: the
+_POSTURES = ROOT / "graspjax" / "data" / "postures_generated.csv"  # the built-in posture set, as a file
+
+_CASES = {
+    "4b": {},
+    # the hand Jacobian (manipulability term) and the disturbance objective's pushes
+    "4b_M_push": {"objective": {"manipulability": 0.1, "disturbance": 1.0}},
+    # ch. 5: a file hand takes its posture CSV (here the built-in set's file, so both hands get the same W)
+    "synergy": {"problem": {"formulation": "synergy"}, "hand": {"synergies": str(_POSTURES)}},
+}
+
+
+@pytest.mark.parametrize("case", list(_CASES))
+def test_the_dlr_from_its_file_gives_the_built_in_rows(dlr_file, case):
+    """Objective terms, equality and inequality rows (thesis constraints) at random starts: the
     file hand's equal the built-in hand's, the finger succession included (its default row and
-    thumb come from the finger names)."""
-    builtin = build_problem(_thesis(SweepConfig()))
-    filed = build_problem(_thesis(SweepConfig().replace(hand={"mjcf": str(dlr_file)})))
+    thumb come from the finger names), for 4b, 4b with the manipulability and disturbance terms, and
+    the synergy formulation."""
+    over = _CASES[case]
+    builtin = build_problem(_thesis(SweepConfig().replace(**over)))
+    hand_over = {**over.get("hand", {}), "mjcf": str(dlr_file)}
+    filed = build_problem(_thesis(SweepConfig().replace(**{**over, "hand": hand_over})))
     assert type(filed.hand).__name__ == "MJCFHand"
     assert (filed.neighbours, filed.thumb) == (builtin.neighbours, builtin.thumb) == (((1, 2), (2, 3), (3, 4)), 0)
     np.testing.assert_array_equal(np.asarray(filed.hand.q_min), np.asarray(builtin.hand.q_min))
     x0, _, _ = initial_guesses(builtin, SweepConfig(), 16, seed=3)
     a, b = _evaluate(builtin, jnp.asarray(x0)), _evaluate(filed, jnp.asarray(x0))
     for name in ("p_world_tip", "p_world_contact", "f", "components", "h", "g"):
-        np.testing.assert_allclose(np.asarray(getattr(b, name)), np.asarray(getattr(a, name)), rtol=0, atol=SAME_TOL,
-                                   err_msg=name)
+        np.testing.assert_allclose(np.asarray(getattr(b, name)), np.asarray(getattr(a, name)), rtol=SAME_TOL,
+                                   atol=SAME_TOL, err_msg=name)
     # the same random starts: the start sampler's palm front comes from the file's palm box
     x1, _, _ = initial_guesses(filed, SweepConfig(), 16, seed=3)
     np.testing.assert_allclose(x1, x0, rtol=0, atol=SAME_TOL)

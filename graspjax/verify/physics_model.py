@@ -180,14 +180,26 @@ def physics_model_xml(hand: HandModel | MJCFHand, obj, mass: float, *, timestep:
     wrist = root.find(".//body[@name='wrist']")
     for joint in list(wrist.findall("joint")):
         wrist.remove(joint)
+    body, attrs = _free_object_body(root, obj)
+    ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
+    return _finish(root, friction)
+
+
+def _free_object_body(root, obj):
+    """The object's free body at the world origin (its pose is the free joint's qpos) and the
+    attributes of its geom (shape and size; the callers add mass, contact parameters)."""
     attrs = object_geom_attributes(obj)
     attrs.pop("pos"), attrs.pop("quat")
     add_object_assets(root, obj)
-    world = root.find("worldbody")
-    body = ET.SubElement(world, "body", name="object", pos="0 0 0")
+    body = ET.SubElement(root.find("worldbody"), "body", name="object", pos="0 0 0")
     ET.SubElement(body, "freejoint", name="object_free")
-    ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
-    if friction is not None:  # MuJoCo takes the larger friction of a pair's geoms: set every one
+    return body, attrs
+
+
+def _finish(root, friction) -> str:
+    """The model's text, with ``friction`` (if given) on every geom: MuJoCo takes the larger
+    friction of a pair's geoms, so all are set."""
+    if friction is not None:
         value = " ".join(repr(float(v)) for v in friction)
         for geom in root.iter("geom"):
             geom.set("friction", value)
@@ -224,23 +236,13 @@ def _file_physics_model_xml(hand: MJCFHand, obj, mass: float, *, timestep, kp, i
     ids = np.asarray(hand.geom_ids, dtype=int)
     bits = int(np.bitwise_or.reduce(original.geom_contype[ids] | original.geom_conaffinity[ids]))
     priority = int(np.min(original.geom_priority[ids])) - 1
-    attrs = object_geom_attributes(obj)
-    attrs.pop("pos"), attrs.pop("quat")
-    add_object_assets(root, obj)
-    world = root.find("worldbody")
-    body = ET.SubElement(world, "body", name="object", pos="0 0 0")
-    ET.SubElement(body, "freejoint", name="object_free")
+    body, attrs = _free_object_body(root, obj)
     object_friction = (" ".join(repr(float(v)) for v in np.min(original.geom_friction[ids], axis=0)) if friction is None
                        else " ".join(repr(float(v)) for v in friction))
     ET.SubElement(body, "geom", {"name": "object", "class": "main", "mass": repr(float(mass)), "rgba": "0.35 0.55 0.85 1",
                                  "contype": str(bits), "conaffinity": str(bits), "priority": str(priority),
                                  "friction": object_friction, "margin": "0", "gap": "0", **attrs})
-    if friction is not None:  # MuJoCo takes the larger friction of a pair's geoms: set every one
-        value = " ".join(repr(float(v)) for v in friction)
-        for geom in root.iter("geom"):
-            geom.set("friction", value)
-    ET.indent(root)
-    return ET.tostring(root, encoding="unicode") + "\n"
+    return _finish(root, friction)
 
 
 def _R_world_wrist(wrist: np.ndarray) -> np.ndarray:
