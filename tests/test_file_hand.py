@@ -47,7 +47,7 @@ _CASES = {
 }
 
 
-@pytest.mark.parametrize("case", list(_CASES))
+@pytest.mark.parametrize("case", [c if c == "4b" else pytest.param(c, marks=pytest.mark.slow) for c in _CASES])
 def test_the_dlr_from_its_file_gives_the_built_in_rows(dlr_file, case):
     """Objective terms, equality and inequality rows (thesis constraints) at random starts: the
     file hand's equal the built-in hand's, the finger succession included (its default row and
@@ -83,6 +83,7 @@ def test_allegro_config_and_problem():
     assert finger_succession(cfg.replace(hand={"finger_row": ["rf", "mf"], "thumb": "ff"}), prob.hand) == (((2, 1),), 0)
 
 
+@pytest.mark.slow
 def test_allegro_collision_free_sweep(tmp_path):
     """A collision-free sweep (4b, non-penetration) of the Allegro on the ⌀4 cm cylinder: feasible
     grasps at or above the lateral-contact floor of four contacts, checked in C MuJoCo on the scene

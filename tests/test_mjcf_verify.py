@@ -13,6 +13,7 @@ physics with the normal squeeze on a short protocol; the full comparisons are ma
 """
 
 import json
+import os
 import pathlib
 
 import jax
@@ -95,6 +96,15 @@ _TINY = """<mujoco model="tiny">
 </mujoco>
 """
 _TETRAHEDRON = "v 0 0 0\nv 0.03 0 0\nv 0 0.03 0\nv 0 0 0.01\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+# the two full DLR/HIT II file-vs-built-in comparisons (MJX check, physics protocol): ~1-1.5 min each
+# of compilation on the 2-core CPU, outside CI's 20-minute budget since 2026-12-25 (the suite ran
+# 17 min 55 s with them); they passed there, and in every run that sets the variable
+_FULL = pytest.mark.skipif(
+    not os.environ.get("GRASPJAX_FILE_HAND_FULL_TESTS"),
+    reason="~1-1.5 min each of compilation on the 2-core CPU, over CI's 20-minute budget; "
+    "set GRASPJAX_FILE_HAND_FULL_TESTS=1 to run them")
 
 
 @pytest.fixture(scope="module")
@@ -312,6 +322,7 @@ def test_file_check_models_classes_and_errors(allegro, tiny, stored):
             pathlib.Path(tiny.source).parent / "dlr_point.xml", gj.dlr_hit2())), box)
 
 
+@_FULL
 @pytest.mark.slow
 def test_dlr_file_contact_check_matches_builtin(stored, dlr_file):
     """The full MJX check of the DLR/HIT II from its file: the built-in verdicts and distances on
@@ -393,6 +404,7 @@ def test_file_hand_physics_short_protocol(stored, dlr_file, allegro):
         physics.validate_grasps(allegro, sphere, 0.1, qs[:1], ws[:1], params, engine="mjx")
 
 
+@_FULL
 @pytest.mark.slow
 def test_dlr_file_physics_matches_builtin(stored, dlr_file, allegro):
     """The full protocol (internal squeeze): the DLR/HIT II from its file holds the stored grasp as
