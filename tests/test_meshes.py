@@ -325,3 +325,33 @@ def test_cli_exit_2_one_line(tmp_path):
         and "inverted.stl" in lines[0]
         and "inverted normals" in lines[0]
     )
+
+
+def test_grasp_picture_draws_the_mesh(sphere_mesh, tmp_path, monkeypatch):
+    """plot_grasp_3d (the sweep's grasp_3d.png) takes a mesh object: it draws all of the file's
+    triangles, in the object's pose, in every view (matplotlib's plot_trisurf, spied on, not replaced)."""
+    import matplotlib.image
+    from mpl_toolkits.mplot3d import Axes3D
+
+    import graspjax as gj
+    from graspjax.io import plots
+
+    hand = gj.dlr_hit2(0.01)
+    offset = np.asarray([0.01, 0.0, -0.02])
+    obj = meshes.mesh(DATA / "sphere_4cm.ply", resolution=RESOLUTION, mass=0.2, position=tuple(offset))
+    v_object, faces_ref = meshes.mesh_geometry(obj.source)
+    drawn = []
+    original = Axes3D.plot_trisurf
+
+    def spy(self, *args, **kw):
+        drawn.append((np.stack(args[:3], axis=-1), np.asarray(kw["triangles"])))
+        return original(self, *args, **kw)
+
+    monkeypatch.setattr(Axes3D, "plot_trisurf", spy)
+    q, wrist = np.asarray(hand.q_mid), np.asarray([0.0, 0.0, -0.12, 0.0, 0.0, 0.0])
+    path = plots.plot_grasp_3d(tmp_path / "mesh.png", hand, obj, q, wrist, views=((18.0, -50.0), (18.0, 40.0)))
+    assert len(drawn) == 2  # one per view
+    for v_world, faces in drawn:
+        np.testing.assert_allclose(v_world, v_object + offset, atol=1e-15)
+        np.testing.assert_array_equal(faces, faces_ref)
+    assert matplotlib.image.imread(path).shape[:2] == (672, 1344)

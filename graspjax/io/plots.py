@@ -31,7 +31,7 @@ from graspjax.model.kinematics import (
     link_frames,
     wrist_transform,
 )
-from graspjax.model.objects import Box, Cylinder, Ellipsoid, Sphere
+from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
 
 _SERIES_LABELS = {"objective": "z (objective)", "F": "F [N]", "inv_M": "1/M", "C": "C", "Q": "Q",
                   "F_push": "F, worst push [N]"}
@@ -326,6 +326,14 @@ def _object_mesh(obj, n: int = 28) -> list[tuple[np.ndarray, np.ndarray, np.ndar
     return [tuple(np.moveaxis(to_world(P), -1, 0)) for P in patches]
 
 
+def _object_triangles(obj: Mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3) in the world frame [m], faces (F, 3)) of a mesh object, from its file."""
+    from graspjax.model.meshes import mesh_geometry
+
+    v_object, faces = mesh_geometry(obj.source)
+    return v_object @ np.asarray(obj.rotation, np.float64).T + np.asarray(obj.position, np.float64), faces
+
+
 def _draw_hand(ax, points, *, final: bool):
     alpha, ls = (1.0, "-") if final else (0.4, "--")
     lw = 4.5 if final else 2.0
@@ -360,7 +368,7 @@ def plot_grasp_3d(
 ) -> pathlib.Path:
     """3D view of a grasp, like thesis Fig. 4.3 (PNG).
 
-    Draws the object (translucent surface and wireframe of the primitive in its pose), the
+    Draws the object (translucent surface and wireframe of the primitive in its pose, or the triangles of a mesh), the
     final hand solid and the initial hand (if given) faded and dashed: each finger as thick
     lines through its joint origins to the tip E (from :func:`graspjax.link_frames`; one colour
     per finger, thumb to pinky = red, orange, green, blue, purple), the mounts joining finger
@@ -410,7 +418,9 @@ def plot_grasp_3d(
     initial = None
     if q_initial is not None:
         initial = _hand_points(hand, vec("q_initial", q_initial, (hand.n_q,)), vec("wrist_initial", wrist_initial, (6,)))
-    mesh = _object_mesh(obj)
+    # a triangle mesh is drawn as its triangles, a primitive as surface grids of its smooth patches
+    triangles = _object_triangles(obj) if isinstance(obj, Mesh) else None
+    mesh = [] if triangles is not None else _object_mesh(obj)
     arrows = None
     if forces is not None:
         magnitude = np.linalg.norm(forces, axis=-1)
@@ -419,6 +429,8 @@ def plot_grasp_3d(
             force_scale = 0.03 / f_max if f_max > 0 else 0.0
         arrows = force_scale * forces
     cloud = [*(np.reshape(c, (-1, 3)) for c in final["chain"]), final["palm"], *(np.stack(p, -1).reshape(-1, 3) for p in mesh)]
+    if triangles is not None:
+        cloud.append(triangles[0])
     if initial is not None:
         cloud += [*(np.reshape(c, (-1, 3)) for c in initial["chain"]), initial["palm"]]
     if contacts is not None:
@@ -436,6 +448,10 @@ def plot_grasp_3d(
         for X, Y, Z in mesh:
             ax.plot_surface(X, Y, Z, color="lightsteelblue", alpha=0.25, lw=0, shade=True)
             ax.plot_wireframe(X, Y, Z, color="steelblue", lw=0.4, alpha=0.5, rcount=12, ccount=16)
+        if triangles is not None:
+            (vx, vy, vz), faces = triangles[0].T, triangles[1]
+            ax.plot_trisurf(vx, vy, vz, triangles=faces, color="lightsteelblue", alpha=0.35, lw=0.1,
+                            edgecolor="steelblue", shade=True)
         if initial is not None:
             _draw_hand(ax, initial, final=False)
         _draw_hand(ax, final, final=True)
