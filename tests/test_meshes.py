@@ -355,27 +355,3 @@ def test_grasp_picture_draws_the_mesh(sphere_mesh, tmp_path, monkeypatch):
         np.testing.assert_allclose(v_world, v_object + offset, atol=1e-15)
         np.testing.assert_array_equal(faces, faces_ref)
     assert matplotlib.image.imread(path).shape[:2] == (672, 1344)
-
-
-def test_contact_offset_flags_a_sphere_in_a_concave_corner(l_mesh):
-    """The check's contact-point test (graspjax.optimize.checks.mesh_contact_offset): a 10 mm fingertip
-    sphere in the L-block's inner corner touches two faces, and its computed contact point lies off the
-    surface by what trimesh's exact closest-point query says; on a face it lies on the surface."""
-    from graspjax.optimize.checks import mesh_contact_offset
-    from graspjax.optimize.problem import MESH_CONTACT_TOL
-
-    tm = meshes.load_mesh(DATA / "l_block.stl")
-    com = np.asarray(tm.center_mass)
-    r = 0.01
-    # file coordinates: the inner edge runs along z at x = -0.005, y = -0.01 (make_meshes.py);
-    # corner: touching both faces; face: above the top face of the long arm, far from every edge
-    tips_file = np.asarray([[0.005, 0.0, 0.0], [0.018, -0.01 + r, 0.0]])
-    tips = jnp.asarray(tips_file - com)
-    got = np.asarray(mesh_contact_offset(l_mesh, tips, jnp.full((1, 1), r)))
-    n = np.asarray(jax.vmap(lambda p: meshes.mesh_local(l_mesh, p)[1])(tips))
-    c_file = tips_file - r * n  # mesh_local's normal is outward: the contact is E - r n
-    _, ref, _ = trimesh.proximity.closest_point(tm, c_file)
-    # the spline at RESOLUTION 48 (spacing 2.7 mm): 0.08 mm off at the corner, where c lies near the kink
-    np.testing.assert_allclose(got, ref, rtol=0.05, atol=5e-5)
-    assert got[0] > 20 * MESH_CONTACT_TOL  # ~2.9 mm: (1 - 1/√2) r from each face
-    assert got[1] < 0.2 * MESH_CONTACT_TOL

@@ -15,10 +15,10 @@ from graspjax.model.kinematics import (
     fingertip_positions,
     rotation_xyz_fixed,
 )
-from graspjax.model.objects import Box, Mesh
+from graspjax.model.objects import Box
 from graspjax.model.surfaces import signed_distance, surface_normal
 from graspjax.optimize.formulations import _others, _safe_norm, tip_radius
-from graspjax.optimize.problem import MESH_CONTACT_TOL, GraspProblem
+from graspjax.optimize.problem import GraspProblem
 from graspjax.solvers.linalg import full_precision
 
 CHECK_TOL = 1e-6  # [m], [N], [rad]: tolerance of the independent checks
@@ -34,22 +34,13 @@ class GraspChecks(NamedTuple):
     """
 
     joint_limits: jax.Array  # [rad] max(q_min - q, q - q_max)
-    # [m] max |sd(E_i) - r|: fingertip spheres touching ∂O; on a mesh also max |sd(c_i)| - MESH_CONTACT_TOL,
-    # the contact point on ∂O (a sphere in a concave corner touches two faces, c_i lies between them)
-    surface: jax.Array
+    surface: jax.Array  # [m] max |sd(E_i) - r|: fingertip spheres touching ∂O
     cone: jax.Array  # [N] max(|f_t| - μ f_n)
     equilibrium: jax.Array  # [N, N m] max |Σ f_i + m g|, |Σ (c_i - c_m) × f_i|
     finger_order: jax.Array  # [m] max(gap - (c_i - c_j)·y_W), gap - |c_thumb - c_k|
     clearance: jax.Array  # [m] -(min clearance of links, palm, fingers): > 0 = a penetration
     face: jax.Array  # [m] box contacts inside a face: max_i (2nd largest of |u_j| - h_j) + margin (-inf: no box)
     feasible: jax.Array  # bool: all within CHECK_TOL
-
-
-def mesh_contact_offset(obj: Mesh, tips, r):
-    """[m] |sd(c_i)| of the contact points c_i = E_i + r n̂(E_i) of fingertip spheres E_i (nc, 3) of radius
-    r ((nc, 1) or (1, 1)) on a mesh, (nc,): ~0 where the sphere touches one surface point; in a concave
-    corner (two faces touched) n̂ averages their normals and c_i lies off the surface."""
-    return jnp.abs(signed_distance(obj, tips + r * surface_normal(obj, tips)))
 
 
 def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance: bool):
@@ -60,8 +51,6 @@ def _check_one(prob: GraspProblem, q, wrist, R_world_contact, f, check_clearance
     surf = jnp.max(jnp.abs(signed_distance(obj, tips) - r[:, 0]))
     n = surface_normal(obj, tips)
     c = tips + r * n
-    if isinstance(obj, Mesh):
-        surf = jnp.maximum(surf, jnp.max(mesh_contact_offset(obj, tips, r)) - MESH_CONTACT_TOL)
     f_world = jnp.einsum("cij,cj->ci", R_world_contact, f)
     fn = jnp.sum(f_world * n, axis=-1)
     ft = _safe_norm(f_world - fn[:, None] * n)

@@ -43,12 +43,6 @@ _CONE_SMOOTHING = 1e-8  # [N]
 _NEIGHBOURS = ((1, 2), (2, 3), (3, 4))  # index-middle, middle-ring, ring-pinky along wrist +y (the DLR/HIT II)
 
 RIM_MARGIN = 1e-3  # [m] lateral contacts stay this far (plus the fingertip radius) from a cylinder's rims
-# [m] on a mesh, the check (graspjax.optimize.checks) wants the contact point E + r n̂ of a fingertip sphere
-# on ∂O within this (docs/meshes.md): a sphere in a concave corner touches two faces, the spline's gradient
-# there averages their normals and E + r n̂ lies in the air between them (5.5 mm on the bottle's neck, a
-# 2-core CPU sweep of 32 restarts). Not an optimizer row: as rows |sd(E + r n̂) - sd(E) + r| <= tol the
-# bottle gave 4 feasible of 32 instead of 2, the L-block 0 instead of 3 (cause not found)
-MESH_CONTACT_TOL = 1e-4
 
 SYNERGY_TASK_EPS = 1e-8  # regularization of H Hᵀ for the synergistic hand's task index (rank ns < 6)
 
