@@ -355,3 +355,31 @@ def test_grasp_picture_draws_the_mesh(sphere_mesh, tmp_path, monkeypatch):
         np.testing.assert_allclose(v_world, v_object + offset, atol=1e-15)
         np.testing.assert_array_equal(faces, faces_ref)
     assert matplotlib.image.imread(path).shape[:2] == (672, 1344)
+
+
+def test_exact_contact_check_rejects_contacts_off_the_mesh(l_mesh):
+    """graspjax.optimize.sweep.exact_mesh_contacts: a grasp whose contact lies farther than
+    MESH_CONTACT_TOL from the triangles is not feasible, its surface check grows by the distance
+    (reference: the L-block's face plane y = -0.01 m of make_meshes.py, closed form); contacts on the
+    face, or within the tolerance of it, pass unchanged."""
+    from graspjax.optimize.checks import GraspChecks
+    from graspjax.optimize.problem import MESH_CONTACT_TOL
+    from graspjax.optimize.sweep import exact_mesh_contacts
+
+    tm = meshes.load_mesh(DATA / "l_block.stl")
+    com = np.asarray(tm.center_mass)
+    # five contacts on the top face of the long arm (file frame), far from its edges
+    on_face = np.stack([np.linspace(0.004, 0.026, 5), np.full(5, -0.01), np.linspace(-0.015, 0.015, 5)], axis=-1)
+    lifts = (0.0, 0.5 * MESH_CONTACT_TOL, 0.002)  # the third contact of each grasp above the face by this
+    p_file = np.stack([on_face + np.outer(np.arange(5) == 2, [0.0, lift, 0.0]) for lift in lifts])
+    p_world = p_file - com + np.asarray(l_mesh.position)
+    B = len(lifts)
+    zeros = np.zeros(B)
+    checks = GraspChecks(zeros, np.full(B, 1e-9), zeros, zeros, zeros, zeros, np.full(B, -np.inf), np.ones(B, bool))
+    out = exact_mesh_contacts(l_mesh, p_world, checks)
+    np.testing.assert_array_equal(out.feasible, [True, True, False])
+    np.testing.assert_allclose(out.surface[:2], 1e-9)  # unchanged
+    np.testing.assert_allclose(out.surface[2], 0.002 - MESH_CONTACT_TOL, atol=1e-9)  # STL: float32 vertices
+    # a grasp the other checks rejected is not measured (nor made feasible)
+    out = exact_mesh_contacts(l_mesh, p_world, checks._replace(feasible=np.asarray([False, True, True])))
+    np.testing.assert_array_equal(out.feasible, [False, True, False])

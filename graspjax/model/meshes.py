@@ -54,6 +54,7 @@ __all__ = [
     "load_mesh",
     "mesh",
     "mesh_geometry",
+    "contact_distances",
     "sdf_grid",
 ]
 
@@ -145,6 +146,21 @@ def load_mesh(path, scale: float = 1.0):
     if not os.path.isfile(path):
         raise ValueError(f"{path}: no such mesh file")
     return _load_cached(os.path.abspath(path), file_sha256(path), float(scale))
+
+
+def contact_distances(obj, p_world_contact) -> np.ndarray:
+    """[m] exact distance of contact points (..., 3) in the world frame to a Mesh object's triangles
+    (``trimesh.proximity.closest_point``), (...): the host-side check that every reported contact lies
+    on the mesh (graspjax.optimize.sweep), independent of the sampled signed distance."""
+    trimesh = _import_trimesh()
+    p = np.asarray(p_world_contact, np.float64)
+    if p.size == 0:
+        return np.zeros(p.shape[:-1])
+    v, f = mesh_geometry(obj.source)
+    tm = trimesh.Trimesh(v, f, process=False)
+    c_object = (p.reshape(-1, 3) - np.asarray(obj.position, np.float64)) @ np.asarray(obj.rotation, np.float64)
+    _, dist, _ = trimesh.proximity.closest_point(tm, c_object)
+    return np.asarray(dist, np.float64).reshape(p.shape[:-1])
 
 
 def mesh_geometry(source: MeshSource):

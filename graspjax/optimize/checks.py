@@ -34,7 +34,9 @@ class GraspChecks(NamedTuple):
     """
 
     joint_limits: jax.Array  # [rad] max(q_min - q, q - q_max)
-    surface: jax.Array  # [m] max |sd(E_i) - r|: fingertip spheres touching ∂O
+    # [m] max |sd(E_i) - r|: fingertip spheres touching ∂O; for a mesh the sweep adds the contact points'
+    # exact distance to the triangles beyond MESH_CONTACT_TOL (graspjax.optimize.sweep.exact_mesh_contacts)
+    surface: jax.Array
     cone: jax.Array  # [N] max(|f_t| - μ f_n)
     equilibrium: jax.Array  # [N, N m] max |Σ f_i + m g|, |Σ (c_i - c_m) × f_i|
     finger_order: jax.Array  # [m] max(gap - (c_i - c_j)·y_W), gap - |c_thumb - c_k|

@@ -43,6 +43,9 @@ _CONE_SMOOTHING = 1e-8  # [N]
 _NEIGHBOURS = ((1, 2), (2, 3), (3, 4))  # index-middle, middle-ring, ring-pinky along wrist +y (the DLR/HIT II)
 
 RIM_MARGIN = 1e-3  # [m] lateral contacts stay this far (plus the fingertip radius) from a cylinder's rims
+# [m] on a mesh, every reported contact lies within this of the triangles (exact, trimesh; the sweep's
+# check, graspjax.optimize.sweep.exact_mesh_contacts, docs/meshes.md)
+MESH_CONTACT_TOL = 1e-4
 
 SYNERGY_TASK_EPS = 1e-8  # regularization of H Hᵀ for the synergistic hand's task index (rank ns < 6)
 

@@ -20,8 +20,9 @@ from graspjax.grasp.forces import GFOStatus
 from graspjax.io.checkpoint import Abandoned, ChunkStore, build_id, call_stoppable
 from graspjax.io.config import SweepConfig, config_to_dict
 from graspjax.io.files import array_digest
-from graspjax.optimize.checks import GraspChecks
-from graspjax.optimize.problem import COMPONENTS, build_problem
+from graspjax.model.objects import Mesh
+from graspjax.optimize.checks import CHECK_TOL, GraspChecks
+from graspjax.optimize.problem import COMPONENTS, MESH_CONTACT_TOL, build_problem
 from graspjax.optimize.sharding import MODES, StepRunner, resolve_devices
 from graspjax.optimize.solve import (
     KKTResidual,
@@ -63,6 +64,24 @@ def grasp_status(al_status, checks_feasible, gfo_status, kkt_stationarity, kkt_c
     out = np.where(feasible, np.where(kkt_ok, GraspStatus.CONVERGED, GraspStatus.FEASIBLE_AT_BUDGET),
                    GraspStatus.INFEASIBLE)
     return np.where(al_status == ALStatus.NAN, GraspStatus.NAN, out).astype(np.int32)
+
+
+def exact_mesh_contacts(obj: Mesh, p_world_contact, checks: GraspChecks) -> GraspChecks:
+    """The surface check of grasps on a mesh with the contacts' exact distance to the triangles
+    (:func:`graspjax.model.meshes.contact_distances`, trimesh; NumPy, host side): ``surface`` becomes
+    max(surface, max_i d_i - MESH_CONTACT_TOL), and a grasp with a contact farther than
+    MESH_CONTACT_TOL from the mesh is not feasible. The solver works on the sampled signed distance;
+    where a fingertip sphere sits in a concave corner (touching two faces) the spline's normal
+    averages theirs and the contact point E + r n̂ lies in the air between them (docs/meshes.md).
+    Only the grasps that passed the other checks are measured."""
+    from graspjax.model.meshes import contact_distances
+
+    feasible = np.asarray(checks.feasible, bool)
+    surface = np.array(checks.surface, np.float64)
+    if feasible.any():
+        d = contact_distances(obj, np.asarray(p_world_contact)[feasible]).max(axis=-1)
+        surface[feasible] = np.maximum(surface[feasible], d - MESH_CONTACT_TOL)
+    return checks._replace(surface=surface, feasible=feasible & (surface <= CHECK_TOL))
 
 
 def rank_grasps(feasible, objective, unresisted, held=None) -> np.ndarray:
@@ -362,6 +381,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
 
     res_status = cat("status")
     checks = GraspChecks(*(cat(f"check_{k}") for k in GraspChecks._fields))
+    if isinstance(prob.obj, Mesh):
+        checks = exact_mesh_contacts(prob.obj, cat("ev_p_world_contact"), checks)
     kkt_s, kkt_c, gfo_status = cat("kkt_stationarity"), cat("kkt_complementarity"), cat("gfo_status")
     status = grasp_status(res_status, checks.feasible, gfo_status, kkt_s, kkt_c, cfg.solver.kkt_tol)
     feasible = GraspStatus.ok(status)
