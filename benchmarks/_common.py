@@ -188,3 +188,53 @@ def peak_memory() -> dict:
         out["device_peak_mib"] = stats.get("peak_bytes_in_use", 0) / 2**20
         out["device_in_use_mib"] = stats.get("bytes_in_use", 0) / 2**20
     return out
+
+
+def checked_sweep(cfg, restarts: int, chunk: int | None):
+    """(graspjax.sweep of ``cfg`` with the MJX contact check applied, its wall time [s]); seed 0, no history."""
+    import graspjax as gj
+    from graspjax.verify.contact_check import apply_contact_check
+
+    t = time.perf_counter()
+    res = gj.sweep(cfg, restarts=restarts, seed=0, history=False, chunk=chunk)
+    res = apply_contact_check(res)
+    return res, time.perf_counter() - t
+
+
+def sweep_row(res, wall: float) -> dict:
+    """A sweep's figures for a benchmark JSON: restarts, feasible (after the MJX check), best and median F, ..."""
+    feas = np.asarray(res.feasible, bool)
+    F = np.asarray(res.components)[:, 0]
+    return {"restarts": int(feas.size), "feasible": int(feas.sum()), "feasible_fraction": float(feas.mean()),
+            "feasible_analytic": int(np.sum(res.contact_check["feasible_analytic"])) if res.contact_check else None,
+            "best_F_N": float(F[res.best]) if res.best >= 0 else None,
+            "median_F_feasible_N": float(np.median(F[feas])) if feas.any() else None,
+            "converged": int(np.sum(np.asarray(res.grasp_status) == 0)),
+            "timings_s": {k: float(v) for k, v in res.timings.items()}, "wall_s": wall}
+
+
+def best_k_physics(cfg, prob, res, top) -> dict:
+    """The C physics test (six pushes, ``cfg.physics``) of the sweep's restarts ``top``: how many held."""
+    from graspjax.verify import physics
+
+    t = time.perf_counter()
+    rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[top], res.wrist[top], cfg.physics,
+                                  p_world_contact=res.p_world_contact[top], R_world_contact=res.R_world_contact[top])
+    return {"k": int(top.size), "held": int(np.sum(rep.success)),
+            "unresisted_pushes": np.asarray(res.unresisted)[top].tolist(),
+            "restarts": top.tolist(), "wall_s": time.perf_counter() - t,
+            "max_displacement_m": np.asarray(rep.displacement).max(axis=1).tolist()}
+
+
+def lagrangian_like(prob):
+    """x -> z + a quadratic penalty of every row of the grasp problem: the shape of one augmented-Lagrangian
+    evaluation (the solver-tick benchmarks time its value and gradient)."""
+    import jax.numpy as jnp
+
+    from graspjax.optimize.formulations import al_objective
+
+    def f(x):
+        z, _, h, g = al_objective(x, prob)
+        return z + jnp.sum(h * h) + jnp.sum(jnp.maximum(g, 0.0) ** 2)
+
+    return f

@@ -20,34 +20,21 @@ from __future__ import annotations
 import argparse
 import pathlib
 import tempfile
-import time
 
 import numpy as np
 
-from benchmarks._common import CONFIGS, device_info, log, machine_info, write_json
+from benchmarks._common import (
+    CONFIGS,
+    best_k_physics,
+    checked_sweep,
+    device_info,
+    log,
+    machine_info,
+    sweep_row,
+    write_json,
+)
 
 ALLEGRO = ("allegro_cylinder_4cm.toml", "allegro_cylinder_6cm.toml", "allegro_sphere_4cm.toml")
-
-
-def _sweep(cfg, restarts: int, chunk: int | None):
-    import graspjax as gj
-    from graspjax.verify.contact_check import apply_contact_check
-
-    t = time.perf_counter()
-    res = gj.sweep(cfg, restarts=restarts, seed=0, history=False, chunk=chunk)
-    res = apply_contact_check(res)
-    return res, time.perf_counter() - t
-
-
-def _row(res, wall: float) -> dict:
-    feas = np.asarray(res.feasible, bool)
-    F = np.asarray(res.components)[:, 0]
-    return {"restarts": int(feas.size), "feasible": int(feas.sum()), "feasible_fraction": float(feas.mean()),
-            "feasible_analytic": int(np.sum(res.contact_check["feasible_analytic"])) if res.contact_check else None,
-            "best_F_N": float(F[res.best]) if res.best >= 0 else None,
-            "median_F_feasible_N": float(np.median(F[feas])) if feas.any() else None,
-            "converged": int(np.sum(np.asarray(res.grasp_status) == 0)),
-            "timings_s": {k: float(v) for k, v in res.timings.items()}, "wall_s": wall}
 
 
 def _dlr(restarts: int, chunk: int | None) -> dict:
@@ -60,9 +47,9 @@ def _dlr(restarts: int, chunk: int | None) -> dict:
         runs = {}
         for name, cfg in (("builtin", base), ("file", base.replace(hand={"mjcf": str(path)}))):
             log(f"dlr {name}: {restarts} restarts")
-            runs[name] = _sweep(cfg, restarts, chunk)
+            runs[name] = checked_sweep(cfg, restarts, chunk)
     a, b = runs["builtin"][0], runs["file"][0]
-    out = {name: _row(r, w) for name, (r, w) in runs.items()}
+    out = {name: sweep_row(r, w) for name, (r, w) in runs.items()}
 
     def diff(x, y):
         x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
@@ -86,14 +73,13 @@ def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: No
     from graspjax.io.config import load_config
     from graspjax.optimize.problem import build_problem
     from graspjax.optimize.sweep import rank_grasps
-    from graspjax.verify import physics
 
     out = {}
     for name in configs:
         cfg = load_config(CONFIGS / name)
         log(f"{name}: {restarts} restarts")
-        res, wall = _sweep(cfg, restarts, chunk)
-        row = _row(res, wall)
+        res, wall = checked_sweep(cfg, restarts, chunk)
+        row = sweep_row(res, wall)
         cc = res.contact_check
         fa = np.asarray(cc["feasible_analytic"], bool)
         row["mjx_pass_of_feasible_analytic"] = int(np.sum(fa & ~np.asarray(cc["collision"], bool)))
@@ -102,15 +88,7 @@ def _allegro(restarts: int, chunk: int | None, best_k: int, save=lambda part: No
         top = rank_grasps(res.feasible, res.objective, res.unresisted)[:best_k]
         row["resist_all_six_of_feasible"] = int(np.sum(np.asarray(res.feasible, bool) & (np.asarray(res.unresisted) == 0)))
         if top.size:
-            prob = build_problem(cfg)
-            t = time.perf_counter()
-            rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[top], res.wrist[top], cfg.physics,
-                                          p_world_contact=res.p_world_contact[top],
-                                          R_world_contact=res.R_world_contact[top])
-            row["physics_best_k"] = {"k": int(top.size), "held": int(np.sum(rep.success)),
-                                     "unresisted_pushes": np.asarray(res.unresisted)[top].tolist(),
-                                     "restarts": top.tolist(), "wall_s": time.perf_counter() - t,
-                                     "max_displacement_m": np.asarray(rep.displacement).max(axis=1).tolist()}
+            row["physics_best_k"] = best_k_physics(cfg, build_problem(cfg), res, top)
         out[name] = row
         save(out)  # each object's row as soon as it is measured
     return out

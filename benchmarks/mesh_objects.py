@@ -29,11 +29,19 @@ from __future__ import annotations
 
 import argparse
 import pathlib
-import time
 
 import numpy as np
 
-from benchmarks._common import CONFIGS, device_info, log, machine_info, write_json
+from benchmarks._common import (
+    CONFIGS,
+    best_k_physics,
+    checked_sweep,
+    device_info,
+    log,
+    machine_info,
+    sweep_row,
+    write_json,
+)
 
 MESHES = pathlib.Path(__file__).resolve().parents[1] / "tests" / "data" / "meshes"
 TWINS = {  # name: (analytic config, its changes, mesh file)
@@ -71,61 +79,25 @@ def _link_distances(prob, res, top) -> list[float]:
     return out
 
 
-def _tip_gaps(prob, res, top) -> list[float]:
-    """Largest distance of the best grasps' contact points to the mesh's triangles [m] (trimesh)."""
-    import trimesh
-
-    from graspjax.model.meshes import mesh_geometry
-
-    v, f = mesh_geometry(prob.obj.source)
-    tm = trimesh.Trimesh(v, f, process=False)
-    R, p = np.asarray(prob.obj.rotation), np.asarray(prob.obj.position)
-    out = []
-    for b in top:
-        c_object = (np.asarray(res.p_world_contact[b]) - p) @ R
-        _, dist, _ = trimesh.proximity.closest_point(tm, c_object)
-        out.append(float(np.max(dist)))
-    return out
-
-
 def _run(cfg, restarts: int, chunk: int | None, best_k: int, mesh: bool) -> dict:
-    import graspjax as gj
+    from graspjax.model.meshes import contact_distances
     from graspjax.optimize.problem import build_problem
     from graspjax.optimize.sweep import rank_grasps
-    from graspjax.verify import physics
-    from graspjax.verify.contact_check import apply_contact_check
 
-    t = time.perf_counter()
-    res = apply_contact_check(gj.sweep(cfg, restarts=restarts, seed=0, history=False, chunk=chunk))
-    wall = time.perf_counter() - t
-    feas = np.asarray(res.feasible, bool)
-    F = np.asarray(res.components)[:, 0]
-    cc = res.contact_check
-    row = {"restarts": int(feas.size), "feasible": int(feas.sum()), "feasible_fraction": float(feas.mean()),
-           "feasible_analytic": int(np.sum(cc["feasible_analytic"])) if cc else None,
-           "best_F_N": float(F[res.best]) if res.best >= 0 else None,
-           "median_F_feasible_N": float(np.median(F[feas])) if feas.any() else None,
-           "converged": int(np.sum(np.asarray(res.grasp_status) == 0)),
-           "resist_all_six_of_feasible": int(np.sum(feas & (np.asarray(res.unresisted) == 0))),
-           "timings_s": {k: float(v) for k, v in res.timings.items()}, "wall_s": wall}
+    res, wall = checked_sweep(cfg, restarts, chunk)
+    row = sweep_row(res, wall)
+    row["resist_all_six_of_feasible"] = int(np.sum(np.asarray(res.feasible, bool) & (np.asarray(res.unresisted) == 0)))
     top = rank_grasps(res.feasible, res.objective, res.unresisted)[:best_k]
     if top.size:  # the best grasp as the product ranks it, for the pictures (benchmarks/mesh_pictures.py)
         b = int(top[0])
         row["best"] = {"restart": b, "q": np.asarray(res.q[b]).tolist(), "wrist": np.asarray(res.wrist[b]).tolist(),
                        "p_world_contact": np.asarray(res.p_world_contact[b]).tolist(),
                        "f_world": np.asarray(res.f_world[b]).tolist()}
-    if top.size:
         prob = build_problem(cfg)
-        t = time.perf_counter()
-        rep = physics.validate_grasps(prob.hand, prob.obj, cfg.object.mass, res.q[top], res.wrist[top], cfg.physics,
-                                      p_world_contact=res.p_world_contact[top], R_world_contact=res.R_world_contact[top])
-        row["physics_best_k"] = {"k": int(top.size), "held": int(np.sum(rep.success)), "restarts": top.tolist(),
-                                 "unresisted_pushes": np.asarray(res.unresisted)[top].tolist(),
-                                 "max_displacement_m": np.asarray(rep.displacement).max(axis=1).tolist(),
-                                 "wall_s": time.perf_counter() - t}
+        row["physics_best_k"] = best_k_physics(cfg, prob, res, top)
         row["best_k_link_object_mujoco_distance_m"] = _link_distances(prob, res, top)
-        if mesh:
-            row["best_k_contact_to_triangles_m"] = _tip_gaps(prob, res, top)
+        if mesh:  # the largest distance of each grasp's contacts to the triangles (trimesh)
+            row["best_k_contact_to_triangles_m"] = contact_distances(prob.obj, res.p_world_contact[top]).max(axis=1).tolist()
     return row
 
 

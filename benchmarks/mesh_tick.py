@@ -28,6 +28,7 @@ import jax
 from benchmarks._common import (
     CONFIGS,
     device_info,
+    lagrangian_like,
     machine_info,
     time_jitted,
     write_json,
@@ -40,15 +41,8 @@ def _rows(batch: int, dtype, repeats: int, resolution: int | None) -> list[dict]
     import jax.numpy as jnp
 
     from graspjax.io.config import load_config
-    from graspjax.optimize.formulations import al_objective
     from graspjax.optimize.problem import build_problem
     from graspjax.optimize.starts import initial_guesses
-
-    def lagrangian_like(p):  # z + a quadratic penalty of every row: the shape of one AL evaluation
-        def f(x):
-            z, _, h, g = al_objective(x, p)
-            return z + jnp.sum(h * h) + jnp.sum(jnp.maximum(g, 0.0) ** 2)
-        return f
 
     rows = []
     for name, config in OBJECTS.items():

@@ -28,7 +28,7 @@ import pathlib
 
 import jax
 
-from benchmarks._common import machine_info, time_jitted, write_json
+from benchmarks._common import lagrangian_like, machine_info, time_jitted, write_json
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / "configs" / "ch4b_joint_cylinder_4cm.toml"
 
@@ -39,7 +39,6 @@ def _rows(batch: int, dtype, repeats: int) -> list[dict]:
     from graspjax.grasp.clearance import MEDIAL, clearance_vector, clearances, hand_capsules
     from graspjax.grasp.distances import segment_object_distance
     from graspjax.io.config import load_config
-    from graspjax.optimize.formulations import al_objective
     from graspjax.optimize.problem import build_problem
     from graspjax.optimize.starts import initial_guesses
 
@@ -65,12 +64,6 @@ def _rows(batch: int, dtype, repeats: int) -> list[dict]:
 
     def capsules(x):
         return hand_capsules(hand, *posture(x))
-
-    def lagrangian_like(p):  # z + a quadratic penalty of every row: the shape of one AL evaluation
-        def f(x):
-            z, _, h, g = al_objective(x, p)
-            return z + jnp.sum(h * h) + jnp.sum(jnp.maximum(g, 0.0) ** 2)
-        return f
 
     def distances(obj, a, b):  # segments a -> b, coordinate-major (3, k), against an object
         return segment_object_distance(obj, a.T, b.T)
