@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax._pytree import pytree_dataclass
 from graspjax._validation import is_concrete
 
 __all__ = [
@@ -84,7 +85,7 @@ def _static_field(**kw):
     return dataclasses.field(metadata=dict(static=True), **kw)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class HandModel:
     """Kinematic and geometric parameters of a hand with coupled 4-joint fingers.

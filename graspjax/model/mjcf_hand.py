@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from graspjax._pytree import pytree_dataclass
 from graspjax.model.mjcf_couplings import _name, read_couplings
 
 __all__ = ["GEOM_TYPES", "MJCFHand", "hand_from_mjcf"]
@@ -65,7 +66,7 @@ def _static(**kw):
     return dataclasses.field(metadata={"static": True}, **kw)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class MJCFHand:
     """A hand's kinematic tree read from an MJCF file (build it with :func:`hand_from_mjcf`).

@@ -60,6 +60,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax._pytree import pytree_dataclass
 from graspjax._validation import as_array, check_positive, is_concrete
 from graspjax.model.kinematics import _rotation_xyz_fixed_host, rotation_xyz_fixed
 
@@ -95,7 +96,7 @@ _ELLIPSOID_ITERATIONS = 40
 # --- the objects ----------------------------------------------------------------------------
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Cylinder:
     """Solid capped circular cylinder, axis along the local y axis, centred at its centre of mass.
@@ -120,7 +121,7 @@ class Cylinder:
     mass: jax.Array
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Sphere:
     """Solid sphere centred at its centre of mass.
@@ -135,7 +136,7 @@ class Sphere:
     mass: jax.Array
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Box:
     """Solid rectangular box centred at its centre of mass, edges along the local axes.
@@ -150,7 +151,7 @@ class Box:
     mass: jax.Array
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Ellipsoid:
     """Solid ellipsoid (x/a)² + (y/b)² + (z/c)² <= 1 in its frame, centred at its centre of mass.
@@ -178,7 +179,7 @@ class MeshSource:
     margin: float
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 class Mesh:
     """A closed triangle mesh as a sampled signed distance (graspjax.model.meshes, docs/meshes.md).

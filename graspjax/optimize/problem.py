@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from graspjax._pytree import pytree_dataclass
 from graspjax.grasp.metrics import log_manipulability
 from graspjax.io.config import SweepConfig
 from graspjax.model.hand import HandModel, dlr_hit2
@@ -50,7 +51,7 @@ MESH_CONTACT_TOL = 1e-4
 SYNERGY_TASK_EPS = 1e-8  # regularization of H Hᵀ for the synergistic hand's task index (rank ns < 6)
 
 
-@jax.tree_util.register_dataclass
+@pytree_dataclass
 @dataclasses.dataclass(frozen=True)
 
 
