@@ -42,6 +42,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--steps", type=int, default=40)
     ap.add_argument("--float32", action="store_true")
     ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--pairs", default="grasp", help="comma-separated pair sets of mjx_physics_xml: grasp, object")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", not args.float32)
@@ -63,9 +64,9 @@ def main(argv=None) -> dict:
     o = data["object"]
     hand, obj = gj.dlr_hit2(data["fingertip_radius"]), gj.cylinder(o["radius"], o["height"])
     q, wrist = np.array(data["q"]), np.array(data["wrist"])
-    xml = mjx_physics.mjx_physics_xml(hand, obj, o["mass"])
     rows = []
-    for name in args.variants.split(","):
+    for pairs, name in [(p, v) for p in args.pairs.split(",") for v in args.variants.split(",")]:
+        xml = mjx_physics.mjx_physics_xml(hand, obj, o["mass"], pairs=pairs)
         solver, iterations, ls_iterations, tol = VARIANTS[name]
         m = mujoco.MjModel.from_xml_string(xml)
         m.opt.solver = getattr(mujoco.mjtSolver, f"mjSOL_{solver}")
@@ -106,12 +107,13 @@ def main(argv=None) -> dict:
             times.append(time.perf_counter() - t)
         sec = float(np.median(times))
         disp = float(np.linalg.norm(np.asarray(out.qpos[0, free:free + 3]) - d_c.qpos[free:free + 3]))
-        row = {"variant": name, "solver": solver, "iterations": iterations, "ls_iterations": ls_iterations,
+        row = {"variant": name, "pairs": pairs, "contact_slots": int(d0._impl.contact.geom.shape[0]),
+               "solver": solver, "iterations": iterations, "ls_iterations": ls_iterations,
                "tolerance": tol, "worlds": args.worlds, "steps": args.steps, "compile_s": compile_s,
                "seconds_per_call": sec, "world_steps_per_s": args.worlds * args.steps / sec,
                "object_displacement_m": disp}
         rows.append(row)
-        log(f"{name}: {row['world_steps_per_s']:.3g} world-steps/s (compile {compile_s:.1f} s), object moved "
+        log(f"{pairs}/{name} ({row['contact_slots']} contact slots): {row['world_steps_per_s']:.3g} world-steps/s (compile {compile_s:.1f} s), object moved "
             f"{1e3 * disp:.3f} mm in {args.steps} steps")
         payload = {"benchmark": "mjx_step_settings", "machine": machine_info(), "device": device_info(),
                    "dtype": "float32" if args.float32 else "float64", "rows": rows}

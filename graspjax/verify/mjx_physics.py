@@ -114,16 +114,25 @@ def _proxy_vertices(obj) -> np.ndarray | None:
     return None
 
 
-def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = PhysicsConfig()) -> str:
+PAIR_SETS = ("grasp", "object")
+
+
+def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = PhysicsConfig(), *,
+                    pairs: str = "grasp") -> str:
     """MJCF of the MJX validation scene: :func:`graspjax.verify.physics.physics_model_xml` with the
     collision pairs pruned (contype/conaffinity bits, module docstring) and, for cylinders and
     ellipsoids, the palm's convex proxy of the object (geom ``object_proxy``, massless).
+
+    ``pairs``: "grasp" (the module docstring's set: hand–object, links–palm, neighbouring fingers)
+    or "object" (hand–object pairs only: no finger meets the palm or another finger).
 
     Raises:
       ValueError for a hand read from an MJCF file (not yet supported: the pruning reads the
       built-in hand's geom names).
     """
     _refuse_file_hand(hand)
+    if pairs not in PAIR_SETS:
+        raise ValueError(f"pairs: expected one of {PAIR_SETS}, got {pairs!r}")
     xml = physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp, impratio=params.impratio,
                             noslip_iterations=0, friction=protocol_friction(params))
     root = ET.fromstring(xml)
@@ -143,6 +152,8 @@ def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = P
             i = fingers.index(finger)
             if part == "mount":
                 bits = (_MOUNT, _OBJECT)
+            elif pairs == "object":
+                affinity = _OBJECT
             else:
                 affinity = _OBJECT | sum(1 << j for j in range(len(fingers)) if _neighbours(i, j))
                 if part in ("medial", "distal", "tip"):
