@@ -2,7 +2,8 @@
 
     python -m benchmarks.physics_agreement [--sets default,cyl6,sphere,box] [--modes free,thesis]
                                            [--restarts 1024] [--max-grasps 400] [--batch W]
-                                           [--force-time S] [--squeeze-time S] [--out DIR]
+                                           [--force-time S] [--squeeze-time S] [--mjx-pairs P]
+                                           [--mjx-iterations N] [--mjx-tolerance T] [--out DIR]
 
 For each object (``default``: the ⌀4 cm cylinder of the default sweep; ``cyl6``: configs/
 ch4b_joint_cylinder_6cm.toml; ``sphere``: configs/sphere_4cm_push.toml; ``box``:
@@ -72,6 +73,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--batch", type=int, default=None, help="MJX worlds per chunk (default: the set's, at most 6144)")
     ap.add_argument("--force-time", type=float, default=None, help="[s] push duration (default: the protocol's)")
     ap.add_argument("--squeeze-time", type=float, default=None)
+    ap.add_argument("--mjx-pairs", default=None, help="[physics] mjx_pairs for MJX: grasp or object (default: the config's)")
+    ap.add_argument("--mjx-iterations", type=int, default=None, help="[physics] mjx_iterations (default: the config's)")
+    ap.add_argument("--mjx-tolerance", type=float, default=None, help="[physics] mjx_tolerance (default: the config's)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
@@ -91,7 +95,9 @@ def main(argv=None) -> dict:
                 rows.append({"set": name, "mode": mode, "grasps": 0, "feasible": n_feasible})
                 continue
             params = cfg.physics
-            for key, value in (("force_time", args.force_time), ("squeeze_time", args.squeeze_time)):
+            for key, value in (("force_time", args.force_time), ("squeeze_time", args.squeeze_time),
+                               ("mjx_pairs", args.mjx_pairs), ("mjx_iterations", args.mjx_iterations),
+                               ("mjx_tolerance", args.mjx_tolerance)):
                 if value is not None:
                     params = dataclasses.replace(params, **{key: value})
             mass = cfg.object.mass
@@ -113,7 +119,8 @@ def main(argv=None) -> dict:
                 "mjx": {"outcomes": {k: int(np.sum(om == k)) for k in ("held", "dropped", "unstable")},
                         "simulate_s": rep_m.timings["simulate_s"], "total_s": rep_m.timings["total_s"],
                         "compile_s": rep_m.timings["compile_s"], "batch": rep_m.timings["batch"],
-                        "dtype": rep_m.timings["dtype"]},
+                        "dtype": rep_m.timings["dtype"], "pairs": params.mjx_pairs,
+                        "iterations": params.mjx_iterations, "tolerance": params.mjx_tolerance},
                 "agreement": {"outcome": float(np.mean(oc == om)), "success": float(np.mean(rep_c.success == rep_m.success)),
                               "per_push": float(np.mean(rep_c.direction_ok == rep_m.direction_ok))},
                 "disagreeing": [{"restart": int(idx[i]), "c": str(oc[i]), "mjx": str(om[i]),

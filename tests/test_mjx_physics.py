@@ -161,3 +161,29 @@ def test_no_grasps_gives_an_empty_report(scene):
     assert rep.internal_force.shape == (0, 15)
     summary = physics.physics_summary(rep, physics.PhysicsConfig())
     assert summary["grasps"] == 0 and summary["simulator"].startswith("MJX")
+
+
+def test_pair_sets_and_solver_settings_reach_the_mjx_model(scene):
+    """[physics] mjx_pairs / mjx_iterations / mjx_tolerance: "object" keeps exactly the grasp set's
+    pairs that involve the object (or its palm proxy), and the solver options are the config's."""
+    import mujoco
+    from mujoco.mjx._src import collision_driver
+
+    hand, obj, mass, _, _ = scene
+
+    def pairs(m):
+        return {tuple(sorted((m.geom(a).name, m.geom(b).name))) for a, b, _ in collision_driver.geom_pairs(m)}
+
+    grasp = mujoco.MjModel.from_xml_string(mjx_physics.mjx_physics_xml(hand, obj, mass))
+    params = dataclasses.replace(physics.PhysicsConfig(), mjx_pairs="object", mjx_iterations=20, mjx_tolerance=1e-6)
+    only = mujoco.MjModel.from_xml_string(mjx_physics.mjx_physics_xml(hand, obj, mass, params))
+    with_object = {p for p in pairs(grasp) if "object" in p or "object_proxy" in p}
+    assert pairs(only) == with_object and len(with_object) < len(pairs(grasp))
+    assert any("palm" in p and "object_proxy" in p for p in pairs(only))  # the palm still meets the cylinder
+    assert only.opt.iterations == 20 and only.opt.ls_iterations == 10 and only.opt.tolerance == 1e-6
+    assert grasp.opt.iterations == 100 and grasp.opt.tolerance == 1e-8  # the defaults: MuJoCo's
+    assert only.opt.solver == mujoco.mjtSolver.mjSOL_CG
+    for bad, match in (({"mjx_pairs": "all"}, "mjx_pairs"), ({"mjx_iterations": 0}, "mjx_iterations"),
+                       ({"mjx_tolerance": 0.0}, "mjx_tolerance")):
+        with pytest.raises(gj.io.config.ConfigError, match=match):
+            dataclasses.replace(physics.PhysicsConfig(), **bad).validate()

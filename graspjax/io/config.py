@@ -228,6 +228,7 @@ PHYSICS_PROTOCOLS = {"graspjax": (None, None), "dexgraspbench": (0.1, (0.6, 0.02
 
 
 PHYSICS_ENGINES = ("auto", "c", "mjx")
+MJX_PAIR_SETS = ("grasp", "object")  # graspjax.verify.mjx_physics.mjx_physics_xml(pairs=...)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -263,8 +264,14 @@ class PhysicsConfig:
         and 0.02 N m torsional) or "dexgraspbench" (the DexGraspBench/BODex protocol: object mass
         0.1 kg, μ 0.6 tangential and 0.02 torsional on every geom; the same six pushes, 5 cm and
         15°), so that success rates compare with published ones (docs/checks-and-physics.md).
-      engine: "auto" (default: "mjx" when JAX's default device is a GPU, else "c"), "c" (C MuJoCo,
-        multi-threaded rollouts) or "mjx" (MuJoCo's JAX engine, all grasps × pushes batched).
+      engine: "auto" (default: the engine measured faster for the device -- "c" on every device
+        measured so far, docs/checks-and-physics.md "Engines"), "c" (C MuJoCo, multi-threaded
+        rollouts) or "mjx" (MuJoCo's JAX engine, all grasps × pushes batched).
+      mjx_pairs: [mjx] the contact pairs MJX simulates: "grasp" (hand–object, links–palm and
+        neighbouring fingers) or "object" (hand–object only; about 3× cheaper per step).
+      mjx_iterations, mjx_tolerance: [mjx] the constraint solver's (CG) iteration bound and
+        tolerance; C MuJoCo keeps MuJoCo's 100 and 1e-8. Every MJX world of a batch runs as many
+        iterations as the slowest, so the bound sets the cost (20 iterations: 11× cheaper than 100).
     """
 
     squeeze_mode: str = "internal"
@@ -283,6 +290,9 @@ class PhysicsConfig:
     best_k: int = 10
     protocol: str = "graspjax"
     engine: str = "auto"
+    mjx_pairs: str = "grasp"
+    mjx_iterations: int = 100
+    mjx_tolerance: float = 1e-8
 
     def validate(self, where: str = "physics") -> None:
         """Raise :class:`ConfigError` naming ``where.key`` for an impossible value."""
@@ -318,6 +328,13 @@ class PhysicsConfig:
         if self.engine not in PHYSICS_ENGINES:
             raise ConfigError(f"{where}.engine: must be one of {', '.join(map(repr, PHYSICS_ENGINES))} "
                               f"(auto: the engine measured faster for the device, c today), got {self.engine!r}")
+        if self.mjx_pairs not in MJX_PAIR_SETS:
+            raise ConfigError(f"{where}.mjx_pairs: must be one of {', '.join(map(repr, MJX_PAIR_SETS))}, "
+                              f"got {self.mjx_pairs!r}")
+        if not (isinstance(self.mjx_iterations, int) and 1 <= self.mjx_iterations <= 1000):
+            raise ConfigError(f"{where}.mjx_iterations: must be an integer from 1 to 1000, got {self.mjx_iterations!r}")
+        if not (math.isfinite(self.mjx_tolerance) and 0 < self.mjx_tolerance < 1):
+            raise ConfigError(f"{where}.mjx_tolerance: must be finite, > 0 and < 1, got {self.mjx_tolerance!r}")
 
 
 @dataclasses.dataclass(frozen=True)

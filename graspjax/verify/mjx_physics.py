@@ -61,7 +61,7 @@ from graspjax.model.objects import Cylinder, Ellipsoid
 from graspjax.solvers.linalg import full_precision
 from graspjax.verify.mjcf import finger_joint_names
 from graspjax.verify.mjx_model import _import_mjx
-from graspjax.io.config import PhysicsConfig
+from graspjax.io.config import MJX_PAIR_SETS, PhysicsConfig
 from graspjax.verify.physics_model import (
     PhysicsReport,
     _deepest_penetration,
@@ -114,29 +114,35 @@ def _proxy_vertices(obj) -> np.ndarray | None:
     return None
 
 
-PAIR_SETS = ("grasp", "object")
+PAIR_SETS = MJX_PAIR_SETS
 
 
 def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = PhysicsConfig(), *,
-                    pairs: str = "grasp") -> str:
+                    pairs: str | None = None) -> str:
     """MJCF of the MJX validation scene: :func:`graspjax.verify.physics.physics_model_xml` with the
     collision pairs pruned (contype/conaffinity bits, module docstring) and, for cylinders and
     ellipsoids, the palm's convex proxy of the object (geom ``object_proxy``, massless).
 
-    ``pairs``: "grasp" (the module docstring's set: hand–object, links–palm, neighbouring fingers)
-    or "object" (hand–object pairs only: no finger meets the palm or another finger).
+    ``pairs`` (default ``params.mjx_pairs``): "grasp" (the module docstring's set: hand–object,
+    links–palm, neighbouring fingers) or "object" (hand–object pairs only: no finger meets the palm
+    or another finger). The solver is CG with ``params.mjx_iterations`` and ``params.mjx_tolerance``.
 
     Raises:
       ValueError for a hand read from an MJCF file (not yet supported: the pruning reads the
       built-in hand's geom names).
     """
     _refuse_file_hand(hand)
+    pairs = params.mjx_pairs if pairs is None else pairs
     if pairs not in PAIR_SETS:
         raise ValueError(f"pairs: expected one of {PAIR_SETS}, got {pairs!r}")
     xml = physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp, impratio=params.impratio,
                             noslip_iterations=0, friction=protocol_friction(params))
     root = ET.fromstring(xml)
-    root.find("option").set("solver", _SOLVER)
+    option = root.find("option")
+    option.set("solver", _SOLVER)
+    option.set("iterations", str(int(params.mjx_iterations)))
+    option.set("tolerance", repr(float(params.mjx_tolerance)))
+    option.set("ls_iterations", str(max(1, int(params.mjx_iterations) // 2)))  # as benchmarks/mjx_step_settings
     proxy = _proxy_vertices(obj)
     fingers = list(hand.finger_names)
     for geom in root.find("worldbody").iter("geom"):
