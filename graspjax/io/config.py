@@ -31,8 +31,10 @@ table                     keys
 ``[object]``              ``type`` (cylinder, sphere, box, ellipsoid, mesh), ``radius``, ``height``,
                           ``half_extents``, ``semi_axes``, ``position``, ``orientation`` (X-Y-Z fixed
                           angles [rad]), ``mass`` [kg]; for a mesh ``file`` (OBJ/STL/PLY, relative
-                          to the configuration file), ``scale``, ``density`` [kg/m³] (> 0 replaces
-                          ``mass``), ``resolution`` (docs/meshes.md)
+                          to the configuration file) or ``files`` (a glob, relative to it: one sweep
+                          over every matching mesh, the restarts split between them; docs/sweeps.md),
+                          ``scale``, ``density`` [kg/m³] (> 0 replaces ``mass``), ``resolution``
+                          (docs/meshes.md)
 ``[contact]``             ``mu``, ``gravity`` [m/s²]
 ``[constraints]``         ``finger_gap`` [m] (the thesis' finger succession: neighbouring contacts
                           at least this far apart, in the order index-middle-ring-pinky along the
@@ -147,8 +149,11 @@ class ObjectConfig:
     orientation: tuple = (0.0, 0.0, 0.0)
     mass: float = 2.0 / 9.81
     # type = "mesh" (docs/meshes.md): the mesh file (relative to the configuration file), a scale on
-    # its coordinates, a density [kg/m³] instead of the mass (0: use mass), the SDF grid's nodes per axis
+    # its coordinates, a density [kg/m³] instead of the mass (0: use mass), the SDF grid's nodes per axis;
+    # or files: a glob of mesh files (relative to the configuration file), one sweep over all of them
+    # with the same scale, pose, mass or density and μ (graspjax.optimize.objects_sweep, docs/sweeps.md)
     file: str = ""
+    files: str = ""
     scale: float = 1.0
     density: float = 0.0
     resolution: int = 128
@@ -505,7 +510,18 @@ def load_config(path: str | pathlib.Path | None) -> SweepConfig:
         if isinstance(values, dict) and isinstance(values.get(key), str) and values[key]:
             # a mesh or hand file is relative to the configuration file (kept absolute from here on)
             values[key] = str((pathlib.Path(path).resolve().parent / pathlib.Path(values[key]).expanduser()).resolve())
+    values = user.get("object")
+    if isinstance(values, dict) and isinstance(values.get("files"), str) and values["files"]:
+        values["files"] = absolute_glob(values["files"], pathlib.Path(path).resolve().parent)
     return config_from_dict(user, path)
+
+
+def absolute_glob(pattern: str, base) -> str:
+    """A glob pattern of mesh files made absolute against ``base`` (the configuration file's
+    directory, or the working directory for ``graspjax sweep --objects``); ``~`` expanded."""
+    import os
+
+    return os.path.normpath(os.path.join(str(base), os.path.expanduser(pattern)))
 
 
 def _plain(v: Any):

@@ -13,7 +13,7 @@ import pathlib
 from graspjax.model import hand as hm
 from graspjax.model.meshes import load_mesh
 
-__all__ = ["ConfigError", "check_values", "FORMULATIONS", "OBJECT_TYPES", "CLEARANCE_MODELS", "MAX_RESTARTS",
+__all__ = ["ConfigError", "check_values", "mesh_files", "FORMULATIONS", "OBJECT_TYPES", "CLEARANCE_MODELS", "MAX_RESTARTS",
            "MAX_ITERATION_BOUND", "MAX_MU", "MAX_OBJECT_DISTANCE"]
 
 FORMULATIONS = ("surface", "joint", "synergy", "bilevel")
@@ -167,6 +167,10 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
         row = _succession(cfg, fail, hm.FINGER_NAMES, "thumb")
     if not cfg.hand.finger_order:
         row = []
+    if o.files:
+        _check_mesh_files(cfg, fail, lambda one, fail_one: _check_mesh_reach(one, fail_one, span, max_x, max_z, front,
+                                                                             name, row))
+        return
     if o.type == "mesh":
         _check_mesh_reach(cfg, fail, span, max_x, max_z, front, name, row)
         return
@@ -195,6 +199,47 @@ def _check_reach(cfg: "SweepConfig", fail) -> None:  # noqa: F821
     if lo_reach - size > max_z:
         fail("sweep.reach", f"every start puts the object's centre {lo_reach} m along the fingers, beyond every "
              f"fingertip (they reach {max_z:.3f} m)")
+
+
+def mesh_files(obj) -> list[str]:
+    """The mesh files of an ``[object]`` table: ``[file]``, or the files that the glob ``files``
+    matches (absolute, sorted by path; directories skipped; ``**`` matches subdirectories). Empty
+    when the glob matches no file."""
+    import glob
+    import os
+
+    if not obj.files:
+        return [obj.file] if obj.file else []
+    return sorted(f for f in glob.glob(obj.files, recursive=True) if os.path.isfile(f))
+
+
+def _check_mesh_files(cfg: "SweepConfig", fail, check_one):  # noqa: F821
+    """``[object] files``: a mesh type, not together with ``file``, at least one match and no more
+    than the restarts; then ``check_one(cfg_of_one_file, fail)`` per file, its failures under the
+    key object.files and naming the file."""
+    import dataclasses
+
+    o = cfg.object
+    if o.type != "mesh":
+        fail("object.files", f'a glob of mesh files needs type = "mesh", got type = {o.type!r}')
+    if o.file:
+        fail("object.files", "give either file (one mesh) or files (a glob of meshes), not both")
+    files = mesh_files(o)
+    if not files:
+        fail("object.files", f"{o.files}: matches no file (a glob relative to the configuration file, or to the "
+             "working directory for --objects)")
+    if len(files) > cfg.sweep.restarts:
+        fail("sweep.restarts", f"{cfg.sweep.restarts} restart(s) for the {len(files)} meshes of object.files: at least one "
+             "per mesh")
+    for f in files:
+        one = dataclasses.replace(cfg, object=dataclasses.replace(o, file=f, files=""))
+
+        def fail_one(key, reason, f=f):
+            if key != "object.file":
+                fail(key, reason)
+            fail("object.files", reason if f in reason else f"{f}: {reason}")
+
+        check_one(one, fail_one)
 
 
 def _check_mesh(cfg: "SweepConfig", fail):  # noqa: F821
