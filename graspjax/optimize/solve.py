@@ -35,7 +35,7 @@ from graspjax.solvers.augmented_lagrangian import al_solve
 from graspjax.solvers.al_types import ALResult, ALSettings
 
 __all__ = ["settings_from_config", "solve_grasps", "compiled_solver", "solve_and_check", "optimal_forces",
-           "kkt_residual", "GraspForces", "KKTResidual", "ChunkOutput", "float64"]
+           "kkt_residual", "GraspForces", "KKTResidual", "ChunkOutput", "float64", "trace_count"]
 
 COMPILED_CACHE_SIZE = 32  # compiled solver programs kept per process (least recently used dropped)
 _COMPILED: collections.OrderedDict = collections.OrderedDict()
@@ -196,7 +196,18 @@ def solve_and_check(prob: GraspProblem, x0, settings: ALSettings) -> ChunkOutput
     return ChunkOutput(res, ev, checks, forces, kkt)
 
 
+_TRACES = [0]  # how many times the chunk program was traced in this process (trace_count)
+
+
+def trace_count() -> int:
+    """How many times this process traced the sweep's chunk program (:func:`solve_and_check`
+    via :func:`compiled_program` or an SPMD step): a test that two sweeps share one compilation
+    checks that the count grew by one (graspjax.optimize.objects)."""
+    return _TRACES[0]
+
+
 def _solve_packed(packed, x0, settings: ALSettings):
+    _TRACES[0] += 1  # Python runs here only while JAX traces
     prob, numbers = packed
     return solve_and_check(prob, x0, settings._replace(**numbers))
 

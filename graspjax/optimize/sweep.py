@@ -6,6 +6,7 @@ gathered into one :class:`SweepResult`.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 import sys
@@ -82,6 +83,22 @@ def exact_mesh_contacts(obj: Mesh, p_world_contact, checks: GraspChecks) -> Gras
         d = contact_distances(obj, np.asarray(p_world_contact)[feasible]).max(axis=-1)
         surface[feasible] = np.maximum(surface[feasible], d - MESH_CONTACT_TOL)
     return checks._replace(surface=surface, feasible=feasible & (surface <= CHECK_TOL))
+
+
+def solve_view(prob, hull_count: int | None = None):
+    """The problem as the compiled solver sees it: for a mesh, without its :class:`MeshSource`
+    (static metadata that only the host-side writers read; it would make every file its own
+    program) and, with ``hull_count``, its hull vertices padded to that many rows with repeats of
+    the first (the support points, argmax over the hull, are unchanged). Other objects as they are."""
+    obj = prob.obj
+    if not isinstance(obj, Mesh):
+        return prob
+    hull = obj.hull_vertices
+    if hull_count is not None:
+        if hull_count < hull.shape[0]:
+            raise ValueError(f"hull_count: {hull_count} is below the mesh's {hull.shape[0]} hull vertices")
+        hull = jnp.concatenate([hull, jnp.broadcast_to(hull[:1], (hull_count - hull.shape[0], 3))])
+    return dataclasses.replace(prob, obj=dataclasses.replace(obj, hull_vertices=hull, source=None))
 
 
 def rank_grasps(feasible, objective, unresisted, held=None) -> np.ndarray:
@@ -230,7 +247,7 @@ def _chunk_arrays(out) -> dict[str, np.ndarray]:
 def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, seed: int | None = None,
           history: bool = True, chunk: int | None = None, progress: Callable | bool | None = None,
           synergies=None, checkpoint=None, stop: Callable[[], bool] | None = None, devices=None,
-          sharding: str = "replicas") -> SweepResult:
+          sharding: str = "replicas", hull_count: int | None = None) -> SweepResult:
     """Run a batched random-restart grasp optimization (the ``graspjax sweep`` job).
 
     Args:
@@ -260,6 +277,10 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
       sharding: "replicas" (default: the one-device program on every device -- bit-identical
         results whatever the device count) or "spmd" (one ``shard_map`` program; identical for
         every device count >= 2, not bitwise equal to a one-device run).
+      hull_count: for a mesh, run the solver on its convex-hull vertices padded to this many rows
+        with repeats of a real vertex (support points unchanged): sweeps of meshes with equal
+        grids, chunks and hull_count share one compiled program (:func:`solve_view`; the sweep
+        over several meshes, :mod:`graspjax.optimize.objects_sweep`, passes the largest count).
     Returns:
       :class:`SweepResult` (NumPy arrays). The sweep always runs in float64 (``jax.enable_x64``
         inside the call), whatever the caller's setting. The starts depend only on (config,
@@ -269,6 +290,9 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
     cfg = SweepConfig() if config is None else config
     if not isinstance(cfg, SweepConfig):
         raise ValueError(f"config: expected a SweepConfig (graspjax.load_config), got {type(cfg).__name__}")
+    if cfg.object.files:
+        raise ValueError("object.files: a sweep over several meshes gives one result per mesh: run it with "
+                         "graspjax.optimize.objects_sweep.sweep_objects (or graspjax sweep)")
     if progress is True:
         progress = _print_progress
     elif progress is False:
@@ -309,6 +333,8 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         fingerprint = {"config": config_to_dict(cfg), "restarts": n, "chunk": chunk, "history": bool(history),
                        "problem_sha256": array_digest(*jax.tree.leaves(prob)),
                        "x0_sha256": array_digest(x0, q0, wrist0), "build": build_id()}
+        if hull_count is not None:  # a padded hull is another program
+            fingerprint["hull_count"] = int(hull_count)
         if sharding == "spmd" and len(devs) > 1:  # its chunks differ from one-device chunks
             fingerprint["spmd"] = True
         store = ChunkStore(checkpoint, fingerprint, n_chunks)
@@ -316,6 +342,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
         if jax.process_index() == 0:
             store.begin()
     results = dict(loaded)
+    solve_prob = solve_view(prob, hull_count)  # what the compiled program sees
     runner, t_compile = None, 0.0
     feasible_so_far, best_so_far = 0, math.inf
 
@@ -343,7 +370,7 @@ def sweep(config: SweepConfig | None = None, *, restarts: int | None = None, see
             t0 = time.perf_counter()
             static, numbers = settings.split(prob.mu.dtype)
             runner = StepRunner(packed_program(static), lambda p, x: compiled_program(p, static, x), devs, mode)
-            runner.compile((prob, numbers), jnp.asarray(x_step[:chunk]))
+            runner.compile((solve_prob, numbers), jnp.asarray(x_step[:chunk]))
             t_c = time.perf_counter() - t0
         return runner, t_c, runner(x_step)
 
