@@ -1,7 +1,8 @@
 """The files a sweep writes and reads back: ``summary.json`` (:func:`sweep_summary`, with
 :func:`environment_info`), ``grasps.npz``, ``best.xml`` and the plots (:func:`write_sweep_outputs`),
-and :func:`load_sweep_outputs`, which verifies the recorded digests. The top of the io layer: it
-may import every stage.
+and :func:`load_sweep_outputs`, which verifies the recorded digests; for a sweep over several
+meshes one such directory per mesh under ``objects/`` and a top-level ``summary.json`` with the
+per-object table (:func:`write_objects_outputs`). The top of the io layer: it may import every stage.
 """
 
 from __future__ import annotations
@@ -288,6 +289,98 @@ def write_sweep_outputs(out_dir, result, *, plots: bool = True) -> dict[str, pat
     return paths
 
 
+OBJECTS_DIR = "objects"  # a sweep over several meshes: one output directory per mesh in OUT/objects/
+
+
+def object_dir_name(index: int, file) -> str:
+    """The output directory of mesh ``index`` of a sweep over several meshes: ``000_<file stem>``
+    (the index keeps equal stems of different directories or suffixes apart)."""
+    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in pathlib.Path(file).stem) or "mesh"
+    return f"{index:03d}_{stem}"
+
+
+def objects_summary(result, object_files: dict | None = None) -> dict:
+    """The top-level ``summary.json`` of a sweep over several meshes
+    (:class:`graspjax.optimize.objects_sweep.ObjectsSweepResult`): the configuration, versions,
+    timings, totals (restarts, feasible, status counts: the sums of the per-object rows) and
+    ``objects``, one row per mesh (file, SHA-256, its output directory, first restart, restarts,
+    feasible, best F and objective, status counts, MJX collisions, and ``files``: the SHA-256 of its
+    summary.json and grasps.npz when written, from ``object_files`` {index: {name: digest}})."""
+    cfg = result.config
+    rows, totals = [], {name: 0 for name in GraspStatus.names()}
+    for j, r in enumerate(result.results):
+        feas = np.asarray(r.feasible)
+        status = np.asarray(r.grasp_status)
+        counts = {name: int(np.sum(status == code)) for code, name in enumerate(GraspStatus.names())}
+        for k, v in counts.items():
+            totals[k] += v
+        b = int(r.best)
+        row = {"index": j, "file": result.files[j], "sha256": result.sha256[j],
+               "dir": f"{OBJECTS_DIR}/{object_dir_name(j, result.files[j])}",
+               "first_restart": int(result.first_restart[j]), "restarts": int(len(r.objective)),
+               "feasible": int(feas.sum()),
+               "best_F_N": float(r.components[b, 0]) if b >= 0 else None,
+               "best_objective": float(r.objective[b]) if b >= 0 else None,
+               "best_restart": b if b >= 0 else None,
+               "best_restart_in_sweep": int(result.first_restart[j]) + b if b >= 0 else None,
+               "best_resists_all_test_pushes": bool(r.unresisted[b] == 0) if b >= 0 else None,
+               "status_counts": counts,
+               "mjx_collisions": (int(np.sum(status == GraspStatus.COLLISION))
+                                  if getattr(r, "contact_check", None) is not None else None),
+               "timings_s": r.timings}
+        if object_files and j in object_files:
+            row["files"] = object_files[j]
+        rows.append(row)
+    n = sum(row["restarts"] for row in rows)
+    feasible = sum(row["feasible"] for row in rows)
+    with_best = [row for row in rows if row["best_objective"] is not None]
+    # the best of the meshes' best grasps, ranked as rank_grasps ranks: those that resist all six pushes first
+    best = min(with_best, key=lambda row: (not row["best_resists_all_test_pushes"], row["best_objective"]), default=None)
+    summary = {
+        "objects_sweep": "one sweep over several meshes ([object] files): per-object outputs in "
+                         f"{OBJECTS_DIR}/<index>_<stem>/, each the output directory of a single-mesh sweep",
+        "restart_assignment": "contiguous blocks in file order (files sorted by path): mesh j gets restarts "
+                              "first_restart .. first_restart + restarts - 1, n // k each and one more for the first "
+                              "n % k; they are the restarts of a single-mesh sweep of that mesh with that many "
+                              "restarts and the same seed",
+        "config": config_to_dict(cfg),
+        **environment_info(),
+        "timings_s": result.timings,
+        "compilation": {"chunk_program_traces": int(result.traces), "hull_vertices_padded_to": int(result.hull_count),
+                        "note": "every mesh's chunks run one compiled program (equal grid, chunk and padded hull "
+                                "shapes); traces = 1 when the first mesh compiled it, 0 when it was cached"},
+        "complete": bool(result.complete),
+        "restarts_requested": int(cfg.sweep.restarts),
+        "restarts": n,
+        "feasible": feasible,
+        "feasible_fraction": feasible / n if n else 0.0,
+        "status_counts": totals,
+        "best": None if best is None else {"object": best["index"], "file": best["file"], "dir": best["dir"],
+                                           "restart": best["best_restart"], "F_N": best["best_F_N"],
+                                           "objective": best["best_objective"]},
+        "objects": rows,
+    }
+    return to_jsonable(summary)
+
+
+def write_objects_outputs(out_dir, result, *, plots: bool = True) -> dict:
+    """Write a sweep over several meshes into ``out_dir``: per mesh j its single-mesh outputs in
+    ``out_dir/objects/<j>_<stem>/`` (:func:`write_sweep_outputs`: summary.json, grasps.npz,
+    best.xml, plots), then the top-level ``summary.json`` (:func:`objects_summary`) with every
+    per-object file's SHA-256, written last and atomically: it names only complete directories.
+    Returns {"summary": path, "objects": [paths of each mesh]}."""
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    per_object, digests = [], {}
+    for j, r in enumerate(result.results):
+        d = out / OBJECTS_DIR / object_dir_name(j, result.files[j])
+        paths = write_sweep_outputs(d, r, plots=plots)
+        per_object.append(paths)
+        digests[j] = {"summary.json": file_digest(paths["summary"]), "grasps.npz": file_digest(paths["grasps"])}
+    path = write_json_atomic(out / "summary.json", objects_summary(result, digests))
+    return {"summary": path, "objects": per_object}
+
+
 def load_sweep_outputs(out_dir) -> tuple[dict, dict[str, np.ndarray]]:
     """Read a complete sweep's ``summary.json`` and ``grasps.npz``, verifying the array file.
 
@@ -315,6 +408,11 @@ def load_sweep_outputs(out_dir) -> tuple[dict, dict[str, np.ndarray]]:
     if summary.get("complete") is False:
         raise CheckpointError(f"{d}: the sweep there was interrupted ({summary.get('restarts')} of "
                               f"{summary.get('restarts_requested')} restarts); finish it with graspjax sweep --resume {d}")
+    if isinstance(summary.get("objects"), list):
+        dirs = [row.get("dir") for row in summary["objects"] if isinstance(row, dict)]
+        raise CheckpointError(f"{d}: a sweep over {len(dirs)} meshes; each mesh's results are a sweep's output "
+                              f"directory of their own: {', '.join(str(d / x) for x in dirs[:3])}"
+                              + (", ..." if len(dirs) > 3 else ""))
     digest = (summary.get("files") or {}).get("grasps.npz")
     if isinstance(digest, dict):
         verify_file(d / "grasps.npz", digest, "grasps.npz (recorded in summary.json)")
