@@ -108,6 +108,9 @@ def _parser() -> argparse.ArgumentParser:
     sw.add_argument("--restarts", type=int, help="number of random restarts (overrides sweep.restarts)")
     sw.add_argument("--seed", type=int, help="random seed (overrides sweep.seed)")
     sw.add_argument("--out", help="output directory (default: sweep_out)")
+    sw.add_argument("--objects", metavar="GLOB", help="one sweep over every mesh file the glob matches (relative to "
+                    "the working directory; sets object.type = \"mesh\" and object.files): the restarts split "
+                    "between them, results per mesh in OUT/objects/ (docs/sweeps.md)")
     sw.add_argument("--resume", metavar="DIR", help="continue an interrupted sweep in DIR (its configuration, "
                     "restarts, seed and chunk size are the stored ones); ends with the same results as an "
                     "uninterrupted run")

@@ -14,6 +14,7 @@ import sys
 import numpy as np
 
 from graspjax.cli.grasp import UsageError
+from graspjax.cli.objects import objects_config, resume_objects_settings, run_objects_sweep
 from graspjax.cli.outdir import OutputLock, prepare_output_dir
 from graspjax.cli.progress import PhysicsProgress
 from graspjax.cli.report import report_after_sweep
@@ -33,6 +34,7 @@ from graspjax.io.results import (
 from graspjax.model.synergies import load_synergies
 from graspjax.optimize.checks import CHECK_TOL
 from graspjax.optimize.problem import COMPONENTS, finger_columns, hand_from_config, tip_spheres
+from graspjax.optimize.objects_sweep import OBJECTS_RECORD
 from graspjax.optimize.sharding import initialize_distributed, request_cpu_devices
 from graspjax.optimize.sweep import GraspStatus, sweep
 from graspjax.verify.contact_check import apply_contact_check
@@ -139,7 +141,8 @@ def _print_sweep_table(result, paths) -> None:
 def _resume_settings(args):
     """(config, chunk, history, out) of ``graspjax sweep --resume DIR`` from DIR/checkpoint."""
     given = [flag for flag, v in (("CONFIG", args.config), ("--restarts", args.restarts), ("--seed", args.seed),
-                                  ("--chunk", args.chunk), ("--lanes", args.lanes), ("--out", args.out)) if v is not None]
+                                  ("--chunk", args.chunk), ("--lanes", args.lanes), ("--out", args.out),
+                                  ("--objects", getattr(args, "objects", None))) if v is not None]
     given += [flag for flag, v in (("--thesis-constraints", args.thesis_constraints), ("--no-history", args.no_history)) if v]
     if given:
         raise UsageError(f"--resume uses the configuration, restarts, seed and chunk size stored in {args.resume}; "
@@ -148,6 +151,8 @@ def _resume_settings(args):
     if not out.is_dir():
         raise UsageError(f"--resume {out}: no such directory")
     manifest = ChunkStore.read_manifest(out / "checkpoint")
+    if manifest is None and (out / "checkpoint" / OBJECTS_RECORD).is_file():  # a sweep over several meshes
+        return resume_objects_settings(out)
     if manifest is None:
         try:
             done = json.loads((out / "summary.json").read_text()).get("complete") is not False
@@ -275,6 +280,8 @@ def _cmd_sweep(args) -> int:
             raise UsageError(f"--chunk must be >= 1, got {args.chunk}")
         if over:
             cfg = cfg.replace(sweep=over)
+        if getattr(args, "objects", None) is not None:
+            cfg = objects_config(cfg, args.objects)
         if args.lanes is not None:
             if not 0 <= args.lanes <= MAX_RESTARTS:
                 raise UsageError(f"--lanes must be between 0 and {MAX_RESTARTS:,}, got {args.lanes}")
@@ -309,7 +316,7 @@ def _cmd_sweep(args) -> int:
     # resume), the finished ones are saved, the summary of those is written, exit 128 + signal;
     # graspjax sweep --resume DIR continues. The output directory is locked throughout
     with lock, StopOnSignals() as stop:
-        if args.resume is None and (out / "checkpoint" / "manifest.json").exists():
+        if args.resume is None and any((out / "checkpoint" / name).exists() for name in ("manifest.json", OBJECTS_RECORD)):
             raise UsageError(f"--out {out}: holds an interrupted sweep; continue it with graspjax sweep --resume {out}, "
                              f"or remove {out / 'checkpoint'} to start over")
         what = f"the sweep in {out}" if args.resume is not None else (args.config or "the built-in default")
@@ -324,6 +331,8 @@ def _cmd_sweep(args) -> int:
 
 
 def _run_sweep(args, cfg, chunk, history, out, synergies, devices, stop, writer) -> int:
+    if cfg.object.files:  # several meshes: graspjax/cli/objects.py
+        return run_objects_sweep(args, cfg, chunk, history, out, devices, stop, writer, _Progress())
     result = sweep(cfg, history=history, chunk=chunk, progress=_Progress(), checkpoint=out / "checkpoint",
                    stop=stop, devices=devices, sharding=args.sharding, synergies=synergies)
     if not writer:
