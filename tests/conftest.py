@@ -109,6 +109,10 @@ _SLOW_TESTS = {
     "test_kinematics.py": {"test_jit_vmap_and_loop_agree", "test_float32_ik_at_the_limits"},
     "test_objects.py": {"test_jit_vmap_loop_agree", "test_float32_objects"},
     "test_hand_model.py": {"test_model_is_an_immutable_pytree_with_static_names"},
+    # a sweep over two meshes (~50 s of compilation), a single-mesh sweep's own program, two MJX check models
+    "test_objects_sweep.py": {"test_one_compiled_program_for_all_meshes", "test_each_mesh_equals_its_single_mesh_sweep",
+                              "test_padding_keeps_the_support_points", "test_outputs_per_object_and_a_summary_that_adds_up",
+                              "test_cli_sweep_over_meshes_checks_each_with_its_own_model"},
 }
 
 
