@@ -112,7 +112,8 @@ _SLOW_TESTS = {
     # a sweep over two meshes (~50 s of compilation), a single-mesh sweep's own program, two MJX check models
     "test_objects_sweep.py": {"test_one_compiled_program_for_all_meshes", "test_each_mesh_equals_its_single_mesh_sweep",
                               "test_padding_keeps_the_support_points", "test_outputs_per_object_and_a_summary_that_adds_up",
-                              "test_cli_sweep_over_meshes_checks_each_with_its_own_model"},
+                              "test_cli_sweep_over_meshes_checks_each_with_its_own_model",
+                              "test_a_stopped_sweep_resumes_from_the_command_line"},
 }
 
 

@@ -212,3 +212,28 @@ def test_cli_sweep_over_meshes_checks_each_with_its_own_model(both, mesh_dir, tm
         assert row["mjx_collisions"] == summary["status_counts"]["collision"]
         assert row["feasible"] == summary["feasible"] == int(grasps["feasible"].sum())
         np.testing.assert_array_equal(grasps["x"], r.x)  # the same restarts as the API's sweep
+
+
+def test_a_stopped_sweep_resumes_from_the_command_line(both, mesh_dir, tmp_path, capsys):
+    out = tmp_path / "out"
+    cfg = _config(files=str(mesh_dir / "*.[ps][lt]?"))
+    calls = []
+
+    def stop():  # polled after the first mesh's only chunk: the sweep stops before the second mesh
+        calls.append(1)
+        return True
+
+    part = sweep_objects(cfg, checkpoint=out / "checkpoint", stop=stop)
+    assert not part.complete and len(part.results) == 1 and calls
+    record = json.loads((out / "checkpoint" / "objects.json").read_text())
+    assert record["files"] == list(both.files) and record["chunk"] == 4
+    assert (out / "checkpoint" / "object_000" / "manifest.json").is_file()
+    assert cli.main(["sweep", "--resume", str(out), "--no-plots", "--no-contact-check"]) == 0
+    assert "total" in capsys.readouterr().out
+    assert not (out / "checkpoint").exists()
+    top = json.loads((out / "summary.json").read_text())
+    assert top["complete"] is True and top["restarts"] == 8
+    for row, r in zip(top["objects"], both.results):
+        _, grasps = load_sweep_outputs(out / row["dir"])
+        np.testing.assert_array_equal(grasps["x"], r.x)
+        np.testing.assert_array_equal(grasps["grasp_status"], r.grasp_status)
