@@ -116,6 +116,15 @@ def test_cli_glob_errors_exit_2_with_one_line(mesh_dir, tmp_path, capsys, monkey
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--objects nowhere/*.stl" in err[0] and "object.files" in err[0]
     assert not (tmp_path / "o").exists()  # nothing written for a rejected input
+    bad = tmp_path / "bad"  # one mesh among the matches fails the existing mesh validation
+    bad.mkdir()
+    shutil.copy(DATA / "l_block.stl", bad / "a_good.stl")
+    box = trimesh.creation.box(extents=[0.04, 0.06, 0.08])
+    trimesh.Trimesh(box.vertices, box.faces[:-1], process=False).export(bad / "b_open.stl")
+    assert cli.main(["sweep", "--objects", "bad/*.stl", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "object.files" in err[0] and "b_open.stl" in err[0] and "not watertight" in err[0], err
+    assert not (tmp_path / "o").exists()
 
 
 @pytest.fixture(scope="module")

@@ -85,9 +85,9 @@ import pathlib
 import tomllib
 from typing import Any
 
-from graspjax.io.config_checks import ConfigError, check_values
+from graspjax.io.config_checks import ConfigError, check_values, mesh_files
 
-__all__ = ["ConfigError", "SweepConfig", "ContactCheckConfig", "PhysicsConfig", "load_config", "config_from_dict", "config_to_dict",
+__all__ = ["ConfigError", "SweepConfig", "ContactCheckConfig", "PhysicsConfig", "load_config", "config_from_dict", "config_to_dict", "mesh_files",
            "initial_penalty"]
 
 

@@ -28,8 +28,7 @@ import time
 from collections.abc import Callable
 from typing import NamedTuple
 
-from graspjax.io.config import SweepConfig, config_to_dict
-from graspjax.io.config_checks import mesh_files
+from graspjax.io.config import SweepConfig, config_to_dict, mesh_files
 from graspjax.io.files import write_json_atomic
 from graspjax.model.meshes import file_sha256, load_mesh
 from graspjax.optimize.solve import float64, trace_count
