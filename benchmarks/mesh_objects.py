@@ -1,7 +1,7 @@
 """Issue 37: triangle-mesh objects through the whole sweep, against their analytic twins.
 
     python -m benchmarks.mesh_objects [--restarts 256] [--chunk N] [--best-k 10] [--parts twins,meshes]
-                                      [--resolution 128] [--out DIR]
+                                      [--resolution 128] [--collision coacd] [--out DIR]
 
 ``twins``: each analytic primitive and the same shape as a mesh (tests/data/meshes/make_meshes.py),
 same seed, restarts and solver settings (4b, collision-free, F alone):
@@ -14,6 +14,11 @@ same seed, restarts and solver settings (4b, collision-free, F alone):
   the analytic cylinder keeps its contacts on the lateral surface (the rim rows), the mesh has none.
 
 ``meshes``: the test meshes (mug, bottle, L-block, torus) with the settings of ``configs/mesh_mug.toml``.
+
+``--collision`` (``coacd``, ``hull`` or both, comma-separated): the mesh's MuJoCo/MJX collision model
+(``[object] collision``, docs/meshes.md), recorded in every mesh row (``"collision"``). With several,
+each mesh is swept once (the solve does not depend on it) and the MJX check, the physics test and the
+link distances are run per model: the row is the first model's, ``"by_collision"`` holds every model's.
 
 Per object: restarts, feasible (after the MJX contact check on the mesh's convex collision model),
 best and median F, how many resist all six test pushes, and for the best ``--best-k`` as the
@@ -29,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import time
 
 import numpy as np
 
@@ -52,10 +58,10 @@ TWINS = {  # name: (analytic config, its changes, mesh file)
 TEST_MESHES = ("mug.obj", "bottle.obj", "l_block.stl", "torus.obj")
 
 
-def _mesh_config(base, file: str, resolution: int):
+def _mesh_config(base, file: str, resolution: int, collision: str = "coacd"):
     obj = base.object
     return base.replace(object={"type": "mesh", "file": str(MESHES / file), "mass": obj.mass, "resolution": resolution,
-                                "position": obj.position, "orientation": obj.orientation})
+                                "position": obj.position, "orientation": obj.orientation, "collision": collision})
 
 
 def _link_distances(prob, res, top) -> list[float]:
@@ -63,7 +69,7 @@ def _link_distances(prob, res, top) -> list[float]:
     fingertip (links, mounts, palm), per grasp of ``top``, in the grasp's scene (best.xml's)."""
     import mujoco
 
-    from graspjax.verify.mjcf import scene_mjcf
+    from graspjax.verify.mjcf import object_collision_geoms, scene_mjcf
 
     out = []
     for b in top:
@@ -71,7 +77,7 @@ def _link_distances(prob, res, top) -> list[float]:
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         names = [model.geom(i).name for i in range(model.ngeom)]
-        obj = [i for i, n in enumerate(names) if n.startswith("object")]
+        obj = object_collision_geoms(model)  # a decomposed mesh: its convex parts (not the visual mesh)
         hand = [i for i, n in enumerate(names) if n and not n.startswith("object") and not n.endswith("_tip")
                 and model.geom_contype[i] | model.geom_conaffinity[i] and model.geom_bodyid[i] != 0]
         d = min(mujoco.mj_geomDistance(model, data, o, h, 0.05, None) for o in obj for h in hand)
@@ -79,13 +85,22 @@ def _link_distances(prob, res, top) -> list[float]:
     return out
 
 
-def _run(cfg, restarts: int, chunk: int | None, best_k: int, mesh: bool) -> dict:
+def _run(cfg, restarts: int, chunk: int | None, best_k: int, mesh: bool, unchecked=None) -> dict:
+    """One row; ``unchecked``: (a sweep of ``cfg`` before the MJX check, its wall time) to reuse."""
     from graspjax.model.meshes import contact_distances
     from graspjax.optimize.problem import build_problem
     from graspjax.optimize.sweep import rank_grasps
+    from graspjax.verify.contact_check import apply_contact_check
 
-    res, wall = checked_sweep(cfg, restarts, chunk)
+    if unchecked is None:
+        res, wall = checked_sweep(cfg, restarts, chunk)
+    else:
+        t = time.perf_counter()
+        res = apply_contact_check(unchecked[0]._replace(config=cfg))
+        wall = unchecked[1] + time.perf_counter() - t
     row = sweep_row(res, wall)
+    if mesh:
+        row["collision"] = cfg.object.collision
     row["resist_all_six_of_feasible"] = int(np.sum(np.asarray(res.feasible, bool) & (np.asarray(res.unresisted) == 0)))
     top = rank_grasps(res.feasible, res.objective, res.unresisted)[:best_k]
     if top.size:  # the best grasp as the product ranks it, for the pictures (benchmarks/mesh_pictures.py)
@@ -109,6 +124,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--parts", default="twins,meshes")
     ap.add_argument("--objects", default=None, help="only these twins / mesh files (comma-separated names)")
     ap.add_argument("--resolution", type=int, default=128, help="SDF grid nodes per axis (the default 128)")
+    ap.add_argument("--collision", default="coacd", help="the meshes' collision model(s): coacd, hull or hull,coacd")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     import jax
@@ -118,7 +134,7 @@ def main(argv=None) -> dict:
 
     only = set(args.objects.split(",")) if args.objects else None
     payload = {"machine": machine_info(), "device": device_info(), "restarts": args.restarts, "seed": 0,
-               "resolution": args.resolution, "twins": {}, "meshes": {}}
+               "resolution": args.resolution, "collision": args.collision.split(","), "twins": {}, "meshes": {}}
     name = f"mesh_objects_{jax.default_backend()}_{args.restarts}"
     parts = args.parts.split(",")
     if "twins" in parts:
@@ -127,7 +143,8 @@ def main(argv=None) -> dict:
                 continue
             base = load_config(CONFIGS / config).replace(**changes) if changes else load_config(CONFIGS / config)
             pair = {}
-            for kind, cfg in (("analytic", base), ("mesh", _mesh_config(base, file, args.resolution))):
+            for kind, cfg in (("analytic", base),
+                              ("mesh", _mesh_config(base, file, args.resolution, payload["collision"][0]))):
                 log(f"{key} {kind}: {args.restarts} restarts")
                 pair[kind] = _run(cfg, args.restarts, args.chunk, args.best_k, kind == "mesh")
                 payload["twins"][key] = pair
@@ -143,8 +160,20 @@ def main(argv=None) -> dict:
             if only and file not in only:
                 continue
             log(f"{file}: {args.restarts} restarts")
-            payload["meshes"][file] = _run(_mesh_config(base, file, args.resolution), args.restarts, args.chunk,
-                                           args.best_k, True)
+            models = payload["collision"]
+            if len(models) == 1:
+                payload["meshes"][file] = _run(_mesh_config(base, file, args.resolution, models[0]), args.restarts,
+                                               args.chunk, args.best_k, True)
+            else:  # one sweep, the MJX check and physics per collision model
+                import graspjax as gj
+
+                t = time.perf_counter()
+                cfg0 = _mesh_config(base, file, args.resolution, models[0])
+                unchecked = (gj.sweep(cfg0, restarts=args.restarts, seed=0, history=False, chunk=args.chunk),
+                             time.perf_counter() - t)
+                rows = {m: _run(_mesh_config(base, file, args.resolution, m), args.restarts, args.chunk, args.best_k,
+                                True, unchecked) for m in models}
+                payload["meshes"][file] = {**rows[models[0]], "by_collision": rows}
             write_json(name, payload, args.out)
     log(f"wrote {write_json(name, payload, args.out)}")
     return payload

@@ -33,8 +33,9 @@ table                     keys
                           angles [rad]), ``mass`` [kg]; for a mesh ``file`` (OBJ/STL/PLY, relative
                           to the configuration file) or ``files`` (a glob, relative to it: one sweep
                           over every matching mesh, the restarts split between them; docs/sweeps.md),
-                          ``scale``, ``density`` [kg/m³] (> 0 replaces ``mass``), ``resolution``
-                          (docs/meshes.md)
+                          ``scale``, ``density`` [kg/m³] (> 0 replaces ``mass``), ``resolution``,
+                          ``collision`` ("coacd" convex parts or "hull", MuJoCo/MJX's collision
+                          model; docs/meshes.md)
 ``[contact]``             ``mu``, ``gravity`` [m/s²]
 ``[constraints]``         ``finger_gap`` [m] (the thesis' finger succession: neighbouring contacts
                           at least this far apart, in the order index-middle-ring-pinky along the
@@ -157,6 +158,9 @@ class ObjectConfig:
     scale: float = 1.0
     density: float = 0.0
     resolution: int = 128
+    # MuJoCo/MJX collision model of a mesh: "coacd" (convex parts, graspjax.model.decomposition) or
+    # "hull" (its convex hull); the primitives collide as themselves
+    collision: str = "coacd"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,6 +11,7 @@ import math
 import pathlib
 
 from graspjax.model import hand as hm
+from graspjax.model.objects import COLLISION_MODELS
 from graspjax.model.meshes import load_mesh
 
 __all__ = ["ConfigError", "check_values", "mesh_files", "FORMULATIONS", "OBJECT_TYPES", "CLEARANCE_MODELS", "MAX_RESTARTS",
@@ -300,6 +301,9 @@ def check_values(cfg: "SweepConfig", source: str) -> None:  # noqa: F821 (graspj
         fail("problem.clearance", "'mjx' is a non-penetration model: it needs problem.non_penetration = true")
     if cfg.object.type not in OBJECT_TYPES:
         fail("object.type", f"must be one of {', '.join(OBJECT_TYPES)}, got {cfg.object.type!r}")
+    if cfg.object.collision not in COLLISION_MODELS:
+        fail("object.collision", f"must be one of {', '.join(COLLISION_MODELS)} (a mesh's MuJoCo/MJX collision model: "
+             f"convex parts or the convex hull), got {cfg.object.collision!r}")
     if cfg.problem.formulation in ("surface", "bilevel") and cfg.object.type == "box":
         fail("object.type", f"formulation {cfg.problem.formulation!r} needs surface coordinates (cylinder, sphere or ellipsoid)")
     for key in ("force", "manipulability", "task", "disturbance"):

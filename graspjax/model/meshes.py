@@ -38,6 +38,7 @@ import numpy as np
 
 from graspjax.model.mesh_grid import DEFAULT_MARGIN, DEFAULT_RESOLUTION, cache_dir, cached_coefficients, sdf_grid
 from graspjax.model.objects import (
+    COLLISION_MODELS,
     Mesh,
     MeshSource,
     _object_field,
@@ -180,6 +181,7 @@ def mesh(
     density=None,
     resolution: int = DEFAULT_RESOLUTION,
     margin: float = DEFAULT_MARGIN,
+    collision: str = "coacd",
     dtype=None,
     log=None,
 ) -> Mesh:
@@ -192,6 +194,9 @@ def mesh(
         :func:`graspjax.cylinder`.
       mass: [kg], > 0; or ``density`` [kg/m³] (mass = density × volume). Default: 0.2 kg.
       resolution: grid nodes per axis (>= 16); margin: [m] grid beyond the bounding box.
+      collision: the MuJoCo/MJX collision model, "coacd" (convex parts,
+        :mod:`graspjax.model.decomposition`, decomposed by the first MJCF writer that needs them and
+        cached on disk) or "hull".
       dtype: floating dtype of the fields; log: optional callable for a progress line.
     Raises:
       ValueError naming the file or the field (see :func:`load_mesh`).
@@ -203,6 +208,8 @@ def mesh(
         raise ValueError(f"margin: must be > 0 and <= 0.5 m, got {margin!r}")
     if mass is not None and density is not None:
         raise ValueError("mass, density: give at most one of them")
+    if collision not in COLLISION_MODELS:
+        raise ValueError(f"collision: must be one of {', '.join(COLLISION_MODELS)}, got {collision!r}")
     tm = load_mesh(file, scale)
     sha256 = file_sha256(file)
     volume = float(tm.volume)
@@ -223,6 +230,7 @@ def mesh(
         scale=float(scale),
         resolution=resolution,
         margin=float(margin),
+        collision=collision,
     )
     return Mesh(
         coefficients=jnp.asarray(coefficients, dtype),

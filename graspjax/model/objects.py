@@ -166,17 +166,24 @@ class Ellipsoid:
     mass: jax.Array
 
 
+# a mesh's MuJoCo/MJX collision model: convex parts (graspjax.model.decomposition) or its convex hull
+COLLISION_MODELS = ("coacd", "hull")
+
+
 @dataclasses.dataclass(frozen=True)
 class MeshSource:
     """Where a :class:`Mesh` came from (static metadata, hashable): the file, its SHA-256, the
-    scale applied to its coordinates and the grid it was sampled on. Host-side writers (MJCF,
-    plots, the collision model) reload the triangles from it (graspjax.model.meshes)."""
+    scale applied to its coordinates, the grid it was sampled on and the collision model of the
+    MuJoCo/MJX models ("coacd": convex parts, graspjax.model.decomposition; "hull": the convex hull).
+    Host-side writers (MJCF, plots, the collision model) reload the triangles from it
+    (graspjax.model.meshes)."""
 
     path: str
     sha256: str
     scale: float
     resolution: int
     margin: float
+    collision: str = "coacd"
 
 
 @pytree_dataclass

@@ -143,7 +143,7 @@ def _obj_from_config(cfg: SweepConfig, dtype):
     if o.type == "mesh":  # docs/meshes.md; the grid is cached on disk by the file's hash
         if o.density > 0:
             kw = dict(kw, mass=None, density=o.density)
-        return mesh(o.file, scale=o.scale, resolution=o.resolution, **kw)
+        return mesh(o.file, scale=o.scale, resolution=o.resolution, collision=o.collision, **kw)
     return ellipsoid(o.semi_axes, **kw)
 
 

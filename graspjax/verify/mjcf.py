@@ -32,9 +32,18 @@ import numpy as np
 
 from graspjax.io.files import write_text_atomic
 from graspjax.model.hand import HandModel, dlr_hit2
-from graspjax.model.meshes import mesh_geometry
 from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
+from graspjax.verify.mjcf_object import (  # noqa: F401 - the object's assets and geoms, re-exported
+    OBJECT_MESH_ASSET,
+    OBJECT_PART,
+    OBJECT_VISUAL_GEOM,
+    add_object_assets,
+    add_object_geoms,
+    is_object_geom,
+    object_collision_geoms,
+    object_parts,
+)
 from graspjax.verify.wrist import WRIST_JOINTS, _wrist_joint_frames
 
 __all__ = [
@@ -48,6 +57,10 @@ __all__ = [
     "scene_mjcf",
     "write_scene_mjcf",
     "object_geom_attributes",
+    "add_object_geoms",
+    "object_parts",
+    "object_collision_geoms",
+    "is_object_geom",
 ]
 
 DEFAULT_MJCF_PATH = pathlib.Path(__file__).parents[1] / "assets" / "dlr_hit2.xml"
@@ -284,23 +297,6 @@ def _finite_vector(name: str, value, shape: tuple[int | None, ...]) -> np.ndarra
     return arr
 
 
-OBJECT_MESH_ASSET = "object_mesh"
-
-
-def add_object_assets(root: ET.Element, obj) -> None:
-    """Add the ``<mesh>`` asset a :class:`~graspjax.model.objects.Mesh` object's geom refers to
-    (its triangles in the object frame {B}, inline, so the file is self-contained); nothing for
-    the primitives. MuJoCo and MJX collide with the mesh's convex hull (docs/meshes.md)."""
-    if not isinstance(obj, Mesh):
-        return
-    vertices, faces = mesh_geometry(obj.source)
-    asset = root.find("asset")
-    if asset is None:
-        asset = ET.SubElement(root, "asset")
-    ET.SubElement(asset, "mesh", name=OBJECT_MESH_ASSET, vertex=" ".join(f"{v:.9g}" for v in vertices.ravel()),
-                  face=" ".join(str(int(f)) for f in faces.ravel()))
-
-
 def object_geom_attributes(obj) -> dict[str, str]:
     """MJCF attributes (type, size, pos, quat) of the MuJoCo primitive equal to ``obj``.
 
@@ -419,7 +415,7 @@ def scene_mjcf(
     ET.SubElement(root, "statistic", center=geom["pos"], extent=_fmt(_CAMERA_EXTENT))
     world = root.find("worldbody")
     body = ET.SubElement(world, "body", name="object", pos=geom.pop("pos"), quat=geom.pop("quat"))
-    ET.SubElement(body, "geom", name="object", rgba=_OBJECT_RGBA, **geom)
+    add_object_geoms(body, obj, dict(name="object", rgba=_OBJECT_RGBA, **geom))
     if contacts is not None:
         names = ([f"{f}_contact" for f in hand.finger_names] if len(contacts) == hand.n_fingers
                  else [f"contact_{k}" for k in range(len(contacts))])

@@ -52,7 +52,8 @@ _UNNAMED = re.compile(r"^<unnamed (\w+) (\d+)>$")
 _KINDS = {"body": mujoco.mjtObj.mjOBJ_BODY, "joint": mujoco.mjtObj.mjOBJ_JOINT, "geom": mujoco.mjtObj.mjOBJ_GEOM,
           "site": mujoco.mjtObj.mjOBJ_SITE}
 # names the verification models add (besides WRIST_JOINTS); a hand element of one of these names is refused
-OBJECT_NAMES = ("object", "object_free", "object_mesh", "object_proxy", "wrist_hold")
+OBJECT_NAMES = ("object", "object_free", "object_mesh", "object_proxy", "object_visual", "wrist_hold")
+OBJECT_PART_PREFIX = "object_part_"  # a decomposed mesh's parts (graspjax.verify.mjcf.OBJECT_PART)
 _ORIENTATION_ATTRS = ("quat", "euler", "axisangle", "xyaxes", "zaxis")
 # attributes that refer to an element by name, per kind (sensors' objname/refname follow objtype/reftype)
 _REF_ATTRS = {
@@ -251,7 +252,8 @@ class FileHandTree:
             raise self._mapping_error()
         taken = (set(hand.body_names) | set(hand.geom_names) | set(hand.joint_names)
                  | {mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_EQUALITY, e) for e in range(m.neq)})
-        for name in sorted(taken & set(OBJECT_NAMES + WRIST_JOINTS)):
+        for name in sorted((taken & set(OBJECT_NAMES + WRIST_JOINTS))
+                           | {n for n in taken if (n or "").startswith(OBJECT_PART_PREFIX)}):
             raise ValueError(f"{src}: the name {name!r} of an element of the hand is one the verification models "
                              "add (the object, the wrist joints); rename it")
 

@@ -21,10 +21,13 @@ from graspjax.model.hand import HandModel
 from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import Box, Cylinder, Ellipsoid, Mesh, Sphere
 from graspjax.verify.mjcf import (
+    OBJECT_VISUAL_GEOM,
     WRIST_JOINTS,
     add_object_assets,
+    add_object_geoms,
     finger_joint_names,
     hand_mjcf,
+    is_object_geom,
     object_geom_attributes,
 )
 
@@ -86,6 +89,7 @@ def _object_fingerprint(obj) -> dict[str, np.ndarray]:
     if isinstance(obj, Mesh):  # the mesh is baked in by its file's hash and scale
         out["mesh_sha256_scale"] = np.frombuffer(bytes.fromhex(obj.source.sha256), np.uint8).astype(np.float64)
         out["mesh_scale"] = np.asarray(obj.source.scale)
+        out["mesh_convex_parts"] = np.asarray(float(obj.source.collision == "coacd"))
     for field in ("radius", "height", "half_extents", "semi_axes"):
         if hasattr(obj, field):
             out[field] = getattr(obj, field)
@@ -127,7 +131,7 @@ def check_model_xml(hand: HandModel | MJCFHand, obj, *, report_range: float = DE
         add_object_assets(root, obj)
         world = root.find("worldbody")
         body = ET.SubElement(world, "body", name="object", pos=attrs.pop("pos"), quat=attrs.pop("quat"))
-        ET.SubElement(body, "geom", {"name": "object", "class": "main", "contype": str(_OBJECT_BITS[0]),
+        add_object_geoms(body, obj, {"name": "object", "class": "main", "contype": str(_OBJECT_BITS[0]),
                                      "conaffinity": str(_OBJECT_BITS[1]), "margin": margin, "gap": "0", **attrs})
         ET.indent(root)
         return ET.tostring(root, encoding="unicode") + "\n"
@@ -151,8 +155,8 @@ def check_model_xml(hand: HandModel | MJCFHand, obj, *, report_range: float = DE
     add_object_assets(root, obj)
     world = root.find("worldbody")
     body = ET.SubElement(world, "body", name="object", pos=attrs.pop("pos"), quat=attrs.pop("quat"))
-    ET.SubElement(body, "geom", name="object", contype=str(_OBJECT_BITS[0]), conaffinity=str(_OBJECT_BITS[1]),
-                  margin=margin, **attrs)
+    add_object_geoms(body, obj, dict(name="object", contype=str(_OBJECT_BITS[0]), conaffinity=str(_OBJECT_BITS[1]),
+                                     margin=margin, **attrs))
     ET.indent(root)
     return ET.tostring(root, encoding="unicode") + "\n"
 
@@ -302,11 +306,17 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         model = mujoco.MjModel.from_xml_string(xml)
     analytic = []
     missing = []
+
+    def gname(g):  # every collision geom of the object (a mesh's convex parts) is "object"
+        name = model.geom(g).name
+        return "object" if is_object_geom(name) else name
+
     for g1, g2, _ in collision_driver.geom_pairs(model):
         t1, t2 = int(model.geom_type[g1]), int(model.geom_type[g2])
         if not collision_driver.has_collision_fn(mujoco.mjtGeom(t1), mujoco.mjtGeom(t2)):
-            missing.append((model.geom(g1).name, mujoco.mjtGeom(t1).name[7:].lower(),
-                            model.geom(g2).name, mujoco.mjtGeom(t2).name[7:].lower()))
+            row = (gname(g1), mujoco.mjtGeom(t1).name[7:].lower(), gname(g2), mujoco.mjtGeom(t2).name[7:].lower())
+            if row not in missing:
+                missing.append(row)
     if kind == "mesh" and not file_hand and not any("palm" in (a, b) for a, _, b, _ in missing):
         # mujoco-mjx 3.17 has box-mesh only without geom margins ("margin/gap not implemented")
         missing.append(("palm", "box", "object", "mesh"))
@@ -334,13 +344,20 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         model = mujoco.MjModel.from_xml_string(xml)
 
     # the contact layout of mjx.collision: groups in the order of collision_driver._geom_groups,
-    # each pair repeated ncon times, grouped by condim (sorted)
+    # each pair repeated ncon times, grouped by condim (sorted). The object's convex parts are one
+    # geom here (the first part's id): a hand geom's pair with the object is the least distance over
+    # its pairs with the parts (the distance to their union, where it is apart from all of them)
+    object_ids = [g for g in range(model.ngeom) if is_object_geom(model.geom(g).name)]
+
+    def canonical(g):
+        return object_ids[0] if g in object_ids else g
+
     groups = collision_driver._geom_groups(model)
     slots_by_condim: dict[int, list] = {}
     for key, rows in groups.items():
         ncon = collision_driver._COLLISION_FUNC[key.types].ncon
         for g1, g2, _ in rows:
-            slots_by_condim.setdefault(int(key.condim), []).extend([(int(g1), int(g2))] * ncon)
+            slots_by_condim.setdefault(int(key.condim), []).extend([(canonical(int(g1)), canonical(int(g2)))] * ncon)
     slots = [s for c in sorted(slots_by_condim) for s in slots_by_condim[c]]
     pair_list = sorted(set(slots), key=slots.index)
     pair_index = {p: k for k, p in enumerate(pair_list)}
@@ -348,7 +365,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
 
     names, kinds, classes = [], [], []
     for g1, g2 in pair_list:
-        n1, n2 = model.geom(g1).name, model.geom(g2).name
+        n1, n2 = gname(g1), gname(g2)
         t = {int(model.geom_type[g1]), int(model.geom_type[g2])}
         kinds.append("convex" if t & _CONVEX_TYPES else "sdf" if t & _SDF_TYPES else "closed_form")
         (c1, _), (c2, _) = classify(n1), classify(n2)
@@ -362,7 +379,8 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
             classes.append("finger_finger")
         names.append((n1, n2))
 
-    hand_geoms = [model.geom(g).name for g in range(model.ngeom) if model.geom(g).name not in ("floor", "object")]
+    hand_geoms = [model.geom(g).name for g in range(model.ngeom)
+                  if model.geom(g).name not in ("floor", OBJECT_VISUAL_GEOM) and not is_object_geom(model.geom(g).name)]
     body_geoms = [n for n in hand_geoms if classify(n)[0] in ("palm", "mount", "link")]
     nf = hand.n_fingers
     tip_source = "probe" if probes else "tip_object"

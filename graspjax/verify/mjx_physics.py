@@ -59,7 +59,7 @@ from graspjax.model.hand import HandModel
 from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.objects import Cylinder, Ellipsoid
 from graspjax.solvers.linalg import full_precision
-from graspjax.verify.mjcf import finger_joint_names
+from graspjax.verify.mjcf import OBJECT_VISUAL_GEOM, finger_joint_names, is_object_geom, object_collision_geoms
 from graspjax.verify.mjx_model import _import_mjx
 from graspjax.io.config import MJX_PAIR_SETS, PhysicsConfig
 from graspjax.verify.physics_model import (
@@ -147,11 +147,11 @@ def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = P
     fingers = list(hand.finger_names)
     for geom in root.find("worldbody").iter("geom"):
         name = geom.get("name")
-        if name == "floor":
+        if name in ("floor", OBJECT_VISUAL_GEOM):
             continue
         if name == "palm":
             bits = (_PALM, _PROXY if proxy is not None else _OBJECT)
-        elif name == "object":
+        elif is_object_geom(name):  # "object", or a decomposed mesh's parts
             bits = (_OBJECT, 0)
         else:
             finger, part = name.split("_", 1)
@@ -203,9 +203,10 @@ def _simulate_world(m, d0, tables, qpos, qvel, warm, ctrl, xfrc, nsteps):
     d, vmax, jump, finite = jax.lax.fori_loop(0, nsteps, step, (d, zero, zero, jnp.array(True)))
     contact, force = d._impl.contact, d._impl.efc_force
     g1, g2 = contact.geom[:, 0], contact.geom[:, 1]
-    obj = tables["obj_geom"]
-    other = jnp.where(g1 == obj, g2, g1)
-    touching = ((g1 == obj) | (g2 == obj)) & (contact.dist < 0) & (contact.efc_address >= 0)
+    obj = jnp.asarray(tables["obj_geoms"])  # the object's collision geoms (a decomposed mesh: its parts)
+    on1, on2 = jnp.any(g1[:, None] == obj, axis=1), jnp.any(g2[:, None] == obj, axis=1)
+    other = jnp.where(on1, g2, g1)
+    touching = (on1 | on2) & (contact.dist < 0) & (contact.efc_address >= 0)
     adr = jnp.maximum(contact.efc_address, 0)
     fn = jnp.where(touching, force[adr], 0.0)
     ft = jnp.linalg.norm(jnp.stack([force[adr + 1], force[adr + 2]], axis=-1), axis=-1)
@@ -316,7 +317,7 @@ def validate_grasps_mjx(hand: HandModel, obj, mass: float, q, wrist, params: Phy
     targets = q_squeeze[:, actuator_src]
     tip_geoms = tuple(int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, f"{f}_tip"))  # -1: no sphere
                       for f in hand.finger_names)
-    tables_key = (("free_adr", free_adr), ("free_dof", free_dof), ("obj_geom", int(model.geom("object").id)),
+    tables_key = (("free_adr", free_adr), ("free_dof", free_dof), ("obj_geoms", object_collision_geoms(model)),
                   ("tip_geoms", tip_geoms), ("mu", mu))
 
     mjx_model = mjx.put_model(model)

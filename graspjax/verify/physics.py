@@ -92,7 +92,7 @@ import numpy as np
 from graspjax.io.config import PhysicsConfig
 from graspjax.model.hand import HandModel
 from graspjax.model.mjcf_hand import MJCFHand
-from graspjax.verify.mjcf import finger_joint_names
+from graspjax.verify.mjcf import finger_joint_names, object_collision_geoms
 from graspjax.verify.mjx_physics import validate_grasps_mjx
 from graspjax.verify.physics_model import (
     DIRECTIONS,
@@ -137,17 +137,17 @@ _SEGMENT_STEPS = 250  # steps per rollout call (bounds the state buffer)
 
 
 
-def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geom: int, mu: float):
+def _fingertip_forces(model, data, tip_geoms: np.ndarray, obj_geoms: tuple[int, ...], mu: float):
     """(normal force per fingertip (nf,), max |f_t| / (μ f_n)) of the contacts in ``data`` (after
-    mj_forward)."""
+    mj_forward) between a fingertip and any of the object's collision geoms ``obj_geoms``."""
     fn = np.zeros(len(tip_geoms))
     use = 0.0
     force = np.zeros(6)
     for i, c in enumerate(data.contact[: data.ncon]):
-        pair = {int(c.geom1), int(c.geom2)}
-        if obj_geom not in pair:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        if g1 not in obj_geoms and g2 not in obj_geoms:
             continue
-        other = (pair - {obj_geom}).pop() if len(pair) == 2 else obj_geom
+        other = g2 if g1 in obj_geoms else g1
         hit = np.flatnonzero(tip_geoms == other)
         if hit.size == 0:
             continue
@@ -282,7 +282,7 @@ def validate_grasps(hand: HandModel | MJCFHand, obj, mass: float, q, wrist, para
         q_squeeze = squeeze_targets(hand, obj, q, wrist, params.squeeze)
         internal_force = unresisted = clipped = None
     targets = q_squeeze[:, actuator_src]
-    obj_geom = model.geom("object").id
+    obj_geoms = object_collision_geoms(model)
     tip_geoms = _tip_geom_ids(model, hand)
 
     spec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_XFRC_APPLIED)
@@ -339,7 +339,7 @@ def validate_grasps(hand: HandModel | MJCFHand, obj, mass: float, q, wrist, para
         data.ctrl[:] = targets[b]  # the squeeze's controls (rollout leaves another grasp's in data)
         data.xfrc_applied[:] = 0.0
         squeeze_penetration[b] = _deepest_penetration(model, data)
-        squeeze_force[b], squeeze_use[b] = _fingertip_forces(model, data, tip_geoms, obj_geom, mu)
+        squeeze_force[b], squeeze_use[b] = _fingertip_forces(model, data, tip_geoms, obj_geoms, mu)
 
     # the six pushes of every grasp in one batch: force m a u, u in {N}, as seen in {W}
     force_world = float(mass) * params.force_accel * _DIRECTION_VECTORS  # (6, 3)

@@ -22,7 +22,7 @@ from graspjax.io.config import PHYSICS_PROTOCOLS, PhysicsConfig
 from graspjax.model.hand import HandModel
 from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.kinematics import rotation_xyz_fixed
-from graspjax.verify.mjcf import add_object_assets, hand_mjcf, object_geom_attributes
+from graspjax.verify.mjcf import add_object_assets, add_object_geoms, hand_mjcf, object_geom_attributes
 
 __all__ = ["DIRECTIONS", "PhysicsReport", "speed_bound", "physics_model_xml", "protocol_mass", "protocol_friction",
            "resolve_engine", "check_postures", "empty_report", "world_steps"]
@@ -181,7 +181,7 @@ def physics_model_xml(hand: HandModel | MJCFHand, obj, mass: float, *, timestep:
     for joint in list(wrist.findall("joint")):
         wrist.remove(joint)
     body, attrs = _free_object_body(root, obj)
-    ET.SubElement(body, "geom", name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs)
+    add_object_geoms(body, obj, dict(name="object", mass=repr(float(mass)), rgba="0.35 0.55 0.85 1", **attrs))
     return _finish(root, friction)
 
 
@@ -239,7 +239,7 @@ def _file_physics_model_xml(hand: MJCFHand, obj, mass: float, *, timestep, kp, i
     body, attrs = _free_object_body(root, obj)
     object_friction = (" ".join(repr(float(v)) for v in np.min(original.geom_friction[ids], axis=0)) if friction is None
                        else " ".join(repr(float(v)) for v in friction))
-    ET.SubElement(body, "geom", {"name": "object", "class": "main", "mass": repr(float(mass)), "rgba": "0.35 0.55 0.85 1",
+    add_object_geoms(body, obj, {"name": "object", "class": "main", "mass": repr(float(mass)), "rgba": "0.35 0.55 0.85 1",
                                  "contype": str(bits), "conaffinity": str(bits), "priority": str(priority),
                                  "friction": object_friction, "margin": "0", "gap": "0", **attrs})
     return _finish(root, friction)

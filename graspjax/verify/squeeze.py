@@ -17,6 +17,7 @@ from graspjax.model.mjcf_hand import MJCFHand
 from graspjax.model.kinematics import fingertip_positions
 from graspjax.model.objects import PUSH_DIRECTIONS
 from graspjax.model.surfaces import surface_normal
+from graspjax.verify.mjcf import object_collision_geoms
 
 __all__ = ["InternalSqueeze", "squeeze_targets", "internal_squeeze", "simulation_friction"]
 
@@ -128,10 +129,10 @@ def simulation_friction(model) -> float:
     """The sliding friction coefficient μ between the hand and the object in a model of
     :func:`physics_model_xml`: MuJoCo takes the larger of the two geoms' coefficients; the least
     of these over the hand's geoms (0.8 for the DLR/HIT II's MJCF)."""
-    obj_geom = model.geom("object").id
+    obj_geoms = object_collision_geoms(model)  # a decomposed mesh's parts share the object's friction
     # the geoms that can touch it (a visual geom's friction plays no part)
-    hand = [g for g in range(model.ngeom) if g != obj_geom and (model.geom_contype[g] or model.geom_conaffinity[g])]
-    return float(np.min(np.maximum(model.geom_friction[hand, 0], model.geom_friction[obj_geom, 0])))
+    hand = [g for g in range(model.ngeom) if g not in obj_geoms and (model.geom_contype[g] or model.geom_conaffinity[g])]
+    return float(np.min(np.maximum(model.geom_friction[hand, 0], model.geom_friction[obj_geoms[0], 0])))
 
 
 def internal_squeeze(hand: HandModel, obj, mass: float, q, wrist, *, mu: float, kp: float, force_accel: float = 10.0,
