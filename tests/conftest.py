@@ -114,6 +114,8 @@ _SLOW_TESTS = {
                               "test_padding_keeps_the_support_points", "test_outputs_per_object_and_a_summary_that_adds_up",
                               "test_cli_sweep_over_meshes_checks_each_with_its_own_model",
                               "test_a_stopped_sweep_resumes_from_the_command_line"},
+    # the physics test's squeeze (~25 s of JAX compilation) and the MJX check (~40 s) on a decomposed mesh
+    "test_decomposition.py": {"test_physics_test_runs_on_a_decomposed_mesh", "test_mjx_check_measures_the_parts"},
 }
 
 

@@ -200,3 +200,50 @@ def test_config_collision_key(tmp_path):
     assert cfg.object.collision == "hull"
     assert build_problem(cfg).obj.source.collision == "hull"
     assert load_config(tmp_path / "c.toml").replace(object={"collision": "coacd"}).object.collision == "coacd"
+
+
+def _dipped_index_tip():
+    """(hand, q, wrist, object position): the hand at q_mid, the L-block placed so that the index
+    fingertip sphere (r = 10 mm) dips 1 mm into the face y = -0.01 m (file frame) of the long arm's
+    top at (0.015, -0.001, 0), a point 12 mm inside the hull's slanted face."""
+    import graspjax as gj
+    from graspjax.model.kinematics import fingertip_positions
+
+    hand = gj.dlr_hit2(0.01)
+    q, wrist = np.asarray(hand.q_mid, np.float64), np.zeros(6)
+    tip = np.asarray(fingertip_positions(hand, q, wrist))[0]
+    com = np.asarray(meshes.load_mesh(DATA / "l_block.stl").center_mass)
+    return hand, q, wrist, tip - (np.array([0.015, -0.001, 0.0]) - com)
+
+
+def test_physics_test_runs_on_a_decomposed_mesh(cache, l_parts):
+    """verify/physics.py validate_grasps (C MuJoCo, the six pushes) on an L-block scene with the
+    convex parts and with the hull: it runs, and the initial penetration against the parts is at most
+    that against the hull (the parts lie inside it). The posture: :func:`_dipped_index_tip` (measured: 19.9 mm deepest against the parts, 23.9 mm against the hull,
+    other links than the fingertip included)."""
+    from graspjax.io.config import PhysicsConfig
+    from graspjax.verify.physics import validate_grasps
+
+    hand, q, wrist, position = _dipped_index_tip()
+    reports = {}
+    for collision in ("coacd", "hull"):
+        obj = meshes.mesh(DATA / "l_block.stl", resolution=16, mass=0.2, position=position, collision=collision)
+        reports[collision] = rep = validate_grasps(hand, obj, 0.2, q[None], wrist[None], PhysicsConfig())
+        assert rep.success.shape == (1,) and np.all(np.isfinite(rep.initial_penetration))
+    assert 0 < reports["coacd"].initial_penetration[0] <= reports["hull"].initial_penetration[0] + 1e-6
+
+
+def test_mjx_check_measures_the_parts(cache, l_parts):
+    """check_contacts on a decomposed L-block: the index fingertip that dips 1 mm into the long arm's
+    top face (:func:`_dipped_index_tip`) reads -1 mm (the probe against the parts); against the hull
+    the same fingertip is 12 mm inside."""
+    from graspjax.verify.mjx_check import check_contacts
+    from graspjax.verify.mjx_model import make_hand_mjx
+
+    hand, q, wrist, position = _dipped_index_tip()
+    obj = meshes.mesh(DATA / "l_block.stl", resolution=16, mass=0.2, position=position)
+    hm = make_hand_mjx(hand, obj, unsupported="analytic", fast_compile=True)
+    rep = check_contacts(hm, obj, q[None], wrist[None])
+    tip = np.asarray(rep.tip_distance)[0]
+    assert abs(tip[0] + 1e-3) < 3e-4, tip
+    assert np.all(np.isfinite(np.asarray(rep.object_penetration)))

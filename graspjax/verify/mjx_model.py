@@ -7,7 +7,11 @@ graspjax.verify.mjx_check runs the batched check on it.
 A hand read from an MJCF file (:class:`graspjax.model.mjcf_hand.MJCFHand`) gets a check model built
 from its file (:mod:`graspjax.verify.mjcf_file`) with the same bits, margins, probes and classes:
 its fingertip geoms are "tip", geoms moving with one finger "link", every other collision geom
-"palm"; every box of it against a cylinder, an ellipsoid or a mesh is measured analytically."""
+"palm"; every box of it against a cylinder, an ellipsoid or a mesh is measured analytically.
+
+A mesh with convex parts (``collision = "coacd"``, docs/meshes.md) has one collision geom per part;
+the check reads them as one geom "object": a hand geom's object pair is the least distance over its
+pairs with the parts (``pair_names`` and ``pair_geoms`` name the object, the first part's id)."""
 
 from __future__ import annotations
 
