@@ -74,7 +74,7 @@ def test_l_block_corner_is_open(l_parts):
 
 
 def test_parts_lie_on_the_mesh_and_fill_it(l_parts, cache):
-    """Every part's vertices lie on the mesh or inside it (within 10 µm; measured 2 µm on the L-block); the parts' total volume is
+    """Every part's vertices lie on the mesh or inside it (within 0.1 mm: they are snapped to a 0.1 mm grid); the parts' total volume is
     within 5 % of the mesh's (measured: L-block +0.01 %, torus +3.5 %: the chords across the ring's inner side) -- the torus's hole stays open (a 10 mm sphere at its
     centre, 23 mm from the tube, is more than 10 mm from every part)."""
     for name, parts in (("l_block.stl", l_parts), ("torus.obj", None)):
@@ -88,7 +88,7 @@ def test_parts_lie_on_the_mesh_and_fill_it(l_parts, cache):
         v = np.concatenate([p[0] for p in parts]) + com
         _, dist, _ = trimesh.proximity.closest_point(tm, v)
         inside = tm.contains(v)
-        assert np.all(inside | (dist < 1e-5)), float(np.max(dist[~inside]))
+        assert np.all(inside | (dist < 1e-4)), float(np.max(dist[~inside]))
         volume = sum(trimesh.Trimesh(pv, pf).volume for pv, pf in parts)
         print(f"{name}: {len(parts)} parts, volume {volume / tm.volume:.4f} of the mesh, "
               f"vertices off the mesh at most {float(np.max(np.where(inside, 0.0, dist))):.2e} m")
@@ -247,3 +247,22 @@ def test_mjx_check_measures_the_parts(cache, l_parts):
     tip = np.asarray(rep.tip_distance)[0]
     assert abs(tip[0] + 1e-3) < 3e-4, tip
     assert np.all(np.isfinite(np.asarray(rep.object_penetration)))
+
+
+def test_mjx_convex_form_of_the_parts_is_sound(cache):
+    """mujoco-mjx's convex form of every part of the L-block and the torus (what its mesh colliders
+    use) has every vertex behind every face, within 0.5 mm (the check's penetration tolerance):
+    before the vertex snap, the torus's parts had faces with inward normals (45 mm)."""
+    from mujoco.mjx._src import mesh as mjx_mesh
+
+    from graspjax.verify.mjx_model import _import_mjx
+
+    _import_mjx()
+    for name in ("l_block.stl", "torus.obj"):
+        for k, (v, f) in enumerate(decomposition.convex_parts(DATA / name)):
+            xml = (f'<mujoco><asset><mesh name="p" vertex="{" ".join(map(repr, v.ravel().tolist()))}" '
+                   f'face="{" ".join(map(str, f.ravel()))}"/></asset><worldbody><geom type="mesh" mesh="p"/></worldbody></mujoco>')
+            c = mjx_mesh.convex(mujoco.MjModel.from_xml_string(xml), 0)
+            vert, face, normal = (np.asarray(x) for x in (c.vert, c.face, c.face_normal))
+            front = np.einsum("vk,fk->fv", vert, normal) - np.einsum("fk,fk->f", face[:, 0], normal)[:, None]
+            assert float(np.max(front)) < 5e-4, (name, k, float(np.max(front)))

@@ -51,10 +51,17 @@ COACD_PARAMETERS = dict(
     mcts_iterations=150,
     mcts_max_depth=3,
     merge=True,
+    decimate=False,
     max_ch_vertex=256,
     seed=0,
 )
-_CACHE_VERSION = 1  # bump when the decomposition's output format or frame changes
+_CACHE_VERSION = 2  # bump when the decomposition's output format, frame or post-processing changes
+# CoACD's parts are re-hulled after snapping their vertices to a grid of this spacing in {B} (each
+# vertex moves at most 0.087 mm): CoACD's cuts leave clusters of nearly coincident vertices whose
+# sliver facets mujoco-mjx 3.17 turns into faces with inward normals (its convex conversion, see
+# graspjax.verify.mjx_model), so its sphere/capsule-mesh distances were off by centimetres on the
+# torus's parts; on the test meshes no such face is left at 0.1 mm (docs/meshes.md)
+_SNAP = 1e-4  # [m]
 
 
 class ConvexParts(tuple):
@@ -95,8 +102,18 @@ def _hull_parts(tm) -> ConvexParts:
     return ConvexParts([(vertices, np.asarray(hull.faces, np.int64))], convex=bool(tm.is_convex), method="hull")
 
 
+def _snapped_hull(vertices: np.ndarray, com: np.ndarray):
+    """(vertices, faces) in {B} of the convex hull of ``vertices`` ({B}) snapped to the grid ``_SNAP``
+    of the file's frame (so a CAD mesh's vertices on round coordinates stay where they are)."""
+    import trimesh
+
+    snapped = np.unique(np.round((vertices + com) / _SNAP) * _SNAP, axis=0) - com
+    hull = trimesh.Trimesh(snapped, np.zeros((0, 3), np.int64), process=False).convex_hull
+    return np.asarray(hull.vertices, np.float64), np.asarray(hull.faces, np.int64)
+
+
 def _cache_path(sha256: str, scale: float, params: dict, version: str):
-    key = json.dumps({"params": params, "coacd": version, "v": _CACHE_VERSION}, sort_keys=True)
+    key = json.dumps({"params": params, "coacd": version, "v": _CACHE_VERSION, "snap": _SNAP}, sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     return cache_dir() / f"{sha256[:32]}_s{scale:.9g}_coacd_{digest}.npz"
 
@@ -142,7 +159,8 @@ def decompose(tm, sha256: str, scale: float, *, log=None, **overrides) -> Convex
     coacd.set_log_level("error")  # CoACD logs every step to stdout otherwise (the CLI's stdout is its report)
     vertices = np.asarray(tm.vertices, np.float64) - np.asarray(tm.center_mass, np.float64)
     result = coacd.run_coacd(coacd.Mesh(vertices, np.asarray(tm.faces, np.int64)), **params)
-    parts = [(np.asarray(v, np.float64), np.asarray(f, np.int64)) for v, f in result]
+    com = np.asarray(tm.center_mass, np.float64)
+    parts = [_snapped_hull(np.asarray(v, np.float64), com) for v, _ in result]
     if not parts:  # pragma: no cover - CoACD returns at least the hull
         raise ValueError("CoACD returned no convex part")
     try:

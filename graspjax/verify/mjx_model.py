@@ -249,6 +249,26 @@ def _file_analytic_pairs(missing, classify, unsupported: str) -> list[tuple[str,
     return sorted(set(pairs), key=pairs.index)
 
 
+def _check_convex_parts(model, tol: float) -> None:
+    """``ValueError`` where mujoco-mjx's convex form of an object part (``mjx._src.mesh.convex``, what
+    its mesh colliders use) has a face with a vertex more than ``tol`` in front of it: mujoco-mjx 3.17
+    gives sliver facets inward normals, and its distances to such a part are wrong by centimetres
+    (found on the torus's CoACD parts before graspjax.model.decomposition snapped their vertices)."""
+    from mujoco.mjx._src import mesh as mjx_mesh
+
+    for g in range(model.ngeom):
+        name = model.geom(g).name
+        if not name.startswith("object_part_"):
+            continue
+        c = mjx_mesh.convex(model, int(model.geom_dataid[g]))
+        vert, face, normal = (np.asarray(x) for x in (c.vert, c.face, c.face_normal))
+        worst = float(np.max(np.einsum("vk,fk->fv", vert, normal) - np.einsum("fk,fk->f", face[:, 0], normal)[:, None]))
+        if worst > tol:
+            raise ValueError(f"obj: mujoco-mjx's convex form of the collision part {name} has a face with a vertex "
+                             f"{worst * 1e3:.3g} mm in front of it (its mesh distances would be wrong); use "
+                             "[object] collision = \"hull\" for this mesh")
+
+
 def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_range: float = DEFAULT_REPORT_RANGE,
                   penetration_tol: float = DEFAULT_PENETRATION_TOL, tip_gap_tol: float = DEFAULT_TIP_GAP_TOL,
                   fast_compile: bool = False) -> HandMJX:
@@ -347,6 +367,7 @@ def make_hand_mjx(hand: HandModel, obj, *, unsupported: str = "raise", report_ra
         xml = check_model_xml(hand, obj, report_range=report_range, palm_object=False, probes=probes)
         model = mujoco.MjModel.from_xml_string(xml)
 
+    _check_convex_parts(model, float(penetration_tol))
     # the contact layout of mjx.collision: groups in the order of collision_driver._geom_groups,
     # each pair repeated ncon times, grouped by condim (sorted). The object's convex parts are one
     # geom here (the first part's id): a hand geom's pair with the object is the least distance over
