@@ -66,7 +66,8 @@ def test_one_jitted_function_alternating_box_and_ellipsoid_gives_each_its_own_an
     box = gj.box((0.01, 0.02, 0.03), orientation=angles)
     ell = gj.ellipsoid((0.03, 0.012, 0.02), orientation=angles)
     p = jnp.array([[0.05, 0.01, 0.0], [0.0, 0.04, 0.02], [-0.02, 0.0, 0.05]])
-    want = {id(o): np.asarray(jax.vmap(jax.grad(gj.signed_distance, argnums=1), in_axes=(None, 0))(o, p))
+    # the reference: a separate jitted function per object (its own dispatch cache)
+    want = {id(o): np.asarray(jax.jit(jax.vmap(jax.grad(gj.signed_distance, argnums=1), in_axes=(None, 0)))(o, p))
             for o in (box, ell)}
     assert not np.allclose(want[id(box)], want[id(ell)])
     for _ in range(20):
