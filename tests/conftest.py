@@ -49,6 +49,15 @@ settings.load_profile(os.environ.get("GRASPJAX_HYPOTHESIS", "ci"))
 import graspjax  # noqa: E402
 
 
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """A fresh graspjax cache directory (GRASPJAX_CACHE: mesh grids, convex parts) per test module."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("GRASPJAX_CACHE", str(tmp_path_factory.mktemp("gjcache")))
+    yield
+    mp.undo()
+
+
 @pytest.fixture(scope="session")
 def hand():
     """The DLR/HIT II model with the thesis' point fingertip (float64)."""

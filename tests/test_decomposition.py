@@ -22,14 +22,6 @@ RESOLUTION = 32  # the SDF grid is not what these tests are about (test_meshes.p
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("GRASPJAX_CACHE", str(tmp_path_factory.mktemp("gjcache")))
-    yield
-    mp.undo()
-
-
-@pytest.fixture(scope="module")
 def l_parts(cache):
     t = time.perf_counter()
     parts = decomposition.convex_parts(DATA / "l_block.stl")

@@ -26,14 +26,6 @@ SDF_TOL = 1e-4  # [m] the goal of issue 37 within 5 mm of the surface
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("GRASPJAX_CACHE", str(tmp_path_factory.mktemp("gjcache")))
-    yield
-    mp.undo()
-
-
-@pytest.fixture(scope="module")
 def sphere_mesh(cache):
     return meshes.mesh(DATA / "sphere_4cm.ply", resolution=RESOLUTION, mass=0.2)
 

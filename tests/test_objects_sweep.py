@@ -38,14 +38,6 @@ ARRAYS = ("x", "x0", "q", "wrist", "p_world_contact", "f", "objective", "compone
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("GRASPJAX_CACHE", str(tmp_path_factory.mktemp("gjcache")))
-    yield
-    mp.undo()
-
-
-@pytest.fixture(scope="module")
 def mesh_dir(tmp_path_factory, cache):
     d = tmp_path_factory.mktemp("meshes")
     for name in NAMES:
