@@ -9,6 +9,7 @@ import json
 import pathlib
 import shutil
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -137,7 +138,9 @@ def test_each_mesh_equals_its_single_mesh_sweep(both):
     assert both.complete and [len(r.objective) for r in both.results] == [4, 4]
     assert both.first_restart == (0, 4)
     for f, r in zip(both.files, both.results):
-        single = sweep(_config(file=f).replace(sweep={"restarts": 4}))
+        # the single-mesh sweep through the same (padded) program: no compilation of its own; that the
+        # padding changes no support point is test_padding_keeps_the_support_points
+        single = sweep(_config(file=f).replace(sweep={"restarts": 4}), hull_count=both.hull_count)
         assert r.config == single.config  # the per-object configuration is the single-mesh one
         for key in ARRAYS:
             np.testing.assert_array_equal(np.asarray(getattr(r, key)), np.asarray(getattr(single, key)), err_msg=key)
@@ -154,6 +157,13 @@ def test_padding_keeps_the_support_points(both):
     assert padded.source is None and padded.hull_vertices.shape[0] == both.hull_count
     np.testing.assert_array_equal(np.unique(np.asarray(padded.hull_vertices), axis=0),
                                   np.unique(np.asarray(prob.obj.hull_vertices), axis=0))
+    # the support point along any direction is the same vertex with and without the padding
+    from graspjax.model.meshes import support_points
+
+    v = np.random.default_rng(0).normal(size=(3, 500))
+    v[:, :6] = np.concatenate([np.eye(3), -np.eye(3)], axis=1)  # the axes, where ties are likeliest
+    np.testing.assert_array_equal(np.asarray(support_points(padded, jnp.asarray(v))),
+                                  np.asarray(support_points(prob.obj, jnp.asarray(v))))
     with pytest.raises(ValueError, match="hull_count"):
         solve_view(prob, 2)
 
