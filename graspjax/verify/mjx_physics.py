@@ -114,9 +114,6 @@ def _proxy_vertices(obj) -> np.ndarray | None:
     return None
 
 
-PAIR_SETS = MJX_PAIR_SETS
-
-
 def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = PhysicsConfig(), *,
                     pairs: str | None = None) -> str:
     """MJCF of the MJX validation scene: :func:`graspjax.verify.physics.physics_model_xml` with the
@@ -133,8 +130,8 @@ def mjx_physics_xml(hand: HandModel, obj, mass: float, params: PhysicsConfig = P
     """
     _refuse_file_hand(hand)
     pairs = params.mjx_pairs if pairs is None else pairs
-    if pairs not in PAIR_SETS:
-        raise ValueError(f"pairs: expected one of {PAIR_SETS}, got {pairs!r}")
+    if pairs not in MJX_PAIR_SETS:
+        raise ValueError(f"pairs: expected one of {MJX_PAIR_SETS}, got {pairs!r}")
     xml = physics_model_xml(hand, obj, mass, timestep=params.timestep, kp=params.kp, impratio=params.impratio,
                             noslip_iterations=0, friction=protocol_friction(params))
     root = ET.fromstring(xml)
