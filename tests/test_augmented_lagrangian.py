@@ -226,6 +226,75 @@ def test_lbfgs_direction_matches_optax():
     assert capped > 0 and negative > 0
 
 
+def _bfgs_reference(H, s, y, first_pair):
+    """The textbook inverse update (Nocedal & Wright eq. 6.17) with explicit matrices, H0 = γ I
+    (eq. 6.20) at the first pair."""
+    rho = 1.0 / (y @ s)
+    if first_pair:
+        H = (s @ y) / (y @ y) * np.eye(len(s))
+    V = np.eye(len(s)) - rho * np.outer(y, s)
+    return V.T @ H @ V + rho * np.outer(s, s)
+
+
+def test_bfgs_direction_is_the_textbook_update_and_satisfies_the_secant_equation():
+    """Dense BFGS (``direction="bfgs"``) along a run on a nonconvex function against the textbook
+    update in NumPy: the same H after every pair, pairs of negative curvature skipped, directions
+    -H ∇ capped at max_step; and the secant equation H y = s for the pair just taken."""
+    from graspjax.solvers.lbfgs import _bfgs_direction, _bfgs_init
+
+    n, max_step = 6, 0.3
+    rng = np.random.default_rng(1)
+    A = rng.normal(size=(n, n))
+    Q = jnp.asarray(A @ A.T + 0.1 * np.eye(n))
+    f = lambda u: 0.01 * u @ Q @ u + jnp.sum(jnp.cos(2.0 * u))  # noqa: E731  (nonconvex)
+    grad = jax.grad(f)
+    u = jnp.asarray(0.3 * rng.normal(size=n))
+    state, H_ref, pairs = _bfgs_init(u), None, 0
+    u_prev = g_prev = None
+    skipped = capped = 0
+    for k in range(14):
+        g = grad(u)
+        d, state = _bfgs_direction(g, state, u, max_step)
+        if k:
+            s_, y_ = np.asarray(u - u_prev), np.asarray(g - g_prev)
+            if s_ @ y_ > 1e-10 * np.linalg.norm(s_) * np.linalg.norm(y_):
+                H_ref = _bfgs_reference(H_ref, s_, y_, pairs == 0)
+                pairs += 1
+                np.testing.assert_allclose(np.asarray(state.H) @ y_, s_, rtol=1e-10, atol=1e-13)
+            else:
+                skipped += 1
+        assert int(state.pairs) == pairs
+        if pairs:
+            np.testing.assert_allclose(state.H, H_ref, rtol=1e-10, atol=1e-13, err_msg=f"step {k}")
+            d_ref = -H_ref @ np.asarray(g)
+        else:
+            d_ref = -min(1.0, 1.0 / np.linalg.norm(g)) * np.asarray(g)
+        if np.linalg.norm(d_ref) >= max_step:
+            d_ref, capped = d_ref * max_step / np.linalg.norm(d_ref), capped + 1
+        np.testing.assert_allclose(d, d_ref, rtol=1e-10, atol=1e-13, err_msg=f"step {k}")
+        u_prev, g_prev = u, g
+        u = u + (0.5 if k % 3 else 1.7) * d
+    assert skipped > 0 and capped > 0 and pairs > n
+
+
+def test_bfgs_inner_steps_match_slsqp_on_every_lane():
+    """The solver with dense BFGS inner steps reaches SLSQP's optimum on the Rosenbrock batch."""
+    settings = SETTINGS._replace(direction="bfgs")
+    rng = np.random.default_rng(4)
+    x0 = 0.5 + 0.2 * rng.normal(size=(6, 2))
+    d = np.array([1.5, 1.5, 1.2, 0.8, 1.9, 1.0])
+    res = jax.jit(lambda x, dd: al_solve(_rosenbrock, x, dd, lower=jnp.asarray(LOWER), settings=settings))(
+        jnp.asarray(x0), jnp.asarray(d))
+    assert np.all(ALStatus.ok(np.asarray(res.status)))
+    for i in range(len(d)):
+        np.testing.assert_allclose(np.asarray(res.x[i]), _slsqp(d[i], [0.5, 0.5]), atol=_ATOL_X_SLSQP)
+
+
+def test_unknown_direction_is_rejected():
+    with pytest.raises(ValueError, match="direction"):
+        al_solve(_rosenbrock, jnp.zeros((1, 2)), jnp.ones((1,)), settings=SETTINGS._replace(direction="newton"))
+
+
 def _creeping_solve(window: int, rtol: float):
     """min 1/(1 + x) from x = 0, no constraints (L = z): L-BFGS steps at the step cap and L keeps
     creeping down, by less and less, with a gradient that stays above gtol for ~10⁵ steps."""

@@ -55,7 +55,9 @@ table                     keys
                           (the outer loop also ends once an inner solve converged with the
                           violation at most this, and the polish finishes; 0: only at tol),
                           ``kkt_tol`` (the KKT test that "converged" means: relative
-                          stationarity and complementarity at most this; default 1e-6)
+                          stationarity and complementarity at most this; default 1e-6),
+                          ``direction`` (the inner steps: "lbfgs", the default, or "bfgs",
+                          dense BFGS)
 ``[contact_check]``       the MJX contact check (:mod:`graspjax.verify.mjx_check`): ``enabled``,
                           ``penetration_tol`` [m], ``tip_gap_tol`` [m], ``report_range`` [m],
                           ``unsupported`` ("analytic" or "raise": geom pairs MJX lacks)
@@ -189,6 +191,7 @@ class SolverConfig:
     polish_steps: int = 4
     handoff_violation: float = 0.0
     kkt_tol: float = 1e-6
+    direction: str = "lbfgs"
 
 
 @dataclasses.dataclass(frozen=True)

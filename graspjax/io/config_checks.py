@@ -388,6 +388,8 @@ def check_values(cfg: "SweepConfig", source: str) -> None:  # noqa: F821 (graspj
         fail("solver.handoff_violation", "must be a number between 0 (off) and 1")
     if s.handoff_violation > 0 and s.polish_steps == 0:
         fail("solver.handoff_violation", "needs polish_steps > 0 (the polish takes a handed-off grasp to tol)")
+    if s.direction not in ("lbfgs", "bfgs"):
+        fail("solver.direction", f"expected 'lbfgs' or 'bfgs', got {s.direction!r}")
     w = cfg.sweep
     if not 1 <= w.restarts <= MAX_RESTARTS:
         fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")

@@ -47,7 +47,7 @@ def settings_from_config(cfg: SweepConfig, history: bool = True) -> ALSettings:
     return ALSettings(outer_iterations=s.outer_iterations, inner_iterations=s.inner_iterations, tol=s.tol,
                       penalty=initial_penalty(cfg), growth=s.growth, history=history, lanes=s.lanes,
                       stall_window=s.stall_window, stall_rtol=s.stall_rtol, polish_steps=s.polish_steps,
-                      handoff_violation=s.handoff_violation)
+                      handoff_violation=s.handoff_violation, direction=s.direction)
 
 
 def solve_grasps(prob: GraspProblem, x0, settings: ALSettings = ALSettings()) -> tuple[ALResult, GraspEvaluation]:

@@ -36,6 +36,9 @@ class ALSettings(NamedTuple):
       outer_iterations: multiplier/penalty updates (static).
       inner_iterations: L-BFGS steps per outer iteration (static).
       memory: L-BFGS memory (static).
+      direction: the inner solve's quasi-Newton direction (static): "lbfgs" (the default, the last
+        ``memory`` curvature pairs) or "bfgs" (dense BFGS: an n x n inverse-Hessian
+        approximation holding every pair of the inner solve, n² work per step; docs/solver.md).
       linesearch_steps: backtracking steps per L-BFGS step (static); each trial is one tick, the
         last one taken whatever its decrease (unless it is not finite).
       tol: constraint tolerance on max(|h|, g⁺, bound violation) in the problem's units.
@@ -96,6 +99,7 @@ class ALSettings(NamedTuple):
     stall_window: int = 25
     stall_rtol: float = 1e-7
     handoff_violation: float = 0.0
+    direction: str = "lbfgs"
 
     # the traced fields (not NamedTuple fields: no annotation); all others are static
     TRACED = ("tol", "gtol", "ftol", "penalty", "growth", "reduction", "max_penalty", "max_step", "active_tol",

@@ -47,7 +47,7 @@ import jax.numpy as jnp
 
 from graspjax.solvers import linalg as _linalg
 from graspjax.solvers.al_types import ALHistory, ALResult, ALSettings, ALStatus
-from graspjax.solvers.lbfgs import _lbfgs_direction, _lbfgs_init, _LBFGSState
+from graspjax.solvers.lbfgs import _bfgs_direction, _bfgs_init, _lbfgs_direction, _lbfgs_init
 from graspjax.solvers.linalg import full_precision
 
 __all__ = ["al_solve", "constraint_violation"]
@@ -88,7 +88,7 @@ class _Lane(NamedTuple):
     inner_total: jax.Array  # L-BFGS steps taken in the finished outer iterations
     u_start: jax.Array  # u at the start of this outer iteration
     init: jax.Array
-    lbfgs: _LBFGSState
+    lbfgs: tuple  # the quasi-Newton memory (_LBFGSState, or _BFGSState for direction='bfgs')
     d: jax.Array  # the search direction from u
     lr: jax.Array  # the step length of the next trial (a search starts at min(3 x the last accepted, 1))
     trial: jax.Array  # trials rejected in this line search
@@ -142,6 +142,10 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
     m_in = n_ineq_general + 2 * n
     n_outer, n_inner = settings.outer_iterations, settings.inner_iterations
     T = n_outer * n_inner if settings.history else 1
+    if settings.direction not in ("lbfgs", "bfgs"):
+        raise ValueError(f"settings.direction: expected 'lbfgs' or 'bfgs', got {settings.direction!r}")
+    qn_init, qn_direction = ((_lbfgs_init, _lbfgs_direction) if settings.direction == "lbfgs"
+                             else (_bfgs_init, _bfgs_direction))
     tol = jnp.asarray(settings.tol, dtype)
     finfo = jnp.finfo(dtype)
 
@@ -185,7 +189,7 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         hist0 = ALHistory(jnp.zeros((T,), dtype), jnp.zeros((T, n_comp), dtype), jnp.zeros((T,), dtype), izero)
         return _Lane(u0, jnp.zeros((m_eq,), dtype), jnp.zeros((m_in,), dtype), jnp.full((m_eq,), settings.penalty, dtype),
                      jnp.full((m_in,), settings.penalty, dtype), jnp.full((m_eq,), finfo.max, dtype),
-                     jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), _lbfgs_init(u0, settings.memory),
+                     jnp.full((m_in,), finfo.max, dtype), izero, izero, u0, jnp.ones((), bool), qn_init(u0, settings.memory),
                      jnp.zeros_like(u0), jnp.ones((), dtype), izero, zero, jnp.full((), jnp.inf, dtype), jnp.zeros_like(u0),
                      aux0, izero, false, false, false, false, hist0)
 
@@ -219,8 +223,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         select = lambda c, a, b: jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
         # the direction from p, should p become the lane's point (an inner solve starts with a
         # cleared memory)
-        lbfgs_in = select(s.init, _lbfgs_init(s.u, settings.memory), s.lbfgs)
-        d_p, lbfgs_p = _lbfgs_direction(g_p, lbfgs_in, p, settings.max_step)
+        lbfgs_in = select(s.init, qn_init(s.u, settings.memory), s.lbfgs)
+        d_p, lbfgs_p = qn_direction(g_p, lbfgs_in, p, settings.max_step)
         one, izero = jnp.ones((), dtype), jnp.zeros((), jnp.int32)
         small_grad = jnp.max(jnp.abs(g_p)) <= settings.gtol
         # an inner solve's start (s.init): L and ∇L at u, no step
