@@ -1,8 +1,9 @@
-"""Run in a subprocess by tests/test_sharding.py: JAX must see 3 fake CPU devices, which is
-fixed before JAX starts (XLA_FLAGS=--xla_force_host_platform_device_count=3). Three, not four:
-replicas compile the solver once per device and SPMD once per device count, so every device
-count and device in the driver is a compilation (~1 min each on the 2-core CPU); 2 and 3 devices
-cover the even split (4 steps of 2) and the uneven one (3 steps of 3, an idle slot).
+"""Run in a subprocess by tests/test_sharding.py: JAX must see 2 fake CPU devices, which is
+fixed before JAX starts (XLA_FLAGS=--xla_force_host_platform_device_count=2). Two: replicas
+compile the solver once per device and SPMD once per device count, so every device and device
+count in the driver is a compilation (~1 min each on the 2-core CPU; three devices took five
+compilations and 3 min of CI). Two devices cover the even split (8 chunks in 4 steps of 2) and
+the uneven one (3 chunks in 2 steps, an idle slot), for replicas and for SPMD.
 
 Prints one JSON object of facts (what ran, what agreed bit for bit, the largest SPMD-vs-one-device
 differences); the test file states what they must be."""
@@ -56,34 +57,28 @@ def main():
     kw8 = {"restarts": 15, "seed": 3, "chunk": 2, "history": False}  # 8 chunks of 2, the last padded
     ref8 = gj.sweep(cfg, **kw8)
     # replicas compile the solver once per device (JAX's CPU cache key holds the device
-    # assignment): the 8 chunks run in 4 steps of 2 or 3 steps of 3 (the last with an idle slot);
-    # the 5 restarts (3 chunks) on 2 devices leave an idle slot in the second step
-    out["replicas_equal"], out["replicas_devices"] = {}, {}
-    for D in (2, 3):
-        r = gj.sweep(cfg, devices=D, **kw8)
-        out["replicas_equal"][str(D)] = same(ref8, r)
-        out["replicas_devices"][str(D)] = len(r.devices)
+    # assignment): the 8 chunks run in 4 steps of 2; the 5 restarts (3 chunks) leave an idle slot
+    # in the second step
+    r = gj.sweep(cfg, devices=2, **kw8)
+    out["replicas_equal"], out["replicas_devices"] = {"2": same(ref8, r)}, {"2": len(r.devices)}
     out["replicas_5_on_2_equal"] = same(ref, gj.sweep(cfg, devices=2, **kw))
-    # the SPMD mesh on 2 and all 3 devices (the 8 chunks in 4 and 3 (an idle slot) steps):
-    # bitwise the same for every device count, and against the one-device result the largest
-    # differences
-    spmd = {D: gj.sweep(cfg, devices=D, sharding="spmd", **kw8) for D in (2, 3)}
-    out["spmd_devices"] = {str(D): len(r.devices) for D, r in spmd.items()}
-    out["spmd_equal_to_2"] = {str(D): same(spmd[2], spmd[D]) for D in (3,)}
-    out["spmd_x_finite"] = bool(np.all(np.isfinite(spmd[2].x)))
-    out["spmd_vs_1"] = {str(D): differences(spmd[D], ref8) for D in (2, 3)}
-    # interrupted after the first step (stop is polled only between steps), resumed from the
-    # checkpoint on fewer devices: identical to the one-device run. 2 devices stop after 2 chunks
-    # (4 restarts), 3 devices after 3 chunks (6 restarts)
+    # the SPMD mesh on 2 devices (one compilation for both restart counts: the chunk shape is the
+    # same): 8 chunks in 4 steps, 3 chunks in 2 (an idle slot); against the one-device results the
+    # largest differences
+    spmd8, spmd5 = (gj.sweep(cfg, devices=2, sharding="spmd", **k) for k in (kw8, kw))
+    out["spmd_devices"] = {"2": len(spmd8.devices)}
+    out["spmd_x_finite"] = bool(np.all(np.isfinite(spmd8.x)) and np.all(np.isfinite(spmd5.x)))
+    out["spmd_vs_1"] = {"8_chunks": differences(spmd8, ref8), "3_chunks": differences(spmd5, ref)}
+    # interrupted after the first step (stop is polled only between steps: 2 chunks = 4
+    # restarts), resumed from the checkpoint on one device: identical to the one-device run
     out["stop_resume"] = {}
-    for stop_on, resume_on in ((2, 1), (3, 2)):
-        with tempfile.TemporaryDirectory() as tmp:
-            part = gj.sweep(cfg, devices=stop_on, checkpoint=tmp, stop=lambda: True, **kw8)
-            full = gj.sweep(cfg, devices=resume_on, checkpoint=tmp, **kw8)
-        out["stop_resume"][f"{stop_on}->{resume_on}"] = {
-            "stopped_complete": bool(part.complete), "stopped_restarts": int(part.x.shape[0]),
-            "stopped_prefix_equal": bool(np.array_equal(part.x, ref8.x[: part.x.shape[0]])),
-            "resumed_equal": same(ref8, full), "resumed_complete": bool(full.complete)}
+    with tempfile.TemporaryDirectory() as tmp:
+        part = gj.sweep(cfg, devices=2, checkpoint=tmp, stop=lambda: True, **kw8)
+        full = gj.sweep(cfg, devices=1, checkpoint=tmp, **kw8)
+    out["stop_resume"]["2->1"] = {
+        "stopped_complete": bool(part.complete), "stopped_restarts": int(part.x.shape[0]),
+        "stopped_prefix_equal": bool(np.array_equal(part.x, ref8.x[: part.x.shape[0]])),
+        "resumed_equal": same(ref8, full), "resumed_complete": bool(full.complete)}
     json.dump(out, sys.stdout)
 
 

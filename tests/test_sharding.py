@@ -1,9 +1,10 @@
-"""Restarts over several devices (issue 8): 3 fake CPU devices in a subprocess (the device
-count is fixed before JAX starts, tests/_sharding_driver.py, which says why three), against a
-one-device run in the same process: replicas on 2 and 3 devices bit for bit; SPMD on 2 and 3
-devices bit for bit against each other and within ``_SPMD_RTOL`` of the one-device run, with the
-same statuses and iteration counts; interrupted on 2 and on 3 devices, resumed on 1 and on 2: the
-one-device result bit for bit. These are the claims of docs/sweeps.md, "Several devices and hosts"."""
+"""Restarts over several devices (issue 8): 2 fake CPU devices in a subprocess (the device
+count is fixed before JAX starts, tests/_sharding_driver.py, which says why two), against a
+one-device run in the same process: replicas bit for bit, with the chunks split evenly and with
+an idle slot; SPMD within ``_SPMD_RTOL`` of the one-device run, with the same statuses and
+iteration counts, in both splits; interrupted on 2 devices and resumed on 1: the one-device result
+bit for bit. These are the claims of docs/sweeps.md, "Several devices and hosts"; two processes
+of two devices each are tested in ``test_two_hosts_on_localhost``."""
 
 import json
 import os
@@ -27,7 +28,7 @@ _SPMD_FIELDS = ("x", "objective", "violation", "q", "wrist", "f")
 @pytest.fixture(scope="module")
 def driver():
     env = dict(os.environ)
-    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=3").strip()
+    env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
     proc = subprocess.run([sys.executable, str(HERE / "_sharding_driver.py")], env=env, capture_output=True,
                           text=True, timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -35,46 +36,43 @@ def driver():
 
 
 def test_fake_devices_seen(driver):
-    assert driver["n_devices_seen"] == 3
+    assert driver["n_devices_seen"] == 2
     assert driver["devices_ref"] == ["cpu:0"]
     assert driver["ref_x_finite"] is True
 
 
-def test_replicas_bit_identical_to_one_device_on_2_and_3_devices(driver):
-    # 15 restarts in 8 chunks of 2 (the last padded) over 2 and 3 devices, each device used
-    assert driver["replicas_devices"] == {"2": 2, "3": 3}
-    assert driver["replicas_equal"] == {"2": True, "3": True}
+def test_replicas_bit_identical_to_one_device(driver):
+    # 15 restarts in 8 chunks of 2 (the last padded) over 2 devices, each device used
+    assert driver["replicas_devices"] == {"2": 2}
+    assert driver["replicas_equal"] == {"2": True}
     # 5 restarts in 3 chunks on 2 devices: the second step has an idle slot
     assert driver["restarts"] == 5
     assert driver["replicas_5_on_2_equal"] is True
 
 
-def test_spmd_same_for_every_device_count_and_near_the_one_device_result(driver):
-    # 15 restarts in 8 chunks on 2 and 3 (the last step with an idle slot) devices
-    assert driver["spmd_devices"] == {"2": 2, "3": 3}
+def test_spmd_near_the_one_device_result_in_both_splits(driver):
+    # 15 restarts in 8 chunks (4 steps) and 5 in 3 chunks (the last step with an idle slot)
+    assert driver["spmd_devices"] == {"2": 2}
     assert driver["spmd_x_finite"] is True
-    assert driver["spmd_equal_to_2"] == {"3": True}
-    assert set(driver["spmd_vs_1"]) == {"2", "3"}
-    for D, diff in driver["spmd_vs_1"].items():
+    assert set(driver["spmd_vs_1"]) == {"8_chunks", "3_chunks"}
+    for case, diff in driver["spmd_vs_1"].items():
         for k in ("status", "outer_iterations", "inner_iterations", "feasible", "best"):
-            assert diff[k + "_equal"] is True, (D, k)
+            assert diff[k + "_equal"] is True, (case, k)
         for k in _SPMD_FIELDS:
-            assert diff[k + "_nan_equal"] is True, (D, k)
-            assert diff[k] <= _SPMD_RTOL, (D, k, diff[k])
+            assert diff[k + "_nan_equal"] is True, (case, k)
+            assert diff[k] <= _SPMD_RTOL, (case, k, diff[k])
 
 
 def test_stop_and_resume_across_device_counts(driver):
-    # 15 restarts in 8 chunks, stopped after the first step of 2 devices (2 chunks = 4 restarts)
-    # or of 3 devices (3 chunks = 6 restarts), resumed from the checkpoint on 1 and on 2 devices:
-    # the one-device result, bit for bit
-    expected = {"2->1": 4, "3->2": 6}
-    assert set(driver["stop_resume"]) == set(expected)
-    for case, run in driver["stop_resume"].items():
-        assert run["stopped_complete"] is False, case
-        assert run["stopped_restarts"] == expected[case], case
-        assert run["stopped_prefix_equal"] is True, case
-        assert run["resumed_complete"] is True, case
-        assert run["resumed_equal"] is True, case
+    # 15 restarts in 8 chunks, stopped after the first step of 2 devices (2 chunks = 4 restarts),
+    # resumed from the checkpoint on 1 device: the one-device result, bit for bit
+    assert set(driver["stop_resume"]) == {"2->1"}
+    run = driver["stop_resume"]["2->1"]
+    assert run["stopped_complete"] is False
+    assert run["stopped_restarts"] == 4
+    assert run["stopped_prefix_equal"] is True
+    assert run["resumed_complete"] is True
+    assert run["resumed_equal"] is True
 
 
 @pytest.mark.parametrize("bad", [0, -1, "x", 10**6, 2.5, [object()]])
