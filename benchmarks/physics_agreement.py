@@ -4,6 +4,7 @@
                                            [--restarts 1024] [--max-grasps 400] [--batch W]
                                            [--force-time S] [--squeeze-time S] [--mjx-pairs P]
                                            [--mjx-iterations N] [--mjx-tolerance T] [--out DIR]
+    python -m benchmarks.physics_agreement --merge A.json B.json ... [--out DIR]
 
 For each object (``default``: the ⌀4 cm cylinder of the default sweep; ``cyl6``: configs/
 ch4b_joint_cylinder_6cm.toml; ``sphere``: configs/sphere_4cm_push.toml; ``box``:
@@ -18,7 +19,12 @@ batches of ``--batch`` worlds on JAX's device), and the verdicts compared: outco
 dropped / unstable) per grasp and pass/fail per push. Every disagreeing grasp is listed with
 both engines' displacements and rotations per push, its initial penetration (C, full model) and
 the squeeze's friction use, so that the classes can be told apart (docs/checks-and-physics.md,
-"Engines"). JSON: benchmarks/results/physics_agreement_<backend>_<grasps>.json.
+"Engines"). Every set carries the machine, device and commit it ran on. JSON:
+benchmarks/results/physics_agreement_<backend>.json.
+
+``--merge`` joins the sets of several such files (runs cut short by a GPU lease, say) into one,
+each set keeping its own machine and commit, and recounts the totals from the sets (a set named
+twice is an error).
 """
 
 from __future__ import annotations
@@ -77,7 +83,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--mjx-iterations", type=int, default=None, help="[physics] mjx_iterations (default: the config's)")
     ap.add_argument("--mjx-tolerance", type=float, default=None, help="[physics] mjx_tolerance (default: the config's)")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--merge", nargs="+", default=None, metavar="JSON", help="join these result files' sets")
     args = ap.parse_args(argv)
+    if args.merge:
+        return merge(args.merge, args.out)
     jax.config.update("jax_enable_x64", True)
     from graspjax.verify import physics
 
@@ -112,6 +121,7 @@ def main(argv=None) -> dict:
                 classes[f"C {oc[i]}, MJX {om[i]}"] = classes.get(f"C {oc[i]}, MJX {om[i]}", 0) + 1
             row = {
                 "set": name, "mode": mode, "label": cfg.problem.label, "restarts": args.restarts,
+                "machine": machine_info(), "device": device_info(),
                 "feasible": n_feasible, "grasps": n, "sweep_s": sweep_s,
                 "c": {"outcomes": {k: int(np.sum(oc == k)) for k in ("held", "dropped", "unstable")},
                       "simulate_s": rep_c.timings["simulate_s"], "total_s": rep_c.timings["total_s"],
@@ -149,6 +159,55 @@ def main(argv=None) -> dict:
     payload = _payload(args, rows, total, classes, time.perf_counter() - t_run)
     path = write_json(f"physics_agreement_{jax.default_backend()}", payload, args.out)
     g = max(total["grasps"], 1)
+    print(f"{total['grasps']} grasps over {len(rows)} sets: outcome agreement {total['outcome_equal'] / g:.4f}, "
+          f"success {total['success_equal'] / g:.4f}, per push {total['push_equal'] / max(total['pushes'], 1):.4f}; "
+          f"disagreements {classes}")
+    log(f"wrote {path}")
+    return payload
+
+
+def _counts(row) -> dict:
+    """A set's totals as counts (its agreement fractions times its grasps and pushes)."""
+    n = row["grasps"]
+    return {"grasps": n, "outcome_equal": round(row["agreement"]["outcome"] * n),
+            "success_equal": round(row["agreement"]["success"] * n), "pushes": 6 * n,
+            "push_equal": round(row["agreement"]["per_push"] * 6 * n)}
+
+
+def merge(paths, out=None) -> dict:
+    """One result file from the sets of several (:func:`main`'s ``--merge``)."""
+    import json
+
+    rows, seen, wall = [], set(), 0.0
+    for path in paths:
+        data = json.loads(open(path).read())
+        wall += float(data.get("wall_s") or 0.0)
+        for row in data["sets"]:
+            key = (row["set"], row["mode"])
+            if key in seen:
+                raise SystemExit(f"--merge: set {key[0]}/{key[1]} is in more than one file ({path})")
+            seen.add(key)
+            rows.append({**row, "machine": row.get("machine", data["machine"]), "device": row.get("device", data["device"])})
+    total = {"grasps": 0, "outcome_equal": 0, "success_equal": 0, "pushes": 0, "push_equal": 0}
+    classes: dict[str, int] = {}
+    for row in rows:
+        if not row.get("grasps"):
+            continue
+        for k, v in _counts(row).items():
+            total[k] += v
+        for d in row["disagreeing"]:
+            key = f"C {d['c']}, MJX {d['mjx']}"
+            classes[key] = classes.get(key, 0) + 1
+    args = argparse.Namespace(restarts=sorted({r.get("restarts") for r in rows if r.get("restarts")}),
+                              max_grasps=None, force_time=None, squeeze_time=None)
+    payload = _payload(args, rows, total, classes, wall)
+    # the sets ran elsewhere: each row has its machine, device and commit; this host only merged
+    for key in ("machine", "device", "memory"):
+        payload.pop(key)
+    payload["merged_on"] = machine_info()
+    payload["merged_from"] = sorted({r["machine"]["graspjax_commit"] + " " + r["device"]["device_kind"] for r in rows})
+    g = max(total["grasps"], 1)
+    path = write_json("physics_agreement_" + rows[0]["device"]["platform"], payload, out)
     print(f"{total['grasps']} grasps over {len(rows)} sets: outcome agreement {total['outcome_equal'] / g:.4f}, "
           f"success {total['success_equal'] / g:.4f}, per push {total['push_equal'] / max(total['pushes'], 1):.4f}; "
           f"disagreements {classes}")
