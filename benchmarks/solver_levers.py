@@ -1,7 +1,10 @@
 """Issue 36: the solver's levers on the default collision-free sweep, one at a time, same starts.
 
     python -m benchmarks.solver_levers [--restarts 32] [--levers base,bfgs,...] [--config FILE]
-                                       [--out DIR]
+                                       [--chunk N] [--repeats K] [--out DIR]
+
+On a GPU give the whole batch as one chunk (``--restarts 16384 --chunk 16384``): the default chunk
+is 256 restarts, run one after another.
 
 Each lever is one change of the ``[solver]`` table against the shipped default (``base``); every
 variant solves the same random starts (seed 0) in one process, after a warm-up solve that takes the
@@ -63,6 +66,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--levers", default="base,bfgs")
     ap.add_argument("--config", default=None, help="a configuration file (default: the built-in default sweep)")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--chunk", type=int, default=None, help="restarts per compiled batch (default: graspjax.sweep's, 256)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     jax.config.update("jax_enable_x64", True)
@@ -77,11 +81,12 @@ def main(argv=None) -> dict:
             raise SystemExit(f"--levers: unknown lever {name!r} (known: {', '.join(LEVERS)})")
         cfg = base.replace(solver=LEVERS[name])
         t0 = time.perf_counter()
-        gj.sweep(cfg, restarts=args.restarts, seed=0, history=False)  # compiles
+        kw = {"restarts": args.restarts, "seed": 0, "history": False, "chunk": args.chunk}
+        gj.sweep(cfg, **kw)  # compiles
         warm_s = time.perf_counter() - t0
         times, res = [], None
         for _ in range(args.repeats):
-            res = gj.sweep(cfg, restarts=args.restarts, seed=0, history=False)
+            res = gj.sweep(cfg, **kw)
             times.append(res.timings["solve_s"])
         rows[name] = {"solver": LEVERS[name], "first_run_s": warm_s, **_row(res, times)}
         r = rows[name]
@@ -89,7 +94,8 @@ def main(argv=None) -> dict:
             f"{r['steps']['median']:.0f} p90 {r['steps']['p90']:.0f} max {r['steps']['max']}, stationarity "
             f"{r['kkt_stationarity_median_feasible']}, best F {r['best_F']}, solve {r['solve_s']:.2f} s")
         payload = {"benchmark": "solver_levers", "machine": machine_info(), "device": device_info(),
-                   "config": args.config or "default", "restarts": args.restarts, "seed": 0, "levers": rows}
+                   "config": args.config or "default", "restarts": args.restarts, "chunk": args.chunk, "seed": 0,
+                   "levers": rows}
         path = write_json(f"solver_levers_{jax.default_backend()}_{args.restarts}", payload, args.out)
     print(f"{'lever':<10} {'feasible':>8} {'KKT':>5} {'steps med/p90/max':>20} {'stationarity':>12} {'best F':>10} {'solve s':>8}")
     for name, r in rows.items():
