@@ -6,6 +6,7 @@ clearances against the analytic twin, the MJCF scene, configuration errors and t
 from __future__ import annotations
 
 import pathlib
+import shutil
 import subprocess
 import sys
 
@@ -23,6 +24,7 @@ from graspjax.model.surfaces import signed_distance, surface_normal
 DATA = pathlib.Path(__file__).parent / "data" / "meshes"
 RESOLUTION = 48  # small grids keep the module fast (the default is 128: docs/meshes.md)
 SDF_TOL = 1e-4  # [m] the goal of issue 37 within 5 mm of the surface
+_FAR_NODE_TOL = 2e-5  # [m] node distances 8-20 mm out (5.7 um measured on the cylinder's long triangles)
 
 
 @pytest.fixture(scope="module")
@@ -66,6 +68,20 @@ def test_grid_nodes_exact_and_signed(cache):
     ref = -trimesh.proximity.signed_distance(tm, p)
     np.testing.assert_allclose(values[tuple(idx.T)], ref, atol=1e-12)
     np.testing.assert_array_equal(mesh_grid._inside(tm, p), tm.contains(p))
+
+
+@pytest.mark.parametrize("name", ["cylinder_4cm.obj", "mug.obj"])
+def test_node_distances_far_from_the_surface_match_trimesh(name):
+    """8-20 mm outside the surface, where the centres of 10 mm fingertip spheres lie, beyond the
+    6 h band of the dense samples at h = 1.5 mm (the default grid of these meshes): the
+    construction's distance against trimesh's exact closest point. Until 2026-12-25 it was up to
+    16 mm too large there on the cylinder's long side triangles (8 mm on the mug)."""
+    tm = meshes.load_mesh(DATA / name)
+    pts, face = trimesh.sample.sample_surface(tm, 300, seed=1)
+    q = pts + np.random.default_rng(0).uniform(0.008, 0.02, 300)[:, None] * tm.face_normals[face]
+    ref = trimesh.proximity.closest_point(tm, q)[1]
+    d = mesh_grid._unsigned_distance(tm, q, 0.0015)
+    assert np.max(np.abs(d - ref)) <= _FAR_NODE_TOL
 
 
 def test_bspline_matches_scipy(sphere_mesh):
@@ -375,3 +391,44 @@ def test_exact_contact_check_rejects_contacts_off_the_mesh(l_mesh):
     # a grasp the other checks rejected is not measured (nor made feasible)
     out = exact_mesh_contacts(l_mesh, p_world, checks._replace(feasible=np.asarray([False, True, True])))
     np.testing.assert_array_equal(out.feasible, [False, True, False])
+
+
+def test_grasp_command_evaluates_a_mesh_as_its_analytic_twin(cache, tmp_path, capsys):
+    """``graspjax grasp FILE`` with ``[object] type = "mesh"`` (the file relative to the grasp file):
+    the built-in collision-free grasp on the 256-sided ⌀4 cm cylinder mesh against the same grasp on
+    the analytic cylinder: the fingertips' distances (the 256-gon lies 1.5 µm inside the circle at
+    its vertices), the minimum-norm force and the Ferrari-Canny ε, and MuJoCo's link penetration on
+    the mesh's collision model; a missing file and a scale on a primitive exit 2 with one line."""
+    import json as json_
+
+    from graspjax import cli
+    from graspjax.cli.grasp import COLLISION_FREE_GRASP as C
+
+    (tmp_path / "objects").mkdir()
+    shutil.copy(DATA / "cylinder_4cm.obj", tmp_path / "objects" / "cyl.obj")
+    grasp = (f"[hand]\nfingertip_radius = 0.01\n[grasp]\nq = {json_.dumps(C['grasp']['q'])}\n"
+             f"wrist = {json_.dumps(C['grasp']['wrist'])}\n")
+    mass = C["object"]["mass"]
+    # 64 grid nodes (h = 3.1 mm): a quarter of the default 128's build time
+    files = {"mesh": f"[object]\ntype = 'mesh'\nfile = 'objects/cyl.obj'\nresolution = 64\nmass = {mass}\n",
+             "cylinder": f"[object]\ntype = 'cylinder'\nradius = 0.02\nheight = 0.15\nmass = {mass}\n"}
+    reports = {}
+    for name, obj in files.items():
+        path = tmp_path / f"{name}.toml"
+        path.write_text(grasp + obj)
+        assert cli.main(["grasp", str(path), "--json"]) == 0
+        reports[name] = json_.loads(capsys.readouterr().out)
+    m, a = reports["mesh"], reports["cylinder"]
+    for fm, fa in zip(m["fingers"], a["fingers"]):
+        assert abs(fm["surface_distance_m"] - fa["surface_distance_m"]) <= 2e-5, (fm, fa)
+    assert m["metrics"]["F_min_norm_force_N"] == pytest.approx(a["metrics"]["F_min_norm_force_N"], rel=1e-2)
+    assert m["metrics"]["ferrari_canny_epsilon"] == pytest.approx(a["metrics"]["ferrari_canny_epsilon"], rel=1e-2)
+    assert m["mujoco"]["deepest_link_object_penetration_m"] <= 5e-4
+    assert m["object"]["file"].endswith("cyl.obj")
+    for bad, needle in (("[object]\ntype = 'mesh'\nfile = 'nope.obj'\n", "object.file"),
+                        ("[object]\nscale = 2.0\n", "object.scale")):
+        path = tmp_path / "bad.toml"
+        path.write_text(bad)
+        assert cli.main(["grasp", str(path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0], err

@@ -5,6 +5,7 @@ built-in default and print its metrics, checks and MuJoCo penetration table.
 from __future__ import annotations
 
 import json
+import pathlib
 from typing import Any
 
 from graspjax.grasp.contacts import (
@@ -80,13 +81,22 @@ COLLISION_FREE_F_STAR = 1.188072  # N, the GFO optimum at its contacts (from the
 _SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
     "hand": {"fingertip_radius": (int, float)},
     "object": {"type": str, "radius": (int, float), "height": (int, float), "half_extents": list, "semi_axes": list,
-               "position": list, "orientation": list, "mass": (int, float)},
+               "file": str, "scale": (int, float), "resolution": int, "position": list, "orientation": list, "mass": (int, float)},
     "contact": {"mu": (int, float), "model": str, "gravity": list, "cone_edges": int},
     "grasp": {"q": list, "wrist": list},
 }
 
-_OBJECT_CONSTRUCTORS = {"cylinder": cylinder, "sphere": sphere, "box": box, "ellipsoid": ellipsoid}
-_OBJECT_SIZES = {"cylinder": ("radius", "height"), "sphere": ("radius",), "box": ("half_extents",), "ellipsoid": ("semi_axes",)}
+def _mesh_object(file, scale=1.0, **kw):
+    """A mesh object (docs/meshes.md): the file's distance grid and convex parts are cached on disk."""
+    from graspjax.model.meshes import mesh
+
+    return mesh(file, scale=scale, **kw)
+
+
+_OBJECT_CONSTRUCTORS = {"cylinder": cylinder, "sphere": sphere, "box": box, "ellipsoid": ellipsoid, "mesh": _mesh_object}
+_OBJECT_SIZES = {"cylinder": ("radius", "height"), "sphere": ("radius",), "box": ("half_extents",), "ellipsoid": ("semi_axes",),
+                 "mesh": ("file",)}
+_SIZE_KEYS = ("radius", "height", "half_extents", "semi_axes", "file", "scale", "resolution")
 
 
 class UsageError(ValueError):
@@ -107,9 +117,11 @@ def _merge(source: str, user: dict, base: dict | None = None) -> dict:
                 raise UsageError(f"{source}: unknown key {table}.{key} (known: {', '.join(_SCHEMA[table])})")
             if isinstance(value, bool) or not isinstance(value, _SCHEMA[table][key]):
                 raise UsageError(f"{source}: {table}.{key} has the wrong type ({type(value).__name__})")
+            if table == "object" and key == "file":  # relative to the grasp file, as in a sweep's configuration
+                value = str(pathlib.Path(source).parent / pathlib.Path(value).expanduser())
             out[table][key] = value
         if table == "object" and "type" in values:  # sizes of another shape do not carry over
-            for k in ("radius", "height", "half_extents", "semi_axes"):
+            for k in _SIZE_KEYS:
                 if k not in values:
                     out["object"].pop(k, None)
     return out
@@ -148,7 +160,18 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
     if missing:
         raise UsageError(f"{source}: object.{missing[0]} is required for a {kind}")
     sizes = [o[k] for k in _OBJECT_SIZES[kind]]
-    obj = field(_OBJECT_CONSTRUCTORS[kind], "object", *sizes, position=o["position"], orientation=o["orientation"], mass=o["mass"])
+    extra = {}
+    if kind == "mesh":
+        extra["scale"] = o.get("scale", 1.0)
+        if "resolution" in o:
+            extra["resolution"] = o["resolution"]
+        if not pathlib.Path(o["file"]).is_file():
+            raise UsageError(f"{source}: object.file: no such file: {o['file']}")
+    for key in ("scale", "resolution"):
+        if key in o and kind != "mesh":
+            raise UsageError(f"{source}: object.{key} is for a mesh, not a {kind}")
+    obj = field(_OBJECT_CONSTRUCTORS[kind], "object", *sizes, position=o["position"], orientation=o["orientation"],
+                mass=o["mass"], **extra)
     c = cfg["contact"]
     mu = c["mu"]
 
@@ -222,25 +245,36 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
 
 
 def _mujoco_penetration(hand, obj, q, wrist) -> dict:
-    """Deepest penetration between hand geoms and the object, and among hand geoms, by C MuJoCo."""
+    """Deepest penetration between hand geoms and the object, and among hand geoms, by C MuJoCo.
+
+    A mesh object is collided as MuJoCo collides it in the sweep's checks: its convex parts (or
+    its hull), in a static body at the object's pose (graspjax.verify.mjcf_object)."""
+    import xml.etree.ElementTree as ET
+
     import mujoco
 
+    from graspjax.verify import mjcf_object
 
-    attrs = " ".join(f'{k}="{v}"' for k, v in mjcf.object_geom_attributes(obj).items())
-    geom = f'<geom name="object" {attrs}/>'
-    model = mujoco.MjModel.from_xml_string(mjcf.hand_mjcf(hand).replace("<worldbody>", "<worldbody>" + geom, 1))
+    root = ET.fromstring(mjcf.hand_mjcf(hand))
+    attrs = {"name": "object", **mjcf.object_geom_attributes(obj)}
+    body = ET.Element("body", name="object_body", pos=attrs.pop("pos", "0 0 0"), quat=attrs.pop("quat", "1 0 0 0"))
+    root.find("worldbody").insert(0, body)
+    attrs.pop("mass", None)
+    mjcf_object.add_object_assets(root, obj)
+    mjcf_object.add_object_geoms(body, obj, attrs)
+    model = mujoco.MjModel.from_xml_string(ET.tostring(root, encoding="unicode"))
     data = mujoco.MjData(model)
     data.qpos[:] = mjcf.qpos_from_q(model, hand, q, wrist)
     mujoco.mj_forward(model, data)
-    obj_id = model.geom("object").id
+    obj_ids = set(mjcf_object.object_collision_geoms(model))
     tips = {model.geom(f"{f}_tip").id for f in hand.finger_names if float(hand.fingertip_radius) > 0}
     worst_obj, worst_obj_pair, worst_hand, worst_hand_pair = 0.0, None, 0.0, None
     for con in data.contact[: data.ncon]:
         g1, g2 = int(con.geom1), int(con.geom2)
         pair = (model.geom(g1).name, model.geom(g2).name)
-        if obj_id in (g1, g2):
-            other = g2 if g1 == obj_id else g1
-            if other not in tips and con.dist < worst_obj:
+        if g1 in obj_ids or g2 in obj_ids:
+            other = g2 if g1 in obj_ids else g1
+            if other not in tips and other not in obj_ids and con.dist < worst_obj:
                 worst_obj, worst_obj_pair = float(con.dist), pair
         elif con.dist < worst_hand:
             worst_hand, worst_hand_pair = float(con.dist), pair
@@ -251,7 +285,11 @@ def _mujoco_penetration(hand, obj, q, wrist) -> dict:
 def _print_table(rep: dict) -> None:
     o = rep["object"]
     sizes = ", ".join(f"{k} {o[k]}" for k in ("radius", "height", "half_extents", "semi_axes") if k in o)
-    print(f"{rep['hand']} grasp of a {o['type']} ({sizes} m, mass {o['mass']:.4g} kg), "
+    if o["type"] == "mesh":
+        sizes = f"{pathlib.Path(o['file']).name}, scale {o.get('scale', 1.0)}"
+    else:
+        sizes += " m"
+    print(f"{rep['hand']} grasp of a {o['type']} ({sizes}, mass {o['mass']:.4g} kg), "
           f"mu {rep['mu']}, {rep['contact_model']}-finger contacts, fingertip radius {rep['fingertip_radius_m']} m")
     builtin = rep.get("builtin")
     if builtin == "collision-free":

@@ -18,7 +18,7 @@ __all__ = ["DEFAULT_MARGIN", "DEFAULT_RESOLUTION", "cache_dir", "cached_coeffici
 
 DEFAULT_RESOLUTION = 128  # grid nodes per axis (docs/meshes.md: accuracy and memory)
 DEFAULT_MARGIN = 0.02  # [m] the grid extends this far beyond the mesh's bounding box
-_CACHE_VERSION = 1  # bump when the grid construction changes: old cache files are then ignored
+_CACHE_VERSION = 2  # 2: exact far from the surface too (2026-12-25); bump when the grid construction changes: old cache files are then ignored
 _SAMPLES_PER_CELL_AREA = 8.0  # surface samples per h² of area for the candidate search
 _CANDIDATES = 8  # nearest surface samples whose triangles are tested exactly per grid node
 
@@ -85,13 +85,14 @@ def _candidate_distance(tree, face_of_sample, triangles, points, k, bound=np.inf
 
 
 def _unsigned_distance(tm, points: np.ndarray, spacing: float) -> np.ndarray:
-    """Distance from points (N, 3) to the mesh, exact near the surface.
+    """Distance from points (N, 3) to the mesh: the least exact distance to the triangles of the
+    ``_CANDIDATES`` nearest dense surface samples (about ``_SAMPLES_PER_CELL_AREA`` per h² of area,
+    vertices and triangle centres included), near the surface and far from it. Checked against
+    trimesh's exact query in tests/test_meshes.py, 0.5-20 mm from the surface.
 
-    Within ``6 h`` of the surface: the least distance to the triangles of the ``_CANDIDATES``
-    nearest dense surface samples (about ``_SAMPLES_PER_CELL_AREA`` per h² of area, vertices and
-    triangle centres included); elsewhere the same with the vertices and triangle centres alone
-    (an upper bound, exact unless the nearest of those belongs to none of the nearest
-    triangles). Checked against trimesh's exact query in tests/test_meshes.py.
+    Until 2026-12-25 nodes farther than 6 h from the surface used the vertices and triangle centres
+    alone: on meshes with long triangles (the 256-sided cylinder, the mug) that was up to 16 mm
+    too large at 8-20 mm from the surface, where the centres of 10 mm fingertip spheres lie.
     """
     import trimesh
     from scipy.spatial import cKDTree
@@ -103,11 +104,7 @@ def _unsigned_distance(tm, points: np.ndarray, spacing: float) -> np.ndarray:
     triangles = np.asarray(tm.triangles, np.float64)
     dense_tree = cKDTree(np.concatenate([samples, sparse]))
     dense_face = np.concatenate([face_of_sample, sparse_face])
-    out = _candidate_distance(dense_tree, dense_face, triangles, points, _CANDIDATES, bound=6.0 * spacing)
-    far = ~np.isfinite(out)
-    if far.any():
-        out[far] = _candidate_distance(cKDTree(sparse), sparse_face, triangles, points[far], 4)
-    return out
+    return _candidate_distance(dense_tree, dense_face, triangles, points, _CANDIDATES)
 
 
 @jax.jit
