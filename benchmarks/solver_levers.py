@@ -15,7 +15,7 @@ distribution of L-BFGS/BFGS steps per restart (median, 90th percentile, largest:
 batch waits for is the largest), the median KKT stationarity of the feasible restarts, the best F,
 and the solve time (median of ``--repeats`` solves). A lever that does not move a figure is kept in
 the file as measured (the issue asks for both). JSON:
-benchmarks/results/solver_levers_<backend>_<restarts>.json.
+benchmarks/results/solver_levers_<backend>_<restarts>[_<config file's stem>].json.
 
 Levers (``--levers``, comma-separated):
   base        the shipped [solver] table
@@ -27,6 +27,7 @@ Levers (``--levers``, comma-separated):
 from __future__ import annotations
 
 import argparse
+import pathlib
 import statistics
 import time
 
@@ -96,7 +97,8 @@ def main(argv=None) -> dict:
         payload = {"benchmark": "solver_levers", "machine": machine_info(), "device": device_info(),
                    "config": args.config or "default", "restarts": args.restarts, "chunk": args.chunk, "seed": 0,
                    "levers": rows}
-        path = write_json(f"solver_levers_{jax.default_backend()}_{args.restarts}", payload, args.out)
+        stem = "" if args.config is None else "_" + pathlib.Path(args.config).stem
+        path = write_json(f"solver_levers_{jax.default_backend()}_{args.restarts}{stem}", payload, args.out)
     print(f"{'lever':<10} {'feasible':>8} {'KKT':>5} {'steps med/p90/max':>20} {'stationarity':>12} {'best F':>10} {'solve s':>8}")
     for name, r in rows.items():
         st = r["steps"]
