@@ -90,8 +90,7 @@ def main(argv=None) -> dict:
     jax.config.update("jax_enable_x64", True)
     from graspjax.verify import physics
 
-    rows, total = [], {"grasps": 0, "outcome_equal": 0, "success_equal": 0, "pushes": 0, "push_equal": 0}
-    classes: dict[str, int] = {}
+    rows = []
     t_run = time.perf_counter()
     for name in args.sets.split(","):
         for mode in args.modes.split(","):
@@ -117,8 +116,6 @@ def main(argv=None) -> dict:
                                             **kw)
             oc, om = _outcome(rep_c), _outcome(rep_m)
             disagree = np.flatnonzero(oc != om)
-            for i in disagree:
-                classes[f"C {oc[i]}, MJX {om[i]}"] = classes.get(f"C {oc[i]}, MJX {om[i]}", 0) + 1
             row = {
                 "set": name, "mode": mode, "label": cfg.problem.label, "restarts": args.restarts,
                 "machine": machine_info(), "device": device_info(),
@@ -146,32 +143,41 @@ def main(argv=None) -> dict:
                                 for i in disagree],
             }
             rows.append(row)
-            total["grasps"] += n
-            total["outcome_equal"] += int(np.sum(oc == om))
-            total["success_equal"] += int(np.sum(rep_c.success == rep_m.success))
-            total["pushes"] += 6 * n
-            total["push_equal"] += int(np.sum(rep_c.direction_ok == rep_m.direction_ok))
             log(f"{name}/{mode}: {n} grasps, C {row['c']['outcomes']}, MJX {row['mjx']['outcomes']}, outcome agreement "
                 f"{row['agreement']['outcome']:.3f} (C {rep_c.timings['simulate_s']:.1f} s, MJX "
                 f"{rep_m.timings['simulate_s']:.1f} s of which compile {rep_m.timings['compile_s']:.1f} s)")
-            payload = _payload(args, rows, total, classes, time.perf_counter() - t_run)
+            payload = _payload(args, rows, time.perf_counter() - t_run)
             write_json(f"physics_agreement_{jax.default_backend()}", payload, args.out)  # as it goes
-    payload = _payload(args, rows, total, classes, time.perf_counter() - t_run)
+    payload = _payload(args, rows, time.perf_counter() - t_run)
     path = write_json(f"physics_agreement_{jax.default_backend()}", payload, args.out)
-    g = max(total["grasps"], 1)
-    print(f"{total['grasps']} grasps over {len(rows)} sets: outcome agreement {total['outcome_equal'] / g:.4f}, "
-          f"success {total['success_equal'] / g:.4f}, per push {total['push_equal'] / max(total['pushes'], 1):.4f}; "
-          f"disagreements {classes}")
+    print(_summary(payload))
     log(f"wrote {path}")
     return payload
 
 
-def _counts(row) -> dict:
-    """A set's totals as counts (its agreement fractions times its grasps and pushes)."""
-    n = row["grasps"]
-    return {"grasps": n, "outcome_equal": round(row["agreement"]["outcome"] * n),
-            "success_equal": round(row["agreement"]["success"] * n), "pushes": 6 * n,
-            "push_equal": round(row["agreement"]["per_push"] * 6 * n)}
+def _totals(rows) -> tuple[dict, dict]:
+    """(counts summed over the sets, {disagreement class: grasps}); a set's counts are its agreement
+    fractions times its grasps and pushes."""
+    total = {"grasps": 0, "outcome_equal": 0, "success_equal": 0, "pushes": 0, "push_equal": 0}
+    classes: dict[str, int] = {}
+    for row in rows:
+        n = row.get("grasps", 0)
+        if not n:
+            continue
+        a = row["agreement"]
+        for k, v in (("grasps", n), ("outcome_equal", round(a["outcome"] * n)), ("success_equal", round(a["success"] * n)),
+                     ("pushes", 6 * n), ("push_equal", round(a["per_push"] * 6 * n))):
+            total[k] += v
+        for d in row["disagreeing"]:
+            key = f"C {d['c']}, MJX {d['mjx']}"
+            classes[key] = classes.get(key, 0) + 1
+    return total, classes
+
+
+def _summary(payload) -> str:
+    a = payload["agreement"]
+    return (f"{payload['grasps']} grasps over {len(payload['sets'])} sets: outcome agreement {a['outcome']:.4f}, "
+            f"success {a['success']:.4f}, per push {a['per_push']:.4f}; disagreements {payload['disagreement_classes']}")
 
 
 def merge(paths, out=None) -> dict:
@@ -187,35 +193,23 @@ def merge(paths, out=None) -> dict:
             if key in seen:
                 raise SystemExit(f"--merge: set {key[0]}/{key[1]} is in more than one file ({path})")
             seen.add(key)
-            rows.append({**row, "machine": row.get("machine", data["machine"]), "device": row.get("device", data["device"])})
-    total = {"grasps": 0, "outcome_equal": 0, "success_equal": 0, "pushes": 0, "push_equal": 0}
-    classes: dict[str, int] = {}
-    for row in rows:
-        if not row.get("grasps"):
-            continue
-        for k, v in _counts(row).items():
-            total[k] += v
-        for d in row["disagreeing"]:
-            key = f"C {d['c']}, MJX {d['mjx']}"
-            classes[key] = classes.get(key, 0) + 1
+            rows.append({**row, "machine": row.get("machine") or data["machine"], "device": row.get("device") or data["device"]})
     args = argparse.Namespace(restarts=sorted({r.get("restarts") for r in rows if r.get("restarts")}),
                               max_grasps=None, force_time=None, squeeze_time=None)
-    payload = _payload(args, rows, total, classes, wall)
+    payload = _payload(args, rows, wall)
     # the sets ran elsewhere: each row has its machine, device and commit; this host only merged
     for key in ("machine", "device", "memory"):
         payload.pop(key)
     payload["merged_on"] = machine_info()
     payload["merged_from"] = sorted({r["machine"]["graspjax_commit"] + " " + r["device"]["device_kind"] for r in rows})
-    g = max(total["grasps"], 1)
     path = write_json("physics_agreement_" + rows[0]["device"]["platform"], payload, out)
-    print(f"{total['grasps']} grasps over {len(rows)} sets: outcome agreement {total['outcome_equal'] / g:.4f}, "
-          f"success {total['success_equal'] / g:.4f}, per push {total['push_equal'] / max(total['pushes'], 1):.4f}; "
-          f"disagreements {classes}")
+    print(_summary(payload))
     log(f"wrote {path}")
     return payload
 
 
-def _payload(args, rows, total, classes, wall):
+def _payload(args, rows, wall):
+    total, classes = _totals(rows)
     g = max(total["grasps"], 1)
     return {"benchmark": "physics_agreement", "machine": machine_info(), "device": device_info(),
             "restarts_per_set": args.restarts, "max_grasps_per_set": args.max_grasps,

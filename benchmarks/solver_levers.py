@@ -34,7 +34,7 @@ import time
 import jax
 import numpy as np
 
-from benchmarks._common import CONFIGS, device_info, log, machine_info, write_json
+from benchmarks._common import device_info, log, machine_info, write_json
 
 LEVERS = {
     "base": {},

@@ -86,11 +86,11 @@ _SCHEMA: dict[str, dict[str, type | tuple[type, ...]]] = {
     "grasp": {"q": list, "wrist": list},
 }
 
-def _mesh_object(file, scale=1.0, **kw):
-    """A mesh object (docs/meshes.md): the file's distance grid and convex parts are cached on disk."""
+def _mesh_object(file, **kw):
+    """A mesh object (docs/meshes.md; imported when used): its distance grid is cached on disk."""
     from graspjax.model.meshes import mesh
 
-    return mesh(file, scale=scale, **kw)
+    return mesh(file, **kw)
 
 
 _OBJECT_CONSTRUCTORS = {"cylinder": cylinder, "sphere": sphere, "box": box, "ellipsoid": ellipsoid, "mesh": _mesh_object}
@@ -160,16 +160,11 @@ def evaluate(cfg: dict, source: str = "grasp") -> dict:
     if missing:
         raise UsageError(f"{source}: object.{missing[0]} is required for a {kind}")
     sizes = [o[k] for k in _OBJECT_SIZES[kind]]
-    extra = {}
-    if kind == "mesh":
-        extra["scale"] = o.get("scale", 1.0)
-        if "resolution" in o:
-            extra["resolution"] = o["resolution"]
-        if not pathlib.Path(o["file"]).is_file():
-            raise UsageError(f"{source}: object.file: no such file: {o['file']}")
-    for key in ("scale", "resolution"):
-        if key in o and kind != "mesh":
-            raise UsageError(f"{source}: object.{key} is for a mesh, not a {kind}")
+    extra = {k: o[k] for k in ("scale", "resolution") if k in o}  # the mesh's; mesh() has the defaults
+    if kind != "mesh" and extra:
+        raise UsageError(f"{source}: object.{next(iter(extra))} is for a mesh, not a {kind}")
+    if kind == "mesh" and not pathlib.Path(o["file"]).is_file():
+        raise UsageError(f"{source}: object.file: no such file: {o['file']}")
     obj = field(_OBJECT_CONSTRUCTORS[kind], "object", *sizes, position=o["position"], orientation=o["orientation"],
                 mass=o["mass"], **extra)
     c = cfg["contact"]
@@ -284,11 +279,10 @@ def _mujoco_penetration(hand, obj, q, wrist) -> dict:
 
 def _print_table(rep: dict) -> None:
     o = rep["object"]
-    sizes = ", ".join(f"{k} {o[k]}" for k in ("radius", "height", "half_extents", "semi_axes") if k in o)
     if o["type"] == "mesh":
         sizes = f"{pathlib.Path(o['file']).name}, scale {o.get('scale', 1.0)}"
     else:
-        sizes += " m"
+        sizes = ", ".join(f"{k} {o[k]}" for k in ("radius", "height", "half_extents", "semi_axes") if k in o) + " m"
     print(f"{rep['hand']} grasp of a {o['type']} ({sizes}, mass {o['mass']:.4g} kg), "
           f"mu {rep['mu']}, {rep['contact_model']}-finger contacts, fingertip radius {rep['fingertip_radius_m']} m")
     builtin = rep.get("builtin")

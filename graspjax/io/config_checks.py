@@ -13,6 +13,7 @@ import pathlib
 from graspjax.model import hand as hm
 from graspjax.model.objects import COLLISION_MODELS
 from graspjax.model.meshes import load_mesh
+from graspjax.solvers.al_types import DIRECTIONS
 
 __all__ = ["ConfigError", "check_values", "mesh_files", "FORMULATIONS", "OBJECT_TYPES", "CLEARANCE_MODELS", "MAX_RESTARTS",
            "MAX_ITERATION_BOUND", "MAX_MU", "MAX_OBJECT_DISTANCE"]
@@ -388,8 +389,8 @@ def check_values(cfg: "SweepConfig", source: str) -> None:  # noqa: F821 (graspj
         fail("solver.handoff_violation", "must be a number between 0 (off) and 1")
     if s.handoff_violation > 0 and s.polish_steps == 0:
         fail("solver.handoff_violation", "needs polish_steps > 0 (the polish takes a handed-off grasp to tol)")
-    if s.direction not in ("lbfgs", "bfgs"):
-        fail("solver.direction", f"expected 'lbfgs' or 'bfgs', got {s.direction!r}")
+    if s.direction not in DIRECTIONS:
+        fail("solver.direction", f"expected one of {', '.join(map(repr, DIRECTIONS))}, got {s.direction!r}")
     w = cfg.sweep
     if not 1 <= w.restarts <= MAX_RESTARTS:
         fail("sweep.restarts", f"must be between 1 and {MAX_RESTARTS:,} (split larger sweeps over seeds)")

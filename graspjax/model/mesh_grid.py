@@ -18,7 +18,8 @@ __all__ = ["DEFAULT_MARGIN", "DEFAULT_RESOLUTION", "cache_dir", "cached_coeffici
 
 DEFAULT_RESOLUTION = 128  # grid nodes per axis (docs/meshes.md: accuracy and memory)
 DEFAULT_MARGIN = 0.02  # [m] the grid extends this far beyond the mesh's bounding box
-_CACHE_VERSION = 2  # 2: exact far from the surface too (2026-12-25); bump when the grid construction changes: old cache files are then ignored
+_CACHE_VERSION = 2  # bump when the grid construction changes: old cache files are then ignored
+# (2: far nodes from the dense samples too, 2026-12-25)
 _SAMPLES_PER_CELL_AREA = 8.0  # surface samples per h² of area for the candidate search
 _CANDIDATES = 8  # nearest surface samples whose triangles are tested exactly per grid node
 
@@ -64,23 +65,16 @@ def _triangle_distance_sq(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.nda
     return np.where(inside, plane, np.minimum(np.minimum(edge(a, b), edge(b, c)), edge(c, a)))
 
 
-def _candidate_distance(tree, face_of_sample, triangles, points, k, bound=np.inf):
-    """Least exact distance from points to the triangles of their k nearest samples (inf where
-    no sample lies within ``bound``)."""
-    out = np.full(len(points), np.inf)
+def _candidate_distance(tree, face_of_sample, triangles, points, k):
+    """Least exact distance from points to the triangles of their k nearest samples."""
+    out = np.empty(len(points))
     chunk = 1 << 15
     for start in range(0, len(points), chunk):
         p = points[start : start + chunk]
-        dist, idx = tree.query(p, k=k, distance_upper_bound=bound)
-        found = np.isfinite(dist)
-        rows = np.nonzero(found.any(axis=1))[0]
-        if not len(rows):
-            continue
-        idx = np.where(found, idx, idx[np.arange(len(p)), np.argmax(found, axis=1)][:, None])[rows]
+        idx = tree.query(p, k=k)[1]
         tri = triangles[face_of_sample[idx].ravel()]
-        pr = np.repeat(p[rows], k, axis=0)
-        d2 = _triangle_distance_sq(pr, tri[:, 0], tri[:, 1], tri[:, 2]).reshape(len(rows), k)
-        out[start + rows] = np.sqrt(d2.min(axis=1))
+        d2 = _triangle_distance_sq(np.repeat(p, k, axis=0), tri[:, 0], tri[:, 1], tri[:, 2]).reshape(len(p), k)
+        out[start : start + len(p)] = np.sqrt(d2.min(axis=1))
     return out
 
 

@@ -26,6 +26,9 @@ class ALStatus(Status):
     OK = enum.nonmember((0, 2))
 
 
+DIRECTIONS = ("lbfgs", "bfgs")  # ALSettings.direction, [solver] direction
+
+
 class ALSettings(NamedTuple):
     """Solver settings: the fields in ``TRACED`` are numbers that may be traced (tolerances,
     penalties, the trust radius), every other field is static (counts and switches fix shapes and

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 
 from graspjax.solvers import linalg as _linalg
-from graspjax.solvers.al_types import ALHistory, ALResult, ALSettings, ALStatus
+from graspjax.solvers.al_types import DIRECTIONS, ALHistory, ALResult, ALSettings, ALStatus
 from graspjax.solvers.lbfgs import _bfgs_direction, _bfgs_init, _lbfgs_direction, _lbfgs_init
 from graspjax.solvers.linalg import full_precision
 
@@ -88,7 +88,7 @@ class _Lane(NamedTuple):
     inner_total: jax.Array  # L-BFGS steps taken in the finished outer iterations
     u_start: jax.Array  # u at the start of this outer iteration
     init: jax.Array
-    lbfgs: tuple  # the quasi-Newton memory (_LBFGSState, or _BFGSState for direction='bfgs')
+    qn: tuple  # the quasi-Newton memory (_LBFGSState, or _BFGSState for direction='bfgs')
     d: jax.Array  # the search direction from u
     lr: jax.Array  # the step length of the next trial (a search starts at min(3 x the last accepted, 1))
     trial: jax.Array  # trials rejected in this line search
@@ -142,8 +142,8 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
     m_in = n_ineq_general + 2 * n
     n_outer, n_inner = settings.outer_iterations, settings.inner_iterations
     T = n_outer * n_inner if settings.history else 1
-    if settings.direction not in ("lbfgs", "bfgs"):
-        raise ValueError(f"settings.direction: expected 'lbfgs' or 'bfgs', got {settings.direction!r}")
+    if settings.direction not in DIRECTIONS:
+        raise ValueError(f"settings.direction: expected one of {DIRECTIONS}, got {settings.direction!r}")
     qn_init, qn_direction = ((_lbfgs_init, _lbfgs_direction) if settings.direction == "lbfgs"
                              else (_bfgs_init, _bfgs_direction))
     tol = jnp.asarray(settings.tol, dtype)
@@ -223,12 +223,12 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
         select = lambda c, a, b: jax.tree.map(lambda x, y: jnp.where(c, x, y), a, b)  # noqa: E731
         # the direction from p, should p become the lane's point (an inner solve starts with a
         # cleared memory)
-        lbfgs_in = select(s.init, qn_init(s.u, settings.memory), s.lbfgs)
-        d_p, lbfgs_p = qn_direction(g_p, lbfgs_in, p, settings.max_step)
+        qn_in = select(s.init, qn_init(s.u, settings.memory), s.qn)
+        d_p, qn_p = qn_direction(g_p, qn_in, p, settings.max_step)
         one, izero = jnp.ones((), dtype), jnp.zeros((), jnp.int32)
         small_grad = jnp.max(jnp.abs(g_p)) <= settings.gtol
         # an inner solve's start (s.init): L and ∇L at u, no step
-        start = s._replace(lbfgs=lbfgs_p, d=d_p, lr=one, trial=izero, L=L_p, L_window=jnp.full((), jnp.inf, dtype),
+        start = s._replace(qn=qn_p, d=d_p, lr=one, trial=izero, L=L_p, L_window=jnp.full((), jnp.inf, dtype),
                            g=g_p, aux=aux_p, i=izero,
                            converged=small_grad,
                            bad=~jnp.isfinite(L_p) | ~jnp.all(jnp.isfinite(g_p)), init=jnp.zeros((), bool))
@@ -263,7 +263,7 @@ def _lane_program(fun: Callable, settings: ALSettings, x_like, data_like, lower,
             z_r, c_r, v_r = aux_kept[:3]
             hist = ALHistory(hist.objective.at[idx].set(z_r), hist.components.at[idx].set(c_r),
                              hist.violation.at[idx].set(v_r), idx + 1)
-        stepped = s._replace(u=keep(p, s.u), lbfgs=keep(lbfgs_p, s.lbfgs), d=keep(d_p, s.d),
+        stepped = s._replace(u=keep(p, s.u), qn=keep(qn_p, s.qn), d=keep(d_p, s.d),
                              lr=jnp.where(finite, jnp.minimum(increase_factor * s.lr, 1.0), s.lr), trial=izero,
                              L=L_kept, L_window=L_window, g=keep(g_p, s.g), aux=aux_kept, i=s.i + 1,
                              converged=finite & (small_grad | stalled), bad=~finite, hist=hist)
