@@ -27,6 +27,11 @@ _SPMD_FIELDS = ("x", "objective", "violation", "q", "wrist", "f")
 
 @pytest.fixture(scope="module")
 def driver():
+    if os.environ.get("GRASPJAX_SHARDING_TESTS") != "1":
+        # the full suite took 16.3, 18.4 and 21.1 min on the 2-core CPU on 2026-12-25 (CI's bound: 20);
+        # the driver's three compilations are 1.5-3 min of one worker, for several devices (issue 8)
+        pytest.skip("~1.5-3 min on the 2-core CPU (three compilations in a subprocess), over CI's budget; "
+                    "set GRASPJAX_SHARDING_TESTS=1 to run it")
     env = dict(os.environ)
     env["XLA_FLAGS"] = (env.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2").strip()
     proc = subprocess.run([sys.executable, str(HERE / "_sharding_driver.py")], env=env, capture_output=True,
